@@ -1,0 +1,1 @@
+"""sdfc_controller ROS 2 package."""

@@ -1,0 +1,1 @@
+"""sdfc_description: data-only package (URDF, MJCF, the paper tables as YAML)."""

@@ -1,0 +1,1 @@
+"""sdfc_driver ROS 2 package."""

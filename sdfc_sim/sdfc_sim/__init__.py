@@ -1,0 +1,1 @@
+"""sdfc_sim ROS 2 package."""

@@ -1,0 +1,1 @@
+"""sdfc_tests ROS 2 package."""

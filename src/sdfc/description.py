@@ -1,0 +1,239 @@
+"""Paths and validated loaders for sdfc_description's data (the paper's tables as YAML).
+
+Every loader raises :class:`sdfc.errors.DescriptionError` naming the file and the field when a
+file is missing or an entry is absent or malformed. Angles are returned in rad.
+"""
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+from dataclasses import dataclass
+
+import yaml
+
+from sdfc.errors import DescriptionError
+
+JOINTS = ("J1", "J2", "J3", "J4", "J5", "J6", "J7")
+
+
+def share_dir() -> pathlib.Path:
+    """Directory holding sdfc_description's urdf/, mjcf/, config/.
+
+    Order: env ``SDFC_DESCRIPTION_DIR``; the source tree next to this library (a checkout);
+    the ament index (an installed workspace without the sources).
+    """
+    env = os.environ.get("SDFC_DESCRIPTION_DIR")
+    if env:
+        return pathlib.Path(env)
+    src = pathlib.Path(__file__).resolve().parents[2] / "sdfc_description"
+    if (src / "config").is_dir():
+        return src
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return pathlib.Path(get_package_share_directory("sdfc_description"))
+    except Exception as exc:  # noqa: BLE001
+        raise DescriptionError("sdfc_description", None,
+                               "package not found (no source tree, not in AMENT_PREFIX_PATH)") from exc
+
+
+def config_path(name: str) -> pathlib.Path:
+    return share_dir() / "config" / name
+
+
+def urdf_path() -> pathlib.Path:
+    return share_dir() / "urdf" / "sdfc_arm.urdf"
+
+
+def mjcf_path() -> pathlib.Path:
+    return share_dir() / "mjcf" / "sdfc_arm.xml"
+
+
+def scene_path() -> pathlib.Path:
+    return share_dir() / "mjcf" / "scene.xml"
+
+
+def read_yaml(path) -> dict:
+    """Parse a YAML mapping; missing file or bad syntax -> DescriptionError naming the file."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise DescriptionError(path, None, "file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise DescriptionError(path, None, f"malformed YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise DescriptionError(path, None, "top level must be a mapping")
+    return data
+
+
+def _get(data: dict, path, dotted: str):
+    cur = data
+    for part in dotted.split("."):
+        if not isinstance(cur, dict) or part not in cur:
+            raise DescriptionError(path, dotted, "missing")
+        cur = cur[part]
+    return cur
+
+
+def _num(data: dict, path, dotted: str, *, positive: bool = False) -> float:
+    v = _get(data, path, dotted)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise DescriptionError(path, dotted, f"must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise DescriptionError(path, dotted, f"must be > 0, got {v!r}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class MotorSpec:
+    """One joint's motor module (Table 2). Motor-side torque/speed; joint-side speed limit."""
+
+    joint: str
+    motor_type: str
+    voltage_v: float
+    rated_speed_rpm: float
+    rated_current_a: float
+    rated_torque_nm: float
+    k_t: float  # torque constant [N*m/A]; k_e = k_t [V*s/rad] in SI
+    pole_pairs: int
+    hall_edges_per_rev: int
+    gear_ratio: float
+    max_joint_speed_rad_s: float
+    printed_resolution_deg: float
+
+    @property
+    def resolution_rad(self) -> float:
+        """Joint angle per Hall edge [rad] = 2*pi / (edges_per_rev * gear_ratio)."""
+        return 2.0 * math.pi / (self.hall_edges_per_rev * self.gear_ratio)
+
+
+def load_motors(path=None) -> dict[str, MotorSpec]:
+    """Table 2, per joint."""
+    path = pathlib.Path(path or config_path("motors.yaml"))
+    data = read_yaml(path)
+    types = _get(data, path, "motor_types")
+    out: dict[str, MotorSpec] = {}
+    for tname, t in types.items():
+        pre = f"motor_types.{tname}"
+        joints = _get(data, path, pre + ".joints")
+        pp = _num(data, path, pre + ".pole_pairs", positive=True)
+        edges = _num(data, path, pre + ".hall_edges_per_rev", positive=True)
+        if edges != 6 * pp:
+            raise DescriptionError(path, pre + ".hall_edges_per_rev",
+                                   f"must be 6 * pole_pairs = {6 * pp:g} (three Hall sensors), got {edges:g}")
+        for j in joints:
+            if j not in JOINTS:
+                raise DescriptionError(path, pre + ".joints", f"unknown joint {j!r}")
+            out[j] = MotorSpec(
+                joint=j, motor_type=tname,
+                voltage_v=_num(data, path, pre + ".voltage_v", positive=True),
+                rated_speed_rpm=_num(data, path, pre + ".rated_speed_rpm", positive=True),
+                rated_current_a=_num(data, path, pre + ".rated_current_a", positive=True),
+                rated_torque_nm=_num(data, path, pre + ".rated_torque_nm", positive=True),
+                k_t=_num(data, path, pre + ".torque_constant_nm_per_a", positive=True),
+                pole_pairs=int(pp), hall_edges_per_rev=int(edges),
+                gear_ratio=_num(data, path, pre + ".gear_ratio", positive=True),
+                max_joint_speed_rad_s=math.radians(_num(data, path, pre + ".max_joint_speed_deg_s", positive=True)),
+                printed_resolution_deg=_num(data, path, pre + ".min_joint_resolution_deg", positive=True),
+            )
+    missing = [j for j in JOINTS if j not in out]
+    if missing:
+        raise DescriptionError(path, "motor_types", f"no motor type lists joints {missing}")
+    return out
+
+
+def load_normalisers(path=None) -> dict[str, tuple[float, float]]:
+    """Table 5: joint -> (P_M, P_G)."""
+    path = pathlib.Path(path or config_path("normalisers.yaml"))
+    data = read_yaml(path)
+    return {j: (_num(data, path, f"normalisers.{j}.P_M"), _num(data, path, f"normalisers.{j}.P_G"))
+            for j in JOINTS}
+
+
+def load_table5(path=None) -> dict[str, dict[str, float]]:
+    """Table 5 as printed: joint -> {M_k_max, P_M, G_k_max, P_G}."""
+    path = pathlib.Path(path or config_path("normalisers.yaml"))
+    data = read_yaml(path)
+    return {j: {k: _num(data, path, f"normalisers.{j}.{k}") for k in ("M_k_max", "P_M", "G_k_max", "P_G")}
+            for j in JOINTS}
+
+
+def load_work_ranges(path=None) -> dict[str, tuple[float, float]]:
+    """Table 8 work ranges: joint -> (min_rad, max_rad)."""
+    path = pathlib.Path(path or config_path("work_ranges.yaml"))
+    data = read_yaml(path)
+    out = {}
+    for j in JOINTS:
+        lo = _num(data, path, f"work_ranges_deg.{j}.min")
+        hi = _num(data, path, f"work_ranges_deg.{j}.max")
+        if not lo < hi:
+            raise DescriptionError(path, f"work_ranges_deg.{j}", f"min {lo} must be < max {hi}")
+        out[j] = (math.radians(lo), math.radians(hi))
+    return out
+
+
+def load_postures(path=None) -> dict[str, list[float]]:
+    """Named postures (home, P1..P4) in rad."""
+    path = pathlib.Path(path or config_path("postures.yaml"))
+    data = read_yaml(path)
+    raw = _get(data, path, "postures_deg")
+    out = {}
+    for name, vals in raw.items():
+        if not isinstance(vals, list) or len(vals) != len(JOINTS):
+            raise DescriptionError(path, f"postures_deg.{name}", f"must list {len(JOINTS)} angles")
+        for i, v in enumerate(vals):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise DescriptionError(path, f"postures_deg.{name}[{i}]", f"must be a finite number, got {v!r}")
+        out[name] = [math.radians(v) for v in vals]
+    return out
+
+
+@dataclass(frozen=True)
+class SdfcGains:
+    """Eq. (12) gains in SI (Table 6's layout).
+
+    k_g [A per G_k count], k_v [A*s/rad], k_v0 [A], k_a [A*s^2/rad per M_k count], k_a0 [A*s^2/rad].
+    """
+
+    k_g: float
+    k_v: float
+    k_v0: float
+    k_a: float
+    k_a0: float
+
+
+GAIN_NAMES = ("k_g", "k_v", "k_v0", "k_a", "k_a0")
+
+
+def load_table6(path=None) -> dict[str, dict[str, float]]:
+    """Table 6 as printed, in the paper's driver units."""
+    path = pathlib.Path(path or config_path("sdfc_gains_table6.yaml"))
+    data = read_yaml(path)
+    return {j: {k: _num(data, path, f"gains.{j}.{k}") for k in GAIN_NAMES} for j in JOINTS}
+
+
+def gains_from_table6(path=None) -> dict[str, SdfcGains]:
+    """Convert Table 6 to SI with our reading of its units (see the YAML's comment).
+
+    current mA -> A (/1000); k_v per deg/s -> per rad/s (*180/pi); M_k, G_k as integer/100.
+    """
+    t6 = load_table6(path)
+    out = {}
+    for j, g in t6.items():
+        out[j] = SdfcGains(
+            k_g=g["k_g"] / 1000.0 / 100.0,
+            k_v=g["k_v"] / 1000.0 * 180.0 / math.pi,
+            k_v0=g["k_v0"] / 1000.0,
+            k_a=g["k_a"] / 1000.0 / 100.0,
+            k_a0=g["k_a0"] / 1000.0,
+        )
+    return out
+
+
+def load_sdfc_gains(path) -> dict[str, SdfcGains]:
+    """A gains file in SI (``gains: {J1: {k_g: .., k_v: .., k_v0: .., k_a: .., k_a0: ..}, ...}``)."""
+    path = pathlib.Path(path)
+    data = read_yaml(path)
+    return {j: SdfcGains(**{k: _num(data, path, f"gains.{j}.{k}") for k in GAIN_NAMES}) for j in JOINTS}
