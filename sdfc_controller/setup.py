@@ -22,6 +22,11 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'trajectory_node = sdfc_controller.trajectory_node:main',
+            'kinematics_node = sdfc_controller.kinematics_node:main',
+            'joint_state_node = sdfc_controller.joint_state_node:main',
+            'bag_recorder = sdfc_controller.tools.recorder_node:main',
+            'bag_player = sdfc_controller.tools.player_node:main',
         ],
     },
 )

@@ -63,7 +63,8 @@ export SDFC_ROOT="$ROOT"
 export VIRTUAL_ENV="$VENV"
 export PATH="$VENV/bin:\$PATH"
 export AMENT_PREFIX_PATH="$ROOT/install/sdfc_tests:$ROOT/install/sdfc_controller:$ROOT/install/sdfc_driver:$ROOT/install/sdfc_sim:$ROOT/install/sdfc_description:$VENV\${AMENT_PREFIX_PATH:+:\$AMENT_PREFIX_PATH}"
-export PYTHONPATH="$ROOT/install/sdfc_tests/lib/python3.12/site-packages:$ROOT/install/sdfc_controller/lib/python3.12/site-packages:$ROOT/install/sdfc_driver/lib/python3.12/site-packages:$ROOT/install/sdfc_sim/lib/python3.12/site-packages:$ROOT/install/sdfc_description/lib/python3.12/site-packages\${PYTHONPATH:+:\$PYTHONPATH}"
+# build/<pkg> first: colcon's --symlink-install develop-installs ament_python packages there
+export PYTHONPATH="$ROOT/build/sdfc_tests:$ROOT/build/sdfc_controller:$ROOT/build/sdfc_driver:$ROOT/build/sdfc_sim:$ROOT/build/sdfc_description:$ROOT/install/sdfc_tests/lib/python3.12/site-packages:$ROOT/install/sdfc_controller/lib/python3.12/site-packages:$ROOT/install/sdfc_driver/lib/python3.12/site-packages:$ROOT/install/sdfc_sim/lib/python3.12/site-packages:$ROOT/install/sdfc_description/lib/python3.12/site-packages\${PYTHONPATH:+:\$PYTHONPATH}"
 # DDS discovery stays on loopback (ENVIRONMENT.md); pick your own domain if you share the machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="\${ROS_DOMAIN_ID:-42}"

@@ -1,0 +1,29 @@
+# Parameters of the robot controller's nodes (sdfc_controller). Use with
+#   ros2 run sdfc_controller <node> --ros-args --params-file $(ros2 pkg prefix sdfc_controller)/share/sdfc_controller/config/controller.yaml
+# Every parameter is declared with a descriptor in its node (PARAMETERS there) and validated on set.
+trajectory_node:
+  ros__parameters:
+    use_sim_time: true
+    initial_posture: home          # keyframe of sdfc_description config/postures.yaml, held until the first goal
+    speed_fraction: 1.0            # untimed goals: fraction of nominal_speed_deg_s (experiment 1: 0.2 .. 1.0)
+    nominal_speed_deg_s: 60.0      # section 6.1
+    ramp: times                    # times: accel/decel durations; limits: max_acceleration_rad_s2
+    accel_time_s: 0.5              # experiment 1
+    decel_time_s: 1.0              # experiment 1
+    max_acceleration_rad_s2: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0]
+    lockstep: true                 # setpoints(k) on sensor_frames(k)
+    target_msg_type: JointState    # type of /sdfc/trajectory/target
+    status_rate_hz: 10.0
+kinematics_node:
+  ros__parameters:
+    use_sim_time: true
+    period_ticks: 20               # section 3.3: M_k, G_k every 20 ms
+    urdf_path: ""                  # empty: sdfc_description's URDF
+    diagnostics_every_updates: 50
+joint_state_node:
+  ros__parameters:
+    use_sim_time: true
+    publish_every_ticks: 10        # must divide kinematics_period_ticks
+    kinematics_period_ticks: 20
+    publish_robot_description: true
+    urdf_path: ""

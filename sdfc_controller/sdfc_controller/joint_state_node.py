@@ -1,0 +1,135 @@
+"""Joint-state node: the drivers' sensed state as /joint_states, and /robot_description.
+
+Subscribes ``/sdfc/bus/driver_state`` (from one or several driver nodes, each carrying some
+joints), aggregates the records of each tick until all 7 joints are present and, every
+``publish_every_ticks`` ticks, publishes ``/joint_states`` (sensor_msgs/JointState, names
+J1..J7, header.stamp = tick * 1 ms):
+
+* position = the Hall-based joint angle q_hall [rad] (what the hardware gives),
+* velocity = the firmware's filtered velocity [rad/s],
+* effort   = estimated joint torque k_t * r * i_total [N*m] (Table 2's k_t, gear ratio r; the
+  total current command of the servo plus the SDFC).
+
+Also publishes ``/robot_description`` (std_msgs/String, transient local) with the URDF text of
+sdfc_description, once, for RViz and other ROS 2 tools.
+"""
+from __future__ import annotations
+
+import pathlib
+
+from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header, String
+
+from sdfc import bus, description
+from sdfc.errors import ConfigError, DescriptionError, FrameError
+from sdfc_controller.node_common import int_param, param, run_node, stamp_of_tick
+
+_P = ParameterType
+PARAMETERS = (
+    ("publish_every_ticks", 10, int_param(
+        "Publish /joint_states every this many ticks; must divide kinematics_period_ticks so that the "
+        "kinematics grid is served", 1, 1000)),
+    ("kinematics_period_ticks", bus.KINEMATICS_PERIOD_TICKS, int_param(
+        "The kinematics node's period [ticks] (section 3.3: 20)", 1, 1000, read_only=True)),
+    ("publish_robot_description", True, param(
+        _P.PARAMETER_BOOL, "Publish /robot_description (transient local) with sdfc_description's URDF",
+        read_only=True)),
+    ("urdf_path", "", param(
+        _P.PARAMETER_STRING, "URDF for /robot_description; empty: sdfc_description's urdf/sdfc_arm.urdf",
+        read_only=True)),
+)
+MAX_OPEN_TICKS = 50  # incomplete ticks kept while waiting for the remaining joints
+
+
+def robot_description_qos() -> QoSProfile:
+    return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class JointStateNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("joint_state_node", **kwargs)
+        for name, default, descriptor in PARAMETERS:
+            self.declare_parameter(name, default, descriptor)
+        reason = self._check_every(self.get_parameter("publish_every_ticks").value)
+        if reason:
+            raise ConfigError(f"parameter publish_every_ticks: {reason}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._every = self.get_parameter("publish_every_ticks").value
+        motors = description.load_motors()
+        self._joints = description.JOINTS
+        self._torque_per_amp = [motors[j].k_t * motors[j].gear_ratio for j in self._joints]  # [N*m/A] joint side
+        self._open: dict[int, dict[int, bus.DriverState]] = {}
+        self._last_complete: int | None = None
+        self.dropped_ticks = 0
+        self._pub = self.create_publisher(JointState, "/joint_states", 10)
+        self.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE, self._on_driver_state, 50)
+        if self.get_parameter("publish_robot_description").value:
+            path = pathlib.Path(self.get_parameter("urdf_path").value or description.urdf_path())
+            if not path.is_file():
+                raise DescriptionError(path, None, "URDF not found (run sdfc_description/scripts/make_models.py)")
+            self._pub_description = self.create_publisher(String, "/robot_description", robot_description_qos())
+            self._pub_description.publish(String(data=path.read_text()))
+            self.get_logger().info(f"/robot_description from {path}")
+
+    def _check_every(self, every: int) -> str:
+        period = self.get_parameter("kinematics_period_ticks").value
+        if every < 1 or period % every:
+            return (f"{every} does not divide the kinematics period of {period} ticks "
+                    f"(use one of {[d for d in range(1, period + 1) if period % d == 0]})")
+        return ""
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == "publish_every_ticks":
+                reason = self._check_every(p.value)
+                if reason:
+                    return SetParametersResult(successful=False, reason=f"publish_every_ticks: {reason}")
+                self._every = p.value
+        return SetParametersResult(successful=True)
+
+    def _on_driver_state(self, msg: Float64MultiArray) -> None:
+        try:
+            tick, states = bus.unpack_driver_state(msg.data)
+        except FrameError as exc:
+            self.get_logger().warning(f"ignoring a driver_state frame: {exc}", throttle_duration_sec=1.0)
+            return
+        if self._last_complete is not None and tick <= self._last_complete:
+            return  # late records of a tick already published or dropped
+        records = self._open.setdefault(tick, {})
+        for s in states:
+            if not 0 <= s.joint_index < len(self._joints):
+                self.get_logger().warning(f"driver_state: joint index {s.joint_index} out of range",
+                                          throttle_duration_sec=1.0)
+                continue
+            records[s.joint_index] = s
+        if len(records) == len(self._joints):
+            self._complete(tick, records)
+        elif len(self._open) > MAX_OPEN_TICKS:
+            oldest = min(self._open)
+            del self._open[oldest]
+            self.dropped_ticks += 1
+
+    def _complete(self, tick: int, records: dict[int, bus.DriverState]) -> None:
+        for k in [k for k in self._open if k <= tick]:  # older incomplete ticks can no longer be in order
+            if k != tick:
+                self.dropped_ticks += 1
+            del self._open[k]
+        self._last_complete = tick
+        if tick % self._every:
+            return
+        st = [records[i] for i in range(len(self._joints))]
+        self._pub.publish(JointState(
+            header=Header(stamp=stamp_of_tick(tick)), name=list(self._joints),
+            position=[s.q_hall_rad for s in st], velocity=[s.qd_filtered_rad_s for s in st],
+            effort=[c * s.i_total_a for c, s in zip(self._torque_per_amp, st)]))
+
+
+def main(args=None) -> int:
+    return run_node(JointStateNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
