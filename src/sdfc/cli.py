@@ -33,6 +33,165 @@ def _cmd_bench(args) -> int:
     return int(mod.main(args.rest) or 0)
 
 
+class Progress:
+    """A one-line progress bar on stderr (no dependency): ``Progress(total, label)(done)``."""
+
+    def __init__(self, total_ticks: int, label: str):
+        self.total = max(1, total_ticks)
+        self.label = label
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, done_ticks: int) -> None:
+        if not self.enabled:
+            return
+        f = min(1.0, done_ticks / self.total)
+        bar = "#" * int(30 * f)
+        sys.stderr.write(f"\r{self.label:24} [{bar:30}] {100 * f:5.1f} %")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def _out_dir(path, name: str):
+    import pathlib
+    import time
+
+    if path:
+        out = pathlib.Path(path)
+    else:
+        out = pathlib.Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _kwargs_for(name: str, args) -> dict:
+    kw = {}
+    if name == "single-axis":
+        kw["n_targets"] = args.targets
+        if args.joints:
+            kw["joints"] = tuple(args.joints)
+    elif name == "multi-axis":
+        kw["cycles"] = args.cycles
+    elif name == "efficiency" and args.joints:
+        kw["joints"] = tuple(args.joints)
+    return kw
+
+
+def _run_experiment(name: str, compensator: str, args, out) -> dict:
+    import json
+
+    from sdfc import bags, experiments
+
+    print(f"-- {name} / {compensator} (seed {args.seed})", file=sys.stderr)
+    report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
+                                  **_kwargs_for(name, args))
+    stem = f"{name}-{compensator}"
+    (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
+    if not args.no_bag:
+        bag_path = out / f"{stem}.bag"
+        bags.write_runlog(bag_path, log, storage=args.storage)
+        report["bag"] = str(bag_path)
+    return report, log
+
+
+def _write_report(out, reports, logs) -> str:
+    import json
+
+    from sdfc import plots, report as rep
+
+    md = rep.markdown_for(reports)
+    figures = []
+    by = {(r["experiment"], r["compensator"]): (r, logs[i]) for i, r in enumerate(reports)}
+    if ("phase", "sdfc") in by and ("phase", "none") in by:
+        figures.append(plots.plot_phase(by[("phase", "sdfc")][1], by[("phase", "none")][1], out / "figure12_phase.png"))
+    if ("efficiency", "sdfc") in by:
+        log = by[("efficiency", "sdfc")][1]
+        for j in ("J1", "J2"):
+            try:
+                figures.append(plots.plot_currents(log, out / f"figure18_currents_{j}.png", joint=j))
+            except Exception as exc:  # noqa: BLE001 - a missing joint is not a failed report
+                print(f"report: no current plot for {j}: {exc}", file=sys.stderr)
+    acc = [r for r in reports if r["experiment"] in ("single-axis", "multi-axis")]
+    if acc:
+        figures.append(plots.plot_accuracy(acc, out / "figure15_17_accuracy.png"))
+    if figures:
+        md += "\n## Figures\n\n" + "\n".join(f"![{p.name}]({p.name})" for p in figures) + "\n"
+    (out / "report.md").write_text(md)
+    (out / "report.json").write_text(json.dumps(reports if len(reports) > 1 else reports[0], indent=2))
+    return md
+
+
+def _cmd_experiment(args) -> int:
+    out = _out_dir(args.out, args.name)
+    comps = args.compensator.split(",")
+    reports, logs = [], []
+    for c in comps:
+        r, log = _run_experiment(args.name, c, args, out)
+        reports.append(r)
+        logs.append(log)
+    print(_write_report(out, reports, logs))
+    print(f"written to {out}/ (report.json, report.md, figures, bags)")
+    return 0
+
+
+def _cmd_tune(args) -> int:
+    from sdfc import tuning
+
+    tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    """The main job: tuned gains, phase with/without SDFC, short experiments 1-3, report."""
+    from sdfc import experiments
+
+    out = _out_dir(args.out, "demo")
+    if not experiments.default_gains_path().is_file() or args.retune:
+        from sdfc import tuning
+
+        tuning.main_tune(out_path=experiments.default_gains_path(), seed=args.seed)
+    plan = [("phase", "sdfc"), ("phase", "none"), ("phase", "model"),
+            ("efficiency", "sdfc"), ("single-axis", "sdfc"), ("multi-axis", "sdfc")]
+    reports, logs = [], []
+    for name, comp in plan:
+        r, log = _run_experiment(name, comp, args, out)
+        reports.append(r)
+        logs.append(log)
+    md = _write_report(out, reports, logs)
+    print(md)
+    print(f"demo written to {out}/ (report.md, report.json, PNG figures, one bag per run)")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    import json
+    import pathlib
+
+    from sdfc import bags, metrics
+
+    src = pathlib.Path(args.source)
+    if src.is_dir() and (src / "metadata.yaml").exists() or src.suffix == ".bag":
+        log = bags.read_runlog(src)
+        print(json.dumps({"meta": log.meta, "ticks": int(log.ticks("driver_state").size)}, indent=2, default=str))
+        return 0
+    reports = json.loads((src / "report.json" if src.is_dir() else src).read_text())
+    from sdfc import report as rep
+
+    print(rep.markdown_for(reports if isinstance(reports, list) else [reports]))
+    return 0
+
+
+def _cmd_bag(args) -> int:
+    from sdfc import bags
+
+    if args.action == "info":
+        print(bags.format_bag_info(bags.bag_info(args.path)))
+        return 0
+    raise SystemExit(f"sdfc bag {args.action}: use `ros2 run sdfc_controller bag_{'recorder' if args.action == 'record' else 'player'}`")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sdfc", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -45,6 +204,47 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("what", choices=["plant", "firmware", "closed_loop"], help="which benchmark")
     s.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to the benchmark")
     s.set_defaults(fn=_cmd_bench)
+
+    def common(sp):
+        sp.add_argument("--seed", type=int, default=0, help="plant noise / target seed (default 0)")
+        sp.add_argument("--gains", default=None, help="SDFC gains YAML in SI (default: the committed tuned gains)")
+        sp.add_argument("--out", default=None, help="output folder (default runs/<name>-<time>)")
+        sp.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap", help="bag storage (default mcap)")
+        sp.add_argument("--no-bag", action="store_true", help="do not write bags")
+        sp.add_argument("--targets", type=int, default=20, help="single-axis: targets per joint (paper: 20)")
+        sp.add_argument("--cycles", type=int, default=100, help="multi-axis: P1-P4 cycles (paper: 100)")
+        sp.add_argument("--joints", nargs="*", default=None, help="restrict to these joints (J1 .. J7)")
+        sp.add_argument("--mode", choices=["inprocess"], default="inprocess", help="in-process lock-step")
+
+    s = sub.add_parser("experiment", help="run one of the paper's experiments on the simulated arm",
+                       description="Experiments: phase (Figure 12), single-axis (experiment 1), "
+                       "multi-axis (experiment 2), efficiency (experiment 3). Writes report.json, "
+                       "report.md, PNG figures and a bag per run into --out.")
+    s.add_argument("name", choices=["phase", "single-axis", "multi-axis", "efficiency"])
+    s.add_argument("--compensator", default="sdfc",
+                   help="sdfc | none | model, or a comma list to compare (e.g. sdfc,none,model)")
+    common(s)
+    s.set_defaults(fn=_cmd_experiment)
+
+    s = sub.add_parser("tune", help="section 4.2 tuning: gravity, friction, inertia gains per joint")
+    s.add_argument("--out", default=None, help="gains YAML to write (default: sdfc_description/config/sdfc_gains_tuned.yaml)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--joints", nargs="*", default=None)
+    s.set_defaults(fn=_cmd_tune)
+
+    s = sub.add_parser("demo", help="the main job: phase, short experiments 1-3, report and bags")
+    common(s)
+    s.add_argument("--retune", action="store_true", help="re-run the tuning first")
+    s.set_defaults(fn=_cmd_demo, targets=3, cycles=2)
+
+    s = sub.add_parser("report", help="print report.md from a run folder / report.json, or read a bag")
+    s.add_argument("source", help="run folder, report.json or bag folder")
+    s.set_defaults(fn=_cmd_report)
+
+    s = sub.add_parser("bag", help="bag info (record/play: the bag_recorder / bag_player nodes)")
+    s.add_argument("action", choices=["info", "record", "play"])
+    s.add_argument("path")
+    s.set_defaults(fn=_cmd_bag)
     return p
 
 

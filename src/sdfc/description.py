@@ -237,3 +237,137 @@ def load_sdfc_gains(path) -> dict[str, SdfcGains]:
     path = pathlib.Path(path)
     data = read_yaml(path)
     return {j: SdfcGains(**{k: _num(data, path, f"gains.{j}.{k}") for k in GAIN_NAMES}) for j in JOINTS}
+
+
+# --- Table 3 (arm geometry and mass points) and our distributed-inertia assumptions ---------
+
+AXIS_LABELS = {
+    "X": (1.0, 0.0, 0.0), "-X": (-1.0, 0.0, 0.0),
+    "Y": (0.0, 1.0, 0.0), "-Y": (0.0, -1.0, 0.0),
+    "Z": (0.0, 0.0, 1.0), "-Z": (0.0, 0.0, -1.0),
+}
+
+
+@dataclass(frozen=True)
+class Table3Row:
+    """One row of Table 3: joint k's origin in joint k-1's frame [m], link k's mass [kg] and
+    centre of mass along +z of joint k's frame [m], joint k's axis (unit vector, signed)."""
+
+    joint: str
+    origin_m: tuple[float, float, float]
+    mass_kg: float
+    cm_m: float
+    axis: tuple[float, float, float]
+    axis_label: str
+
+
+@dataclass(frozen=True)
+class ModuleShape:
+    """A joint module (motor + harmonic drive + housing) as a solid cylinder [kg, m]."""
+
+    gear_and_housing_kg: float
+    diameter_m: float
+    length_m: float
+
+
+@dataclass(frozen=True)
+class LinkBodies:
+    """How link k's mass is distributed: modules it carries (joint names), an optional aluminium
+    tube from joint k to joint k+1 [m], and the solved-for rest body's cylinder size [m]."""
+
+    link: str
+    modules: tuple[str, ...]
+    tube_outer_diameter_m: float | None
+    tube_wall_m: float | None
+    rest_diameter_m: float | None
+    rest_length_m: float | None
+
+
+@dataclass(frozen=True)
+class ArmTable3:
+    """Contents of ``config/arm_table3.yaml`` (SI units)."""
+
+    rows: dict[str, Table3Row]
+    aluminium_density_kg_m3: float
+    module_types: dict[str, ModuleShape]
+    links: dict[str, LinkBodies]
+    stand_in_mass_kg: float
+    stand_in_diameter_m: float
+    stand_in_length_m: float
+
+
+def _nonneg(data: dict, path, dotted: str) -> float:
+    v = _num(data, path, dotted)
+    if v < 0:
+        raise DescriptionError(path, dotted, f"must be >= 0, got {v!r}")
+    return v
+
+
+def load_arm_table3(path=None) -> ArmTable3:
+    """Table 3 plus the inertia assumptions (``config/arm_table3.yaml``); lengths in m."""
+    path = pathlib.Path(path or config_path("arm_table3.yaml"))
+    data = read_yaml(path)
+    rows = {}
+    for j in JOINTS:
+        pre = f"table3.{j}"
+        label = _get(data, path, pre + ".axis")
+        if label not in AXIS_LABELS:
+            raise DescriptionError(path, pre + ".axis", f"must be one of {sorted(AXIS_LABELS)}, got {label!r}")
+        rows[j] = Table3Row(
+            joint=j,
+            origin_m=tuple(_num(data, path, f"{pre}.{c}_mm") / 1000.0 for c in "xyz"),
+            mass_kg=_nonneg(data, path, pre + ".mass_kg"),
+            cm_m=_num(data, path, pre + ".cm_mm") / 1000.0,
+            axis=AXIS_LABELS[label], axis_label=label)
+    pre = "inertia_model"
+    density = _num(data, path, pre + ".aluminium_density_kg_m3", positive=True)
+    module_types = {}
+    for name in _get(data, path, pre + ".module_types"):
+        mp = f"{pre}.module_types.{name}"
+        module_types[name] = ModuleShape(
+            gear_and_housing_kg=_nonneg(data, path, mp + ".gear_and_housing_kg"),
+            diameter_m=_num(data, path, mp + ".diameter_mm", positive=True) / 1000.0,
+            length_m=_num(data, path, mp + ".length_mm", positive=True) / 1000.0)
+    links = {}
+    for k, j in enumerate(JOINTS, start=1):
+        lp = f"{pre}.links.link{k}"
+        modules = _get(data, path, lp + ".modules")
+        if not isinstance(modules, list) or any(m not in JOINTS for m in modules):
+            raise DescriptionError(path, lp + ".modules", f"must be a list of joint names {JOINTS}, got {modules!r}")
+        tube = _get(data, path, lp + ".tube")
+        od = wall = None
+        if tube is not None:
+            od = _num(data, path, lp + ".tube.outer_diameter_mm", positive=True) / 1000.0
+            wall = _num(data, path, lp + ".tube.wall_mm", positive=True) / 1000.0
+            if not wall < od / 2.0:
+                raise DescriptionError(path, lp + ".tube.wall_mm", "must be less than half the outer diameter")
+        rest = _get(data, path, lp + ".rest")
+        rd = rl = None
+        if rest is not None:
+            rd = _num(data, path, lp + ".rest.diameter_mm", positive=True) / 1000.0
+            rl = _num(data, path, lp + ".rest.length_mm", positive=True) / 1000.0
+        elif rows[j].mass_kg > 0.0:
+            raise DescriptionError(path, lp + ".rest",
+                                   "required: the rest body closes Table 3's mass and centre of mass")
+        links[f"link{k}"] = LinkBodies(f"link{k}", tuple(modules), od, wall, rd, rl)
+    sp = pre + ".zero_mass_stand_in"
+    return ArmTable3(
+        rows=rows, aluminium_density_kg_m3=density, module_types=module_types, links=links,
+        stand_in_mass_kg=_num(data, path, sp + ".mass_kg", positive=True),
+        stand_in_diameter_m=_num(data, path, sp + ".diameter_mm", positive=True) / 1000.0,
+        stand_in_length_m=_num(data, path, sp + ".length_mm", positive=True) / 1000.0)
+
+
+def load_motor_weights(path=None) -> dict[str, float]:
+    """Table 2's motor weight per joint [kg] (``motor_types.<type>.weight_kg``)."""
+    path = pathlib.Path(path or config_path("motors.yaml"))
+    data = read_yaml(path)
+    out = {}
+    for tname in _get(data, path, "motor_types"):
+        w = _num(data, path, f"motor_types.{tname}.weight_kg", positive=True)
+        for j in _get(data, path, f"motor_types.{tname}.joints"):
+            out[j] = w
+    missing = [j for j in JOINTS if j not in out]
+    if missing:
+        raise DescriptionError(path, "motor_types", f"no motor type lists joints {missing}")
+    return out

@@ -30,3 +30,46 @@ class TrajectoryError(SdfcError):
 
 class FrameError(SdfcError):
     """A bus / SPI frame is corrupt, truncated, of the wrong version or replayed."""
+
+
+class BagError(SdfcError):
+    """A bag (rosbag2 directory or storage file) is missing, unreadable or cut short; the message
+    names the file and what is wrong with it."""
+
+
+class FrameCrcError(FrameError):
+    """An SPI frame's CRC does not match its bytes (corruption on the wire)."""
+
+
+class FrameTruncatedError(FrameError):
+    """An SPI frame is shorter (or longer) than its version's fixed length."""
+
+
+class FrameVersionError(FrameError):
+    """An SPI frame has the wrong start byte, protocol version or frame kind."""
+
+
+class FrameSequenceError(FrameError):
+    """An SPI frame's sequence number is replayed, out of order, or not the one answered."""
+
+
+class TransportError(SdfcError):
+    """An SPI transport cannot be opened or a transfer failed; the message names the device."""
+
+
+class FirmwareError(SdfcError):
+    """The firmware was used wrongly (e.g. homing with an invalid Hall code); says what and why."""
+
+
+class PlantError(SdfcError):
+    """The simulated plant was driven wrongly (wrong number of duties, NaN duty); says what."""
+
+
+class ReportError(SdfcError):
+    """A report table or plot cannot be made from the given input (empty run log, missing
+    stream, event or figure); the message says which."""
+
+
+class ModelError(SdfcError):
+    """A model computation (eq. 7, 8, normalisation) got bad input: a pose of the wrong length,
+    a non-finite angle or value; the message names it."""
