@@ -22,6 +22,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'sim_node = sdfc_sim.sim_node:main',
         ],
     },
 )

@@ -201,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(fn=_cmd_tables)
 
     s = sub.add_parser("bench", help="benchmarks that print cost figures (plant, firmware, ...)")
-    s.add_argument("what", choices=["plant", "firmware", "closed_loop"], help="which benchmark")
+    s.add_argument("what", choices=["plant", "firmware", "model", "closed_loop"], help="which benchmark")
     s.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to the benchmark")
     s.set_defaults(fn=_cmd_bench)
 

@@ -1,0 +1,159 @@
+# sdfc_sim: node parameters AND the plant's physical parameters (one source).
+#
+# This is a ROS 2 params file (`ros2 run sdfc_sim sim_node --ros-args --params-file sim.yaml`).
+# The ROS-free core (sdfc.plant.PlantParams.load) reads the `plant` subtree from the same file,
+# so in-process experiments and the ROS graph use identical values. Every value under `plant`
+# is chosen by us (the paper does not give it); sdfc_sim/README.md has the table with reasons.
+# Table 2 values (k_t, pole pairs, gear ratio, rated current) are NOT repeated here: they come
+# from sdfc_description/config/motors.yaml.
+sim_node:
+  ros__parameters:
+    mode: lockstep            # lockstep | realtime
+    seed: 1                   # plant RNG seed (noise, Hall edge errors, glitches)
+    keyframe: home            # initial / reset posture (scene.xml keyframe: home, P1..P4)
+    max_ticks: 0              # stop after this many ticks (0 = unbounded)
+    model_path: ""            # MJCF scene; "" = sdfc_description's mjcf/scene.xml
+    republish_period_s: 0.1   # lockstep: re-send the current tick's frames while waiting
+    diagnostics_period_s: 1.0
+    ground_truth_every_ticks: 1   # /sdfc/sim/ground_truth every n ticks (0 = off)
+    # fault injection (all off; may be changed at run time with `ros2 param set`)
+    fault:
+      hall_glitch_rate_hz: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]      # random Hall bit flips per second
+      hall_stuck_line: [-1, -1, -1, -1, -1, -1, -1]                 # 0=A 1=B 2=C, -1 none
+      hall_stuck_value: [0, 0, 0, 0, 0, 0, 0]
+      current_drift_a_per_s: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]    # current sensor offset drift
+      external_torque_nm: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]       # on link k about joint k's axis
+      obstacle_side: [0, 0, 0, 0, 0, 0, 0]                          # +1 / -1: spring beyond position
+      obstacle_position_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      obstacle_stiffness_nm_per_rad: 20000.0
+      obstacle_damping_nms: 30.0
+    plant:
+      bus_voltage_v: 24.0
+      # MuJoCo frictionloss constraint (static friction): stiff, so that a stuck joint
+      # does not creep (README, "Static friction in MuJoCo").
+      friction_timeconst_s: 0.002
+      friction_impedance: 0.9999
+      friction_noslip_iterations: 3
+      motor_types:
+        # Electrical and rotor data per Table 2 motor type. R is the effective line-to-line
+        # resistance incl. the power stage (from Table 2's rated point: (V - k_e*w_rated)/I_rated).
+        type1:
+          resistance_ohm: 2.0
+          inductance_h: 0.004
+          rotor_inertia_kgm2: 4.0e-5      # rotor + harmonic-drive wave generator, motor side
+          ripple_fraction: 0.03           # six-step commutation torque ripple amplitude
+          current_limit_a: 7.2            # power-stage peak limit (2 x rated), chopping
+          current_limit_enabled: true
+          efficiency: 1.0                 # gear efficiency on motor torque (losses are in friction)
+        type2:
+          resistance_ohm: 1.6
+          inductance_h: 0.0005
+          rotor_inertia_kgm2: 2.1e-5
+          ripple_fraction: 0.03
+          current_limit_a: 6.5
+          current_limit_enabled: true
+          efficiency: 1.0
+        type3:
+          resistance_ohm: 1.6
+          inductance_h: 0.0005
+          rotor_inertia_kgm2: 2.1e-5
+          ripple_fraction: 0.03
+          current_limit_a: 6.5
+          current_limit_enabled: true
+          efficiency: 1.0
+      joints:
+        # friction: motor side [N*m, N*m*s/rad at the motor shaft], gear side [N*m, N*m*s/rad
+        # at the joint]; asymmetry a: positive-direction levels x (1 + a), negative x (1 - a).
+        # hall_edge_error: max edge-placement error, fraction of a sector (uniform, per edge).
+        # current sensor: |i| + offset + N(0, noise) -> ADC (bits over [0, full scale]).
+        J1:
+          motor_coulomb_nm: 0.02
+          motor_viscous_nms: 1.0e-4
+          gear_breakaway_nm: 11.5
+          gear_coulomb_nm: 8.5
+          stribeck_velocity_rad_s: 0.02
+          gear_viscous_nms: 6.0
+          asymmetry: 0.05
+          hall_edge_error: 0.02
+          current_offset_a: 0.03
+          current_noise_a: 0.02
+          adc_bits: 12
+          adc_full_scale_a: 10.0
+        J2:
+          motor_coulomb_nm: 0.02
+          motor_viscous_nms: 1.0e-4
+          gear_breakaway_nm: 5.5
+          gear_coulomb_nm: 4.0
+          stribeck_velocity_rad_s: 0.02
+          gear_viscous_nms: 2.5
+          asymmetry: -0.04
+          hall_edge_error: 0.02
+          current_offset_a: -0.02
+          current_noise_a: 0.02
+          adc_bits: 12
+          adc_full_scale_a: 10.0
+        J3:
+          motor_coulomb_nm: 0.02
+          motor_viscous_nms: 1.0e-4
+          gear_breakaway_nm: 15.0
+          gear_coulomb_nm: 11.5
+          stribeck_velocity_rad_s: 0.02
+          gear_viscous_nms: 8.0
+          asymmetry: 0.06
+          hall_edge_error: 0.02
+          current_offset_a: 0.02
+          current_noise_a: 0.02
+          adc_bits: 12
+          adc_full_scale_a: 10.0
+        J4:
+          motor_coulomb_nm: 0.02
+          motor_viscous_nms: 1.0e-4
+          gear_breakaway_nm: 12.0
+          gear_coulomb_nm: 9.0
+          stribeck_velocity_rad_s: 0.02
+          gear_viscous_nms: 5.5
+          asymmetry: -0.05
+          hall_edge_error: 0.02
+          current_offset_a: 0.025
+          current_noise_a: 0.02
+          adc_bits: 12
+          adc_full_scale_a: 10.0
+        J5:
+          motor_coulomb_nm: 0.004
+          motor_viscous_nms: 1.5e-5
+          gear_breakaway_nm: 1.3
+          gear_coulomb_nm: 0.95
+          stribeck_velocity_rad_s: 0.03
+          gear_viscous_nms: 0.2
+          asymmetry: 0.04
+          hall_edge_error: 0.02
+          current_offset_a: -0.015
+          current_noise_a: 0.015
+          adc_bits: 12
+          adc_full_scale_a: 10.0
+        J6:
+          motor_coulomb_nm: 0.004
+          motor_viscous_nms: 1.5e-5
+          gear_breakaway_nm: 3.2
+          gear_coulomb_nm: 2.4
+          stribeck_velocity_rad_s: 0.03
+          gear_viscous_nms: 1.0
+          asymmetry: -0.06
+          hall_edge_error: 0.02
+          current_offset_a: 0.01
+          current_noise_a: 0.015
+          adc_bits: 12
+          adc_full_scale_a: 10.0
+        J7:
+          motor_coulomb_nm: 0.004
+          motor_viscous_nms: 1.5e-5
+          gear_breakaway_nm: 2.4
+          gear_coulomb_nm: 1.8
+          stribeck_velocity_rad_s: 0.03
+          gear_viscous_nms: 0.3
+          asymmetry: 0.05
+          hall_edge_error: 0.02
+          current_offset_a: 0.02
+          current_noise_a: 0.015
+          adc_bits: 12
+          adc_full_scale_a: 10.0

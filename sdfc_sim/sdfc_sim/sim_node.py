@@ -1,0 +1,455 @@
+"""sim_node: the simulated arm (sdfc.plant.ArmPlant) on the ROS graph.
+
+Publishes ``/clock`` (sim time), per 1 ms tick ``/sdfc/bus/sensor_frames``
+(``[tick, (hall_code, current_a) x 7]``) and ``/sdfc/sim/ground_truth`` (evaluation only), and
+``/diagnostics`` (1 Hz); subscribes ``/sdfc/bus/duty`` (``[tick, (joint_index, duty) x n]``, a
+driver node sends only its own joints: records are collected until all 7 are there for tick k).
+
+Modes (parameter ``mode``, read-only):
+
+* ``lockstep``: the sim publishes sensor_frames(k) and /clock = k ms, then steps only when
+  every joint's duty for tick k has arrived (deterministic: the same seed and the same driver
+  code give bit-identical runs, in-process and on the graph). While waiting, the frames of the
+  current tick are re-sent every ``republish_period_s`` of wall time with the same tick number,
+  so subscribers that appear late still get them (receivers de-duplicate by tick).
+* ``realtime``: a wall-clock 1 kHz absolute-deadline loop (own thread); at each deadline the
+  plant steps with the newest duty per joint (zero-order hold). A tick whose duties had not all
+  arrived is counted late and reported in /diagnostics, with deadline lateness and re-syncs.
+
+Services: ``~/reset`` (std_srvs/Trigger: back to tick 0 at the ``keyframe`` parameter, seed
+``seed``), ``~/pause`` (std_srvs/SetBool: true pauses, false resumes).
+
+Parameters: node parameters and the plant's physical parameters (``plant.*``, read-only) are
+declared from sdfc_sim/config/sim.yaml (one source; ``--params-file`` overrides), fault
+injection (``fault.*``) can be changed at run time. Only translation lives here; the plant
+is sdfc.plant (ROS-free).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import threading
+import time
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
+from std_srvs.srv import SetBool, Trigger
+
+from sdfc import bus
+from sdfc.description import JOINTS, read_yaml
+from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError
+from sdfc.plant import ArmPlant, Obstacle, PlantParams
+from sdfc.plant.params import ROS_NODE_KEY, default_config_path
+
+NS_PER_TICK = 1_000_000
+N = len(JOINTS)
+MODES = ("lockstep", "realtime")
+MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
+_P = ParameterType
+
+
+def _desc(kind, text, read_only=False, lo=None, hi=None, constraints="") -> ParameterDescriptor:
+    d = ParameterDescriptor(type=kind, description=text, read_only=read_only, additional_constraints=constraints)
+    if lo is not None and kind == _P.PARAMETER_DOUBLE:
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    elif lo is not None and kind == _P.PARAMETER_INTEGER:
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    return d
+
+
+# node parameters: name -> descriptor (defaults come from sim.yaml)
+NODE_PARAMETERS = {
+    "mode": _desc(_P.PARAMETER_STRING, "lockstep: step when all 7 duties of the tick arrived (deterministic); "
+                  "realtime: wall-clock 1 kHz, zero-order hold on late duties", True, constraints="lockstep|realtime"),
+    "seed": _desc(_P.PARAMETER_INTEGER, "plant RNG seed (sensor noise, Hall edge errors, glitches); "
+                  "a change applies at the next ~/reset", False, 0, 2 ** 31 - 1),
+    "keyframe": _desc(_P.PARAMETER_STRING, "initial and ~/reset posture: a scene.xml keyframe (home, P1..P4)"),
+    "max_ticks": _desc(_P.PARAMETER_INTEGER, "stop stepping and exit after this many ticks (0 = unbounded)",
+                       False, 0, 2 ** 62),
+    "model_path": _desc(_P.PARAMETER_STRING, "MJCF scene; empty: sdfc_description's mjcf/scene.xml", True),
+    "republish_period_s": _desc(_P.PARAMETER_DOUBLE, "lockstep: re-send the current tick's frames and /clock "
+                                "after this much wall time without a step [s]", False, 0.01, 10.0),
+    "diagnostics_period_s": _desc(_P.PARAMETER_DOUBLE, "/diagnostics period [s] (wall time)", True, 0.1, 60.0),
+    "ground_truth_every_ticks": _desc(_P.PARAMETER_INTEGER, "publish /sdfc/sim/ground_truth every this many "
+                                      "ticks (0 = never)", False, 0, 1000),
+    "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
+                                       "(0 = off), 7 values in [0, 1000] Hz"),
+    "fault.hall_stuck_line": _desc(_P.PARAMETER_INTEGER_ARRAY, "per joint: Hall line stuck (0=A, 1=B, 2=C; "
+                                   "-1 = none), 7 values"),
+    "fault.hall_stuck_value": _desc(_P.PARAMETER_INTEGER_ARRAY, "per joint: level of the stuck line (0/1), 7 values"),
+    "fault.current_drift_a_per_s": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: current sensor offset drift "
+                                         "[A/s] from the time it is set, 7 values in [-10, 10]"),
+    "fault.external_torque_nm": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint k: external torque on link k about "
+                                      "joint k's axis [N*m], 7 values in [-500, 500]"),
+    "fault.obstacle_side": _desc(_P.PARAMETER_INTEGER_ARRAY, "per joint: obstacle spring beyond "
+                                 "fault.obstacle_position_rad on this side (+1 above, -1 below, 0 = none), 7 values"),
+    "fault.obstacle_position_rad": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: obstacle position [rad], 7 values"),
+    "fault.obstacle_stiffness_nm_per_rad": _desc(_P.PARAMETER_DOUBLE, "obstacle spring stiffness [N*m/rad]",
+                                                 False, 1.0, 1e6),
+    "fault.obstacle_damping_nms": _desc(_P.PARAMETER_DOUBLE, "obstacle damping [N*m*s/rad]", False, 0.0, 1e4),
+}
+FAULT_ARRAYS = {  # name -> (element check, reason)
+    "fault.hall_glitch_rate_hz": (lambda v: math.isfinite(v) and 0.0 <= v <= 1000.0, "in [0, 1000] Hz"),
+    "fault.hall_stuck_line": (lambda v: v in (-1, 0, 1, 2), "-1 (none) or 0..2"),
+    "fault.hall_stuck_value": (lambda v: v in (0, 1), "0 or 1"),
+    "fault.current_drift_a_per_s": (lambda v: math.isfinite(v) and abs(v) <= 10.0, "in [-10, 10] A/s"),
+    "fault.external_torque_nm": (lambda v: math.isfinite(v) and abs(v) <= 500.0, "in [-500, 500] N*m"),
+    "fault.obstacle_side": (lambda v: v in (-1, 0, 1), "-1, 0 or +1"),
+    "fault.obstacle_position_rad": (lambda v: math.isfinite(v) and abs(v) <= 4 * math.pi, "finite, |q| <= 4*pi"),
+}
+
+
+def node_defaults(path=None) -> dict:
+    """Flat ``name -> value`` of sim.yaml's node parameters (plant subtree excluded)."""
+    path = path or default_config_path()
+    data = read_yaml(path)
+    params = data.get(ROS_NODE_KEY, {}).get("ros__parameters")
+    if not isinstance(params, dict):
+        raise DescriptionError(path, f"{ROS_NODE_KEY}.ros__parameters", "missing")
+
+    def flat(d, prefix=""):
+        out = {}
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            if key == "plant":
+                continue
+            if isinstance(v, dict):
+                out.update(flat(v, key + "."))
+            else:
+                out[key] = v
+        return out
+
+    out = flat(params)
+    missing = [n for n in NODE_PARAMETERS if n not in out]
+    if missing:
+        raise DescriptionError(path, f"{ROS_NODE_KEY}.ros__parameters", f"missing {missing}")
+    return out
+
+
+def plant_descriptor(name: str, value, schema: dict) -> ParameterDescriptor:
+    leaf = name.rsplit(".", 1)[-1]
+    md = schema.get(leaf, {})
+    text = md.get("description", leaf)
+    lo, hi = md.get("min"), md.get("max")
+    if isinstance(value, bool):
+        return _desc(_P.PARAMETER_BOOL, text, True)
+    if isinstance(value, int):
+        return _desc(_P.PARAMETER_INTEGER, text, True, lo, hi)
+    return _desc(_P.PARAMETER_DOUBLE, text, True, lo, hi)
+
+
+def _time_of_tick(tick: int) -> Time:
+    ns = tick * NS_PER_TICK
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _layout(kind: str) -> MultiArrayLayout:
+    return MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=size, stride=stride)
+                                 for label, size, stride in bus.layout_dims(kind, N)], data_offset=1)
+
+
+class SimNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("sim_node", **kwargs)
+        self._lock = threading.RLock()   # plant + bus state: executor callbacks vs the real-time thread
+        defaults = node_defaults()
+        for name, descriptor in NODE_PARAMETERS.items():
+            self.declare_parameter(name, defaults[name], descriptor)
+        mode = self.get_parameter("mode").value
+        if mode not in MODES:
+            raise ConfigError(f"parameter mode: must be one of {MODES}, got {mode!r}")
+        base = PlantParams.load()
+        schema = PlantParams.schema()
+        flat = base.to_flat()
+        for name, value in flat.items():
+            self.declare_parameter(name, value, plant_descriptor(name, value, schema))
+        params = PlantParams.from_flat({n: self.get_parameter(n).value for n in flat}, source="sim_node parameters")
+        params = dataclasses.replace(params, model_path=self.get_parameter("model_path").value)
+        for name in FAULT_ARRAYS:
+            reason = self._check(name, self.get_parameter(name).value)
+            if reason:
+                raise ConfigError(f"parameter {name}: {reason}")
+        self.plant = ArmPlant(params, seed=self.get_parameter("seed").value,
+                              keyframe=self.get_parameter("keyframe").value)
+        self._keyframes = self._scene_keyframes()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self._apply_faults()
+
+        self.mode = mode
+        self._pending: dict[int, dict[int, float]] = {}     # lockstep: tick -> joint -> duty
+        self._latest = [(-1, 0.0)] * N                        # realtime: (tick, duty) per joint
+        self.paused = False
+        self.finished = False
+        self.counters = dict(stale_duties=0, future_dropped=0, bad_frames=0, republished=0, late_ticks=0,
+                             resyncs=0)
+        self._max_lateness_s = 0.0
+        self._last_publish_wall = time.monotonic()
+        self._diag_last = (time.monotonic(), 0)
+        self._layout_frames = _layout("sensor_frames")
+        self._layout_truth = _layout("ground_truth")
+
+        self._pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+        self._pub_frames = self.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, 10)
+        self._pub_truth = self.create_publisher(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Float64MultiArray, bus.TOPIC_DUTY, self._on_duty, 50)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(SetBool, "~/pause", self._on_pause)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)   # wall timers, never sim time
+        self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics, clock=steady)
+        self._publish_tick()
+        self._rt_thread = None
+        self._rt_stop = threading.Event()
+        if mode == "lockstep":
+            self.create_timer(0.01, self._republish_if_waiting, clock=steady)
+        else:
+            self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
+            self._rt_thread.start()
+        self.get_logger().info(f"{mode} at keyframe {self.get_parameter('keyframe').value!r}, "
+                               f"seed {self.get_parameter('seed').value}, model {params.model_path or 'scene.xml'}")
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _scene_keyframes(self) -> list[str]:
+        import mujoco
+
+        m = self.plant.model
+        return [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) for i in range(m.nkey)]
+
+    def _check(self, name: str, value) -> str:
+        if name in FAULT_ARRAYS:
+            ok, what = FAULT_ARRAYS[name]
+            v = list(value)
+            if len(v) != N or not all(ok(x) for x in v):
+                return f"must be {N} values, each {what}; got {v}"
+        elif name == "keyframe" and hasattr(self, "_keyframes") and value not in self._keyframes:
+            return f"unknown keyframe {value!r} (scene has {self._keyframes})"
+        return ""
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            reason = self._check(p.name, p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=f"{p.name}: {reason}")
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params) -> None:
+        if any(p.name.startswith("fault.") for p in params):
+            with self._lock:
+                self._apply_faults(changed={p.name for p in params})
+
+    def _apply_faults(self, changed=None) -> None:
+        g = lambda n: list(self.get_parameter(n).value)  # noqa: E731
+        plant = self.plant
+        glitch, line, level = g("fault.hall_glitch_rate_hz"), g("fault.hall_stuck_line"), g("fault.hall_stuck_value")
+        drift, ext = g("fault.current_drift_a_per_s"), g("fault.external_torque_nm")
+        side, pos = g("fault.obstacle_side"), g("fault.obstacle_position_rad")
+        k = self.get_parameter("fault.obstacle_stiffness_nm_per_rad").value
+        c = self.get_parameter("fault.obstacle_damping_nms").value
+        for j in range(N):
+            plant.set_hall_glitch(j, glitch[j])
+            plant.set_hall_stuck(j, None if line[j] < 0 else line[j], level[j])
+            if changed is None or "fault.current_drift_a_per_s" in changed:
+                if plant.current_sensors[j].drift_a_per_s != drift[j]:
+                    plant.set_current_drift(j, drift[j])
+            plant.set_external_torque(j, ext[j])
+            plant.set_obstacle(j, Obstacle(pos[j], side[j], k, c) if side[j] else None)
+
+    def active_faults(self) -> str:
+        names = []
+        for name in FAULT_ARRAYS:
+            if name in ("fault.hall_stuck_value", "fault.obstacle_position_rad"):
+                continue
+            v = list(self.get_parameter(name).value)
+            off = -1 if name == "fault.hall_stuck_line" else 0
+            hit = [JOINTS[j] for j, x in enumerate(v) if x != off]
+            if hit:
+                names.append(f"{name.split('.', 1)[1]}:{','.join(hit)}")
+        return " ".join(names) or "none"
+
+    # --- publishing -------------------------------------------------------------------------------
+    def _publish_tick(self) -> None:
+        """/clock and sensor_frames of the current tick (and ground truth on its grid)."""
+        k = self.plant.tick
+        self._pub_clock.publish(ClockMsg(clock=_time_of_tick(k)))
+        frames = self.plant.sensor_frames()
+        self._pub_frames.publish(Float64MultiArray(layout=self._layout_frames, data=bus.pack_sensor_frames(
+            k, [f.hall_code for f in frames], [f.current_a for f in frames])))
+        every = self.get_parameter("ground_truth_every_ticks").value
+        if every and k % every == 0:
+            t = self.plant.truth()
+            self._pub_truth.publish(Float64MultiArray(layout=self._layout_truth, data=bus.pack_ground_truth(
+                k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)))
+        self._last_publish_wall = time.monotonic()
+
+    def _republish_if_waiting(self) -> None:
+        with self._lock:
+            if self.finished or time.monotonic() - self._last_publish_wall < \
+                    self.get_parameter("republish_period_s").value:
+                return
+            self.counters["republished"] += 1
+            self._publish_tick()
+
+    def _step(self, duties: list[float]) -> None:
+        self.plant.step(duties)
+        self._publish_tick()
+        max_ticks = self.get_parameter("max_ticks").value
+        if max_ticks and self.plant.tick >= max_ticks and not self.finished:
+            self.finished = True
+            self.get_logger().info(f"max_ticks {max_ticks} reached: stopped")
+
+    # --- lock-step -----------------------------------------------------------------------------------
+    def _on_duty(self, msg: Float64MultiArray) -> None:
+        try:
+            tick, duties = bus.unpack_duty(msg.data)
+        except FrameError as exc:
+            self.counters["bad_frames"] += 1
+            self.get_logger().warning(f"bad duty frame: {exc}", throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            if self.mode == "realtime":
+                for j, d in duties.items():
+                    if tick >= self._latest[j][0]:
+                        self._latest[j] = (tick, d)
+                return
+            k = self.plant.tick
+            if tick < k:
+                self.counters["stale_duties"] += 1   # a re-answer to republished frames, or late
+                return
+            if tick > k + MAX_AHEAD_TICKS:
+                self.counters["future_dropped"] += 1
+                return
+            pend = self._pending.setdefault(tick, {})
+            for j, d in duties.items():
+                pend.setdefault(j, d)               # first answer wins (de-duplication)
+            self._advance_lockstep()
+
+    def _advance_lockstep(self) -> None:
+        while not self.paused and not self.finished:
+            k = self.plant.tick
+            pend = self._pending.get(k)
+            if pend is None or len(pend) < N:
+                return
+            del self._pending[k]
+            self._step([pend[j] for j in range(N)])
+
+    # --- real time ------------------------------------------------------------------------------------
+    def _realtime_loop(self) -> None:
+        period = bus.TICK_S
+        deadline = time.monotonic() + period
+        while not self._rt_stop.is_set():
+            now = time.monotonic()
+            if now < deadline:
+                time.sleep(deadline - now)
+            with self._lock:
+                if self.paused or self.finished:
+                    deadline = time.monotonic() + period
+                    continue
+                lateness = time.monotonic() - deadline
+                self._max_lateness_s = max(self._max_lateness_s, lateness)
+                if not self.context.ok():                 # shutting down (Ctrl-C / SIGTERM)
+                    return
+                k = self.plant.tick
+                if any(t != k for t, _ in self._latest):
+                    self.counters["late_ticks"] += 1      # zero-order hold on the missing joints
+                try:
+                    self._step([d for _, d in self._latest])
+                except Exception:  # noqa: BLE001 (rcl's error type is not public)
+                    if not self.context.ok():             # the context went down while publishing
+                        return
+                    raise
+            deadline += period
+            if time.monotonic() - deadline > 0.05:      # hopelessly behind: re-anchor, count it
+                self.counters["resyncs"] += 1
+                deadline = time.monotonic() + period
+
+    # --- services -----------------------------------------------------------------------------------
+    def _on_reset(self, request, response):
+        with self._lock:
+            kf = self.get_parameter("keyframe").value
+            try:
+                self.plant.reset(kf, seed=self.get_parameter("seed").value)
+            except SdfcError as exc:
+                response.success, response.message = False, str(exc)
+                return response
+            self._pending.clear()
+            self._latest = [(-1, 0.0)] * N
+            self.finished = False
+            self._publish_tick()
+        response.success, response.message = True, f"reset to {kf!r} at tick 0"
+        return response
+
+    def _on_pause(self, request, response):
+        with self._lock:
+            self.paused = bool(request.data)
+            if not self.paused and self.mode == "lockstep":
+                self._advance_lockstep()
+        response.success, response.message = True, "paused" if self.paused else "running"
+        return response
+
+    # --- diagnostics ------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            now = time.monotonic()
+            t_prev, k_prev = self._diag_last
+            k = self.plant.tick
+            rtf = (k - k_prev) * bus.TICK_S / max(now - t_prev, 1e-9)
+            self._diag_last = (now, k)
+            c = dict(self.counters)
+            lateness, self._max_lateness_s = self._max_lateness_s, 0.0
+        level = DiagnosticStatus.OK
+        msg = "finished" if self.finished else "paused" if self.paused else "running"
+        if self.mode == "realtime" and c["late_ticks"]:
+            level = DiagnosticStatus.WARN
+            msg += f", {c['late_ticks']} late ticks"
+        values = dict(mode=self.mode, tick=k, sim_time_s=f"{k * bus.TICK_S:.3f}", real_time_factor=f"{rtf:.3f}",
+                      paused=self.paused, finished=self.finished, faults=self.active_faults(),
+                      max_deadline_lateness_us=f"{lateness * 1e6:.0f}", **c)
+        st = DiagnosticStatus(level=level, name="sdfc_sim: sim_node", message=msg, hardware_id="sdfc_sim",
+                              values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])
+        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st]))
+
+    def destroy_node(self):
+        self._rt_stop.set()
+        if self._rt_thread is not None:
+            self._rt_thread.join(timeout=1.0)
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not node.finished:
+            executor.spin_once(timeout_sec=0.1)
+        if node.finished:   # let the last messages go out
+            end = time.monotonic() + 0.3
+            while rclpy.ok() and time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (SdfcError, ValueError) as exc:
+        print(f"sim_node: error: {exc}", file=sys.stderr)
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""sim_node on the ROS graph: lock-step driven by a stand-in duty publisher (subprocess), services,
+real-time mode, parameters and fault injection."""
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros
+
+from rclpy.parameter import Parameter  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+
+from sdfc import bus  # noqa: E402
+from sdfc.plant import ArmPlant, PlantParams  # noqa: E402
+
+PKG_DIR = pathlib.Path(__file__).resolve().parents[1]
+SRC_DIR = PKG_DIR.parent / "src"
+
+
+def start_sim(*ros_args):
+    """``sim_node`` as its own process (the module main() that the ``sim_node`` entry point runs)."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(PKG_DIR), str(SRC_DIR), env.get("PYTHONPATH", "")])
+    args = [sys.executable, "-m", "sdfc_sim.sim_node", "--ros-args"]
+    for a in ros_args:
+        args += ["-p", a]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def stop_sim(proc):
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return proc.returncode, out
+
+
+def duty_of(k, j):
+    return 0.3 * math.sin(0.01 * k + j)
+
+
+class DutyStandIn:
+    """Stands in for the driver nodes: answers each new sensor_frames tick with that tick's duty,
+    split like two driver boards (J1-J4, J5-J7). Records frames and /clock."""
+
+    def __init__(self, node):
+        self.frames = {}        # tick -> data (first copy)
+        self.copies = 0
+        self.clock_ns = []
+        self.truth = {}
+        self.answer = True
+        self.pub = node.create_publisher(Float64MultiArray, bus.TOPIC_DUTY, 50)
+        self.sub_f = node.create_subscription(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, self.on_frames, 50)
+        self.sub_c = node.create_subscription(Clock, "/clock", self.on_clock, 50)
+        self.sub_t = node.create_subscription(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, self.on_truth, 50)
+
+    def on_frames(self, msg):
+        tick, _, _ = bus.unpack_sensor_frames(msg.data)
+        self.copies += 1
+        if tick in self.frames:
+            return             # a republished copy: de-duplicate
+        self.frames[tick] = list(msg.data)
+        if self.answer:
+            self.send(tick)
+
+    def send(self, tick):
+        self.pub.publish(Float64MultiArray(data=bus.pack_duty(tick, [0, 1, 2, 3], [duty_of(tick, j) for j in range(4)])))
+        self.pub.publish(Float64MultiArray(data=bus.pack_duty(tick, [4, 5, 6], [duty_of(tick, j) for j in range(4, 7)])))
+
+    def on_clock(self, msg):
+        self.clock_ns.append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def on_truth(self, msg):
+        self.truth.setdefault(int(msg.data[0]), list(msg.data))
+
+    @property
+    def last_tick(self):
+        return max(self.frames, default=-1)
+
+
+def test_lockstep_node_steps_tick_by_tick_and_matches_the_in_process_plant(rig):
+    proc = start_sim("mode:=lockstep", "seed:=3", "keyframe:=P1", "republish_period_s:=0.05")
+    try:
+        standin = DutyStandIn(rig.probe)
+        n = 200
+        rig.spin_until(lambda: standin.last_tick >= n and n in standin.truth, 60.0, f"frames and truth of tick {n}")
+        ticks = sorted(standin.frames)
+        assert ticks[:n + 1] == list(range(n + 1))          # every tick, in order, none skipped
+        clocks = sorted(set(standin.clock_ns))
+        assert clocks[:n + 1] == [k * 1_000_000 for k in range(n + 1)]   # /clock: +1 ms per tick
+        assert all(b - a == 1_000_000 for a, b in zip(clocks, clocks[1:]))
+        assert set(range(n + 1)) <= set(standin.truth)
+
+        # the same seed and duties in-process give bit-identical frames
+        plant = ArmPlant(PlantParams.load(), seed=3, keyframe="P1")
+        for k in range(n + 1):
+            fr = plant.sensor_frames()
+            assert standin.frames[k] == bus.pack_sensor_frames(k, [f.hall_code for f in fr],
+                                                               [f.current_a for f in fr]), f"tick {k}"
+            t = plant.truth()
+            assert standin.truth[k] == bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)
+            plant.step([duty_of(k, j) for j in range(7)])
+
+        # pause: duties arrive but the sim waits, re-sending the current tick's frames
+        pause = rig.probe.create_client(SetBool, "/sim_node/pause")
+        assert rig.call(pause, SetBool.Request(data=True)).success
+        rig.spin_for(0.1)
+        held = standin.last_tick
+        copies = standin.copies
+        standin.send(held)
+        rig.spin_for(0.4)
+        assert standin.last_tick == held and standin.copies > copies
+        assert rig.call(pause, SetBool.Request(data=False)).success
+        rig.spin_until(lambda: standin.last_tick >= held + 20, 20.0, "ticks after resume")
+
+        # reset: back to tick 0 of the keyframe, identical frames again
+        standin.answer = False
+        reset = rig.probe.create_client(Trigger, "/sim_node/reset")
+        first = standin.frames[0]
+        standin.frames.clear()
+        assert rig.call(reset, Trigger.Request()).success
+        rig.spin_until(lambda: 0 in standin.frames, 10.0, "frames of tick 0 after reset")
+        assert standin.frames[0] == first
+    finally:
+        code, out = stop_sim(proc)
+    assert code == 0, out
+
+
+def test_max_ticks_stops_and_exits_cleanly(rig):
+    proc = start_sim("max_ticks:=30", "ground_truth_every_ticks:=0")
+    standin = DutyStandIn(rig.probe)
+    try:
+        rig.spin_until(lambda: proc.poll() is not None, 60.0, "sim_node to exit at max_ticks")
+    finally:
+        code, out = stop_sim(proc) if proc.poll() is None else (proc.returncode, proc.stdout.read())
+    assert code == 0, out
+    assert standin.last_tick == 30 and not standin.truth
+
+
+def test_realtime_mode_runs_on_the_wall_clock_and_reports_late_ticks(rig):
+    proc = start_sim("mode:=realtime", "diagnostics_period_s:=0.5")
+    try:
+        clocks, diags = [], []
+        rig.probe.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10 ** 9 + m.clock.nanosec), 50)
+        rig.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+        rig.spin_until(lambda: len(diags) >= 3, 20.0, "three /diagnostics")
+        values = {kv.key: kv.value for kv in diags[-1].status[0].values}
+        assert values["mode"] == "realtime"
+        # nobody sends duties: every tick is late, held at zero duty, yet time advances at ~1 kHz
+        assert int(values["late_ticks"]) > 300
+        assert 0.3 < float(values["real_time_factor"]) < 1.5
+        assert diags[-1].status[0].level == DiagnosticStatus.WARN
+        assert all(b > a for a, b in zip(clocks, clocks[1:]))
+    finally:
+        code, out = stop_sim(proc)
+    assert code == 0, out
+
+
+# --- in-process: parameters and faults ------------------------------------------------------------
+@pytest.fixture
+def node(rig):
+    from sdfc_sim.sim_node import SimNode
+
+    return rig.add(SimNode(context=rig.context))
+
+
+def test_parameters_are_declared_with_descriptions_and_plant_values_are_read_only(rig, node):
+    d = node.describe_parameter("plant.joints.J1.gear_coulomb_nm")
+    assert "N*m" in d.description and d.read_only
+    assert node.get_parameter("plant.joints.J1.gear_coulomb_nm").value == PlantParams.load().joints[0].friction.gear_coulomb_nm
+    res = node.set_parameters([Parameter("plant.joints.J1.gear_coulomb_nm", value=1.0)])[0]
+    assert not res.successful
+    assert node.describe_parameter("seed").integer_range[0].to_value == 2 ** 31 - 1
+
+
+def test_fault_parameters_are_validated_then_applied(rig, node):
+    bad = node.set_parameters([Parameter("fault.hall_glitch_rate_hz", value=[-1.0] * 7)])[0]
+    assert not bad.successful and "fault.hall_glitch_rate_hz" in bad.reason
+    short = node.set_parameters([Parameter("fault.hall_stuck_line", value=[0, 1])])[0]
+    assert not short.successful and "7 values" in short.reason
+    assert not node.set_parameters([Parameter("keyframe", value="P9")])[0].successful
+    ok = node.set_parameters([Parameter("fault.hall_stuck_line", value=[-1, 2, -1, -1, -1, -1, -1]),
+                              Parameter("fault.hall_stuck_value", value=[0, 1, 0, 0, 0, 0, 0])])
+    assert all(r.successful for r in ok)
+    assert node.plant.halls[1].stuck_mask == 0b100 and node.plant.halls[1].stuck_value == 0b100
+    assert "hall_stuck_line:J2" in node.active_faults()
+    node.set_parameters([Parameter("fault.obstacle_side", value=[1, 0, 0, 0, 0, 0, 0]),
+                         Parameter("fault.obstacle_position_rad", value=[0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])])
+    assert node.plant._obstacles[0].position_rad == 0.2
+    node.set_parameters([Parameter("fault.obstacle_side", value=[0] * 7)])
+    assert node.plant._obstacles[0] is None

@@ -1,0 +1,101 @@
+"""Cost of the 7-joint plant alone, in-process: simulated seconds per wall second.
+
+    python -m sdfc.benchmarks.plant [--seconds 10] [--seed 1] [--keyframe P2]
+    sdfc bench plant -- --seconds 10
+
+Prints, for the same recorded duties (a crude PD tracking slow sinusoids around the keyframe, so
+joints move, reverse, stick and slide), the cost of:
+mj_step alone on the plant's model, ``step`` only, ``sensor_frames + step`` (what a lock-step
+loop needs), and ``sensor_frames + step + truth`` (what the harness does when it records every
+tick). Wall time comes from time.perf_counter; the plant itself never reads a clock.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+
+import mujoco
+
+from sdfc.plant.arm import ArmPlant
+from sdfc.plant.params import PlantParams
+
+
+def _record_duties(plant, n_ticks: int) -> list[list[float]]:
+    """Duties of a crude joint PD with gravity feedforward (on ground truth: a benchmark driver,
+    not control code) tracking slow sinusoids around the start posture, so that the replayed run
+    moves, sticks and slides like a controlled arm instead of falling to the floor."""
+    q0 = plant.truth().q
+    out = []
+    for k in range(n_ticks):
+        t = plant.truth()
+        g = plant.data.qfrc_bias.tolist()
+        duty = []
+        for j, jp in enumerate(plant.params.joints):
+            s, m = jp.spec, jp.motor
+            ref = q0[j] + 0.3 * math.sin(2 * math.pi * (0.1 + 0.03 * j) * k * 1e-3)
+            i = (g[j] + 200.0 * (ref - t.q[j]) - 20.0 * t.qd[j]) / (s.gear_ratio * s.k_t)
+            i = max(-s.rated_current_a, min(s.rated_current_a, i))
+            v = m.resistance_ohm * i + s.k_t * s.gear_ratio * t.qd[j]
+            duty.append(max(-1.0, min(1.0, v / plant.params.bus_voltage_v)))
+        out.append(duty)
+        plant.step(duty)
+    return out
+
+
+def _rate(seconds_sim: float, wall: float) -> str:
+    return f"{seconds_sim / wall:8.1f} sim s / wall s  ({wall / seconds_sim * 1e3:7.2f} us per tick)"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="sdfc bench plant", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per variant (default 10)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--keyframe", default="P2")
+    args = ap.parse_args(argv)
+    n = int(round(args.seconds * 1000))
+    params = PlantParams.load()
+    print(f"plant benchmark: {n} ticks per variant, keyframe {args.keyframe}, seed {args.seed}, "
+          f"python {platform.python_version()}, mujoco {mujoco.__version__}")
+
+    plant = ArmPlant(params, seed=args.seed, keyframe=args.keyframe)
+    duties = _record_duties(plant, n)   # then replayed: the same trajectory in every variant
+    plant.reset()
+    m, d = plant.model, plant.data
+    d.qfrc_applied[:] = d.qfrc_bias   # held up by a constant gravity torque, no contacts
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    print(f"  mj_step alone (reference)      {_rate(args.seconds, time.perf_counter() - t0)}")
+
+    plant.reset()
+    step = plant.step
+    t0 = time.perf_counter()
+    for u in duties:
+        step(u)
+    print(f"  step                           {_rate(args.seconds, time.perf_counter() - t0)}")
+
+    plant.reset()
+    frames = plant.sensor_frames
+    t0 = time.perf_counter()
+    for u in duties:
+        frames()
+        step(u)
+    print(f"  sensor_frames + step           {_rate(args.seconds, time.perf_counter() - t0)}")
+
+    plant.reset()
+    truth = plant.truth
+    t0 = time.perf_counter()
+    for u in duties:
+        frames()
+        step(u)
+        truth()
+    print(f"  sensor_frames + step + truth   {_rate(args.seconds, time.perf_counter() - t0)}")
+    print("target (issue 3): >= 100 sim s / wall s for the plant alone")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,416 @@
+"""The simulated arm: 7 Hall-sensored BLDC joints through harmonic drives, over MuJoCo.
+
+One :meth:`ArmPlant.step` is one 1 ms tick (docs/INTERFACES.md, "Plant"):
+
+1. per joint, the power stage + motor (:mod:`sdfc.plant.motor`) integrates the winding current
+   exactly over the tick with the PWM duty and the motor speed at the start of the tick, and
+   gives the mean torque with commutation ripple; at the joint: tau_m,j = r * eta * k_t * i (M3);
+2. friction (:mod:`sdfc.plant.friction`): breakaway via MuJoCo ``dof_frictionloss``, Stribeck
+   and asymmetry via ``qfrc_applied``, viscous via ``dof_damping``;
+3. rotor inertia reflected through the gear, r^2 * J_rotor, as ``dof_armature``;
+4. faults (external torque on a link, obstacle spring), then one ``mj_step`` (timestep 1 ms,
+   the MJCF's integrator, implicit in damping) of the description's MJCF with distributed link
+   inertia and its joint limits, so Coriolis, centripetal and gravity forces are MuJoCo's, not
+   the SDFC's mass-point model.
+
+:meth:`ArmPlant.sensor_frames` gives what the hardware gives at the start of the current tick:
+Hall code (:mod:`sdfc.plant.hall`) and current magnitude reading (:mod:`sdfc.plant.current_sensor`).
+:meth:`ArmPlant.truth` is ground truth, for evaluation only.
+
+Determinism: every random quantity comes from numpy Generators seeded from ``seed`` through
+``SeedSequence.spawn`` (Hall edge errors, sensor noise, fault randomness: independent streams);
+noise for tick k is drawn whether or not the frames are read. No wall clock anywhere.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
+
+import mujoco
+import numpy as np
+
+from sdfc.description import JOINTS, scene_path
+from sdfc.errors import ConfigError, PlantError
+from sdfc.plant.current_sensor import CurrentSensor
+from sdfc.plant.friction import JointFriction
+from sdfc.plant.hall import LINE_NAMES, HallSensor
+from sdfc.plant.motor import BldcMotor
+from sdfc.plant.params import TICK_S, PlantParams
+
+N_JOINTS = len(JOINTS)
+_NOISE_BLOCK = 1024  # ticks of sensor noise drawn at once
+
+
+class SensorFrame(NamedTuple):
+    """What one joint's hardware gives per tick: Hall code 0..7 and current magnitude [A] (>= 0)."""
+
+    hall_code: int
+    current_a: float
+
+
+_make_frame = SensorFrame._make
+
+
+@dataclass(slots=True)
+class GroundTruth:
+    """Simulator truth at the start of tick ``tick`` (evaluation only; control code never reads it).
+
+    Angles [rad], speeds [rad/s], accelerations [rad/s^2] (mean over the last tick), currents [A]
+    (signed; ``i_motor_a`` instantaneous at t, ``i_motor_avg_a`` the mean over the last tick),
+    torques at the joint [N*m], means over the last tick: ``tau_motor_joint_nm`` (motor through
+    the gear), ``tau_friction_nm`` (all friction), ``tau_external_nm`` (faults: obstacle,
+    external torque on a link, as generalised forces).
+    """
+
+    tick: int
+    time_s: float
+    q: list[float]
+    qd: list[float]
+    qdd: list[float]
+    i_motor_a: list[float]
+    i_motor_avg_a: list[float]
+    tau_motor_joint_nm: list[float]
+    tau_friction_nm: list[float]
+    tau_external_nm: list[float]
+
+
+@dataclass
+class Obstacle:
+    """Fault: a stiff spring on one joint beyond ``position_rad`` on ``side`` (+1: q above it, -1: below)."""
+
+    position_rad: float
+    side: int = 1
+    stiffness_nm_per_rad: float = 20000.0
+    damping_nms: float = 30.0
+
+
+class ArmPlant:
+    """The 7-joint plant, one :meth:`step` per 1 ms tick. See module docstring."""
+
+    def __init__(self, params: PlantParams | None = None, seed: int = 0, keyframe: str | Sequence[float] = "home"):
+        """params: default :meth:`PlantParams.load` (sdfc_sim/config/sim.yaml); seed: int >= 0;
+        keyframe: scene.xml keyframe name (home, P1..P4) or 7 joint angles [rad]."""
+        self.params = params if params is not None else PlantParams.load()
+        self.params.validate()
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f"seed: must be a non-negative integer, got {seed!r}")
+        self.seed = int(seed)
+        self.keyframe = keyframe
+        path = self.params.model_path or str(scene_path())
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(path))
+        except (ValueError, FileNotFoundError) as exc:
+            raise ConfigError(f"model_path: cannot load MJCF {path}: {exc}") from exc
+        self._configure_model(path)
+        self.data = mujoco.MjData(self.model)
+
+        seq = np.random.SeedSequence(self.seed)
+        hall_seq, self._noise_seq, self._fault_seq = seq.spawn(3)
+        hall_rng = np.random.default_rng(hall_seq)
+        p = self.params
+        self.motors: list[BldcMotor] = []
+        self.frictions: list[JointFriction] = []
+        self.halls: list[HallSensor] = []
+        self.current_sensors: list[CurrentSensor] = []
+        for jp in p.joints:
+            s, m = jp.spec, jp.motor
+            limit = m.current_limit_a if m.current_limit_enabled else math.inf
+            self.motors.append(BldcMotor(s.k_t, m.resistance_ohm, m.inductance_h, p.bus_voltage_v, limit,
+                                         m.ripple_fraction, s.pole_pairs, TICK_S))
+            self.frictions.append(JointFriction(jp.friction, s.gear_ratio))
+            e = jp.hall.hall_edge_error
+            errs = hall_rng.uniform(-e, e, 6 * s.pole_pairs).tolist()
+            self.halls.append(HallSensor(s.pole_pairs, s.gear_ratio, errs))
+            self.current_sensors.append(CurrentSensor(jp.current_sensor))
+        self._ratio = [jp.spec.gear_ratio for jp in p.joints]
+        self._torque_gain = [jp.spec.gear_ratio * jp.motor.efficiency * jp.spec.k_t for jp in p.joints]  # (M3)
+        self._apply_friction_to_model()
+
+        # faults (off by default); they persist across reset()
+        self._glitch_rate_hz = [0.0] * N_JOINTS
+        self._obstacles: list[Obstacle | None] = [None] * N_JOINTS
+        self._ext_torque_nm = [0.0] * N_JOINTS
+        self._drift_start_tick = [0] * N_JOINTS
+        self._faults_on = False
+        self._tau_ext_nonzero = False
+        self.reset(keyframe)
+
+    # -- model set-up ---------------------------------------------------------------------------
+    def _configure_model(self, path) -> None:
+        m = self.model
+        self._jnt = []
+        self._dof = []
+        self._qadr = []
+        self._body = []
+        for j in JOINTS:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
+            if jid < 0:
+                raise ConfigError(f"model_path: {path}: joint {j!r} not found")
+            if m.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise ConfigError(f"model_path: {path}: joint {j!r} is not a hinge")
+            self._jnt.append(jid)
+            self._dof.append(int(m.jnt_dofadr[jid]))
+            self._qadr.append(int(m.jnt_qposadr[jid]))
+            self._body.append(int(m.jnt_bodyid[jid]))
+        if m.nv != N_JOINTS or self._dof != list(range(N_JOINTS)) or self._qadr != list(range(N_JOINTS)):
+            raise ConfigError(f"model_path: {path}: expected exactly the 7 hinge joints J1..J7 in order "
+                              f"(nv={m.nv}, dofs={self._dof})")
+        if m.nu:
+            raise ConfigError(f"model_path: {path}: has {m.nu} actuators; the plant drives qfrc_applied")
+        if abs(m.opt.timestep - TICK_S) > 1e-12:
+            raise ConfigError(f"model_path: {path}: timestep {m.opt.timestep} s, the plant needs {TICK_S} s "
+                              "(one mj_step per tick)")
+        if m.opt.integrator not in (mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+                                    mujoco.mjtIntegrator.mjINT_IMPLICIT):
+            raise ConfigError(f"model_path: {path}: integrator must treat damping implicitly "
+                              "(Euler, implicitfast or implicit)")
+
+    def _apply_friction_to_model(self) -> None:
+        m, p = self.model, self.params
+        for j, jp in enumerate(p.joints):
+            fr = self.frictions[j]
+            m.dof_armature[j] = jp.armature_kgm2          # r^2 * J_rotor
+            m.dof_damping[j] = fr.viscous_nms             # b of (F1)
+            m.dof_frictionloss[j] = fr.frictionloss_nm    # F0 of (F1)
+            m.dof_solref[j] = (p.friction_timeconst_s, 1.0)
+            m.dof_solimp[j] = (p.friction_impedance, p.friction_impedance, 0.001, 0.5, 2.0)
+        m.opt.noslip_iterations = p.friction_noslip_iterations
+        self._damping = m.dof_damping.tolist()
+        self._friction_rows_in_dof_order = bool(np.all(m.dof_frictionloss > 0.0)) and m.ntendon == 0
+
+    # -- state -------------------------------------------------------------------------------------
+    def reset(self, keyframe: str | Sequence[float] | None = None, seed: int | None = None) -> None:
+        """Back to tick 0 at a keyframe name or 7 angles [rad] (default: the constructor's), at rest,
+        zero current; sensor noise restarts from ``seed`` (default: the constructor's). Faults stay."""
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ConfigError(f"seed: must be a non-negative integer, got {seed!r}")
+            seq = np.random.SeedSequence(int(seed))
+            _, self._noise_seq, self._fault_seq = seq.spawn(3)
+        kf = self.keyframe if keyframe is None else keyframe
+        m, d = self.model, self.data
+        if isinstance(kf, str):
+            kid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, kf)
+            if kid < 0:
+                names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, i) for i in range(m.nkey)]
+                raise ConfigError(f"keyframe: {kf!r} not in the scene (have {names})")
+            mujoco.mj_resetDataKeyframe(m, d, kid)
+            d.qvel[:] = 0.0
+        else:
+            q = [float(v) for v in kf]
+            if len(q) != N_JOINTS or not all(math.isfinite(v) for v in q):
+                raise ConfigError(f"keyframe: need {N_JOINTS} finite joint angles [rad], got {kf!r}")
+            mujoco.mj_resetData(m, d)
+            d.qpos[:] = q
+        d.qfrc_applied[:] = 0.0
+        d.xfrc_applied[:] = 0.0
+        mujoco.mj_forward(m, d)
+        for mot in self.motors:
+            mot.reset(0.0)
+        self.tick = 0
+        self._noise_rng = np.random.default_rng(self._noise_seq)
+        self._fault_rng = np.random.default_rng(self._fault_seq)
+        self._noise_block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS)).tolist()
+        self._glitch_xor = [0] * N_JOINTS
+        self._drift_start_tick = [0] * N_JOINTS
+        self._frames_tick = -1
+        self._frames: list[SensorFrame] = []
+        self._qd_prev = d.qvel.tolist()
+        self._tau_motor = [0.0] * N_JOINTS
+        self._tau_applied_friction = [0.0] * N_JOINTS
+        self._tau_ext = [0.0] * N_JOINTS
+        self._new_tick_randomness()
+
+    def _new_tick_randomness(self) -> None:
+        """Per-tick random draws for the tick that starts now (independent of reads)."""
+        k = self.tick % _NOISE_BLOCK
+        if k == 0 and self.tick:
+            self._noise_block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS)).tolist()
+        self._noise_row = self._noise_block[k]
+        if any(self._glitch_rate_hz):
+            u = self._fault_rng.random(2 * N_JOINTS).tolist()
+            self._glitch_xor = [(1 << int(3.0 * u[N_JOINTS + j])) if u[j] < rate * TICK_S else 0
+                                for j, rate in enumerate(self._glitch_rate_hz)]
+        elif any(self._glitch_xor):
+            self._glitch_xor = [0] * N_JOINTS
+
+    # -- the hardware's view -----------------------------------------------------------------------
+    def sensor_frames(self) -> list[SensorFrame]:
+        """Hall code and current reading of each joint at the start of the current tick."""
+        if self._frames_tick == self.tick:
+            return self._frames
+        q = self.data.qpos.tolist()
+        tick = self.tick
+        codes = [hall.code(qj) ^ g for hall, qj, g in zip(self.halls, q, self._glitch_xor)]
+        currents = [cs.read(mot.i, e, (tick - t0) * TICK_S)
+                    for cs, mot, e, t0 in zip(self.current_sensors, self.motors, self._noise_row,
+                                              self._drift_start_tick)]
+        frames = list(map(_make_frame, zip(codes, currents)))
+        self._frames = frames
+        self._frames_tick = self.tick
+        return frames
+
+    # -- one tick ----------------------------------------------------------------------------------
+    def step(self, duty: Sequence[float]) -> None:
+        """Advance one 1 ms tick with 7 PWM duties in [-1, 1] (values beyond are clipped)."""
+        if len(duty) != N_JOINTS:
+            raise PlantError(f"step: need {N_JOINTS} duties, got {len(duty)}")
+        d = self.data
+        q = d.qpos.tolist()
+        qd = d.qvel.tolist()
+        tau_motor = self._tau_motor
+        tau_fric = self._tau_applied_friction
+        qfrc = [0.0] * N_JOINTS
+        for j in range(N_JOINTS):
+            u = duty[j]
+            if not -2.0 < u < 2.0:  # NaN fails too
+                if u != u:
+                    raise PlantError(f"step: duty of {JOINTS[j]} is NaN")
+                u = 1.0 if u > 0 else -1.0
+            r = self._ratio[j]
+            w_m = r * qd[j]
+            mot = self.motors[j]
+            i_avg = mot.advance(u, w_m)
+            tm = self._torque_gain[j] * i_avg * mot.ripple_factor(r * q[j], w_m)   # (M3), (M2)
+            tf = self.frictions[j].applied(qd[j])
+            tau_motor[j] = tm
+            tau_fric[j] = tf
+            qfrc[j] = tm + tf
+        if self._faults_on:
+            self._apply_fault_forces(q, qd, qfrc)
+        elif self._tau_ext_nonzero:
+            self._tau_ext = [0.0] * N_JOINTS
+            self._tau_ext_nonzero = False
+        d.qfrc_applied[:] = qfrc
+        mujoco.mj_step(self.model, d)
+        self._qd_prev = qd
+        self.tick += 1
+        self._new_tick_randomness()
+
+    # -- ground truth ------------------------------------------------------------------------------
+    def truth(self) -> GroundTruth:
+        """Ground truth at the start of the current tick (see :class:`GroundTruth`)."""
+        d = self.data
+        qd = d.qvel.tolist()
+        if self.tick:
+            if self._friction_rows_in_dof_order and d.nf == N_JOINTS:
+                # MuJoCo orders constraint rows equality, friction, limits, contacts; one
+                # frictionloss row per dof, in dof order, with Jacobian +1
+                constraint = d.efc_force[d.ne:d.ne + N_JOINTS].tolist()
+            else:
+                constraint = self._friction_constraint_forces()
+            fric = [c + tf - b * v for c, tf, b, v in zip(constraint, self._tau_applied_friction, self._damping, qd)]
+        else:
+            fric = [0.0] * N_JOINTS
+        return GroundTruth(
+            self.tick, self.tick * TICK_S, d.qpos.tolist(), qd,
+            [(a - b) / TICK_S for a, b in zip(qd, self._qd_prev)],
+            [mot.i for mot in self.motors], [mot.i_avg for mot in self.motors],
+            list(self._tau_motor), fric, list(self._tau_ext))
+
+    def _friction_constraint_forces(self) -> list[float]:
+        """Generalised forces of the frictionloss rows only (limits or contacts are active too)."""
+        d = self.data
+        n = d.nefc
+        out = [0.0] * N_JOINTS
+        types, ids, forces = d.efc_type[:n], d.efc_id[:n], d.efc_force[:n]
+        for row in np.flatnonzero(types == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF).tolist():
+            out[int(ids[row])] += float(forces[row])
+        return out
+
+    # -- fault injection (all off by default) ---------------------------------------------------------
+    def _update_fault_flags(self) -> None:
+        self._faults_on = any(o is not None for o in self._obstacles) or any(self._ext_torque_nm)
+
+    def _joint_index(self, joint) -> int:
+        if isinstance(joint, str) and joint in JOINTS:
+            return JOINTS.index(joint)
+        if isinstance(joint, (int, np.integer)) and not isinstance(joint, bool) and 0 <= joint < N_JOINTS:
+            return int(joint)
+        raise ConfigError(f"joint: {joint!r} is not one of {JOINTS} or an index 0..6")
+
+    def set_hall_glitch(self, joint, rate_hz: float) -> None:
+        """Glitching Hall signal: each tick one random line of the joint's code flips with
+        probability rate*1ms (so ``rate_hz`` bit flips per second on average; 0 = off)."""
+        j = self._joint_index(joint)
+        if not (math.isfinite(rate_hz) and 0.0 <= rate_hz <= 1.0 / TICK_S):
+            raise ConfigError(f"hall glitch rate: must be in [0, 1000] Hz, got {rate_hz!r}")
+        self._glitch_rate_hz[j] = float(rate_hz)
+
+    def set_hall_stuck(self, joint, line: int | str | None, value: int = 0) -> None:
+        """Stuck Hall line ``line`` (0/1/2 or 'A'/'B'/'C') at ``value`` 0/1; ``None`` clears."""
+        j = self._joint_index(joint)
+        if isinstance(line, str):
+            if line not in LINE_NAMES:
+                raise ConfigError(f"hall stuck line: {line!r} is not one of {LINE_NAMES}")
+            line = LINE_NAMES.index(line)
+        self.halls[j].set_stuck(line, value)
+        self._frames_tick = -1
+
+    def set_current_drift(self, joint, drift_a_per_s: float) -> None:
+        """Current sensor offset drift [A/s], starting now (0 = off)."""
+        j = self._joint_index(joint)
+        if not math.isfinite(drift_a_per_s):
+            raise ConfigError(f"current drift: must be finite, got {drift_a_per_s!r}")
+        self.current_sensors[j].drift_a_per_s = float(drift_a_per_s)
+        self._drift_start_tick[j] = self.tick
+        self._frames_tick = -1
+
+    def set_external_torque(self, link, torque_nm: float) -> None:
+        """External torque [N*m] on link k (k = joint index, link k+1 of the MJCF) about joint k's
+        axis, applied as a body torque (``xfrc_applied``), so it loads every joint up the chain."""
+        j = self._joint_index(link)
+        if not math.isfinite(torque_nm):
+            raise ConfigError(f"external torque: must be finite, got {torque_nm!r}")
+        self._ext_torque_nm[j] = float(torque_nm)
+        if not torque_nm:
+            self.data.xfrc_applied[self._body[j], 3:] = 0.0
+        self._update_fault_flags()
+
+    def set_obstacle(self, joint, obstacle: Obstacle | None) -> None:
+        """A stiff spring-damper on ``joint`` beyond ``obstacle.position_rad`` (None removes it)."""
+        j = self._joint_index(joint)
+        if obstacle is not None:
+            if obstacle.side not in (1, -1) or not math.isfinite(obstacle.position_rad) \
+                    or obstacle.stiffness_nm_per_rad <= 0 or obstacle.damping_nms < 0:
+                raise ConfigError(f"obstacle: side must be +-1, position finite, stiffness > 0, "
+                                  f"damping >= 0, got {obstacle!r}")
+        self._obstacles[j] = obstacle
+        self._update_fault_flags()
+
+    def clear_faults(self) -> None:
+        """Every fault off."""
+        for j in range(N_JOINTS):
+            self._glitch_rate_hz[j] = 0.0
+            self.halls[j].set_stuck(None)
+            self.current_sensors[j].drift_a_per_s = 0.0
+            self._obstacles[j] = None
+            self._ext_torque_nm[j] = 0.0
+        self.data.xfrc_applied[:] = 0.0
+        self._glitch_xor = [0] * N_JOINTS
+        self._frames_tick = -1
+        self._update_fault_flags()
+
+    def _apply_fault_forces(self, q, qd, qfrc) -> None:
+        d = self.data
+        ext = [0.0] * N_JOINTS
+        for j, ob in enumerate(self._obstacles):
+            if ob is None:
+                continue
+            pen = ob.side * (q[j] - ob.position_rad)
+            if pen > 0.0:
+                f = -ob.side * ob.stiffness_nm_per_rad * pen - ob.damping_nms * qd[j]
+                if f * ob.side > 0.0:   # a wall pushes, never pulls
+                    f = 0.0
+                ext[j] += f
+                qfrc[j] += f
+        for j, tq in enumerate(self._ext_torque_nm):
+            if tq:
+                axis = d.xaxis[self._jnt[j]]
+                d.xfrc_applied[self._body[j], 3:] = tq * axis
+                # generalised force of the body torque on every joint up the chain (for truth)
+                for i in range(j + 1):
+                    ext[i] += tq * float(np.dot(d.xaxis[self._jnt[i]], axis))
+        self._tau_ext = ext
+        self._tau_ext_nonzero = True

@@ -1,0 +1,326 @@
+"""Plant parameters: a validated dataclass tree, loaded from sdfc_sim/config/sim.yaml.
+
+One source: the ``plant`` subtree of the sim node's ROS params file (``sim_node.ros__parameters
+.plant``) holds every value the paper does not give (resistance, inductance, rotor inertia,
+friction, sensor noise). Table 2 values (k_t, pole pairs, gear ratio, rated current) come from
+:func:`sdfc.description.load_motors` and are never re-typed here.
+
+Each numeric field carries its schema in ``metadata`` (description with unit, lower/upper
+bound); :meth:`PlantParams.validate` checks every bound and raises
+:class:`sdfc.errors.ConfigError` naming the dotted field (``plant.joints.J3.gear_coulomb_nm``).
+The sim node declares one ROS parameter per flat key of :meth:`PlantParams.to_flat` with the
+same descriptions and ranges.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import pathlib
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from sdfc.description import JOINTS, MotorSpec, load_motors, read_yaml
+from sdfc.errors import ConfigError, DescriptionError
+
+TICK_S = 0.001
+ROS_NODE_KEY = "sim_node"
+
+
+def _f(desc: str, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Any:
+    """A dataclass field with its schema: description (with unit) and bounds."""
+    return field(metadata={"description": desc, "min": lo, "max": hi, "min_open": lo_open})
+
+
+@dataclass(frozen=True)
+class MotorTypeParams:
+    """Chosen electrical and rotor data of one Table 2 motor type (motor side)."""
+
+    resistance_ohm: float = _f("effective line-to-line winding + power-stage resistance R [ohm]", 0.0, 100.0,
+                               lo_open=True)
+    inductance_h: float = _f("line-to-line inductance L [H]", 0.0, 1.0, lo_open=True)
+    rotor_inertia_kgm2: float = _f("rotor + wave-generator inertia at the motor shaft [kg*m^2]", 0.0, 1.0)
+    ripple_fraction: float = _f("six-step commutation torque ripple amplitude [-]", 0.0, 0.3)
+    current_limit_a: float = _f("power-stage peak current limit (chopping) [A]", 0.0, 100.0, lo_open=True)
+    current_limit_enabled: bool = field(metadata={"description": "power-stage current limit on (false: unlimited)"})
+    efficiency: float = _f("gear efficiency eta applied to motor torque at the joint [-]", 0.0, 1.0,
+                           lo_open=True)
+
+
+@dataclass(frozen=True)
+class FrictionParams:
+    """Joint friction: motor side (Coulomb + viscous) and gear side (breakaway, Stribeck, viscous).
+
+    Sliding friction at joint speed v (joint side, eq. in README):
+    tau_f = -sgn(v) * [F_c + (F_s - F_c) * exp(-(v / v_s)^2)] - b * v, with
+    F_s = r*motor_coulomb + gear_breakaway*(1 +- a), F_c = r*motor_coulomb + gear_coulomb*(1 +- a),
+    b = r^2*motor_viscous + gear_viscous; a = asymmetry, + for v > 0.
+    """
+
+    motor_coulomb_nm: float = _f("motor-side Coulomb friction [N*m at the motor shaft]", 0.0, 10.0)
+    motor_viscous_nms: float = _f("motor-side viscous friction [N*m*s/rad at the motor shaft]", 0.0, 1.0)
+    gear_breakaway_nm: float = _f("gear-side static (breakaway) friction [N*m at the joint]", 0.0, 500.0)
+    gear_coulomb_nm: float = _f("gear-side Coulomb (sliding) friction [N*m at the joint]", 0.0, 500.0)
+    stribeck_velocity_rad_s: float = _f("Stribeck velocity v_s [rad/s at the joint]", 0.0, 10.0, lo_open=True)
+    gear_viscous_nms: float = _f("gear-side viscous friction [N*m*s/rad at the joint]", 0.0, 500.0)
+    asymmetry: float = _f("direction asymmetry a: positive levels x (1+a), negative x (1-a) [-]", -0.5, 0.5)
+
+
+@dataclass(frozen=True)
+class HallParams:
+    hall_edge_error: float = _f("max Hall edge-placement error, fraction of a sector [-]", 0.0, 0.25)
+
+
+@dataclass(frozen=True)
+class CurrentSensorParams:
+    current_offset_a: float = _f("current sensor offset [A]", -5.0, 5.0)
+    current_noise_a: float = _f("current sensor gaussian noise, standard deviation [A]", 0.0, 5.0)
+    adc_bits: int = _f("current ADC resolution [bit]", 1, 24)
+    adc_full_scale_a: float = _f("current ADC full scale (reading range [0, full scale]) [A]", 0.0, 1000.0,
+                                 lo_open=True)
+
+
+# flat YAML keys of one joint entry -> the section dataclass that owns them
+_JOINT_SECTIONS = (("friction", FrictionParams), ("hall", HallParams), ("current_sensor", CurrentSensorParams))
+
+
+@dataclass(frozen=True)
+class JointParams:
+    """Everything the plant needs for one joint: Table 2 spec plus chosen values."""
+
+    name: str
+    spec: MotorSpec
+    motor: MotorTypeParams
+    friction: FrictionParams
+    hall: HallParams
+    current_sensor: CurrentSensorParams
+
+    @property
+    def gear_ratio(self) -> float:
+        return self.spec.gear_ratio
+
+    @property
+    def armature_kgm2(self) -> float:
+        """Rotor inertia reflected to the joint, r^2 * J_rotor [kg*m^2]."""
+        return self.spec.gear_ratio ** 2 * self.motor.rotor_inertia_kgm2
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """The plant's parameter tree: global values plus one :class:`JointParams` per joint J1..J7."""
+
+    joints: tuple[JointParams, ...]
+    bus_voltage_v: float = _f("DC bus voltage of every power stage [V]", 0.0, 100.0, lo_open=True)
+    friction_timeconst_s: float = _f("MuJoCo frictionloss solref time constant [s] (>= 2 ms)", 0.002, 1.0)
+    friction_impedance: float = _f("MuJoCo frictionloss solimp impedance d [-]", 0.9, 0.9999)
+    friction_noslip_iterations: int = _f("MuJoCo noslip iterations (removes creep of stuck joints) [-]", 0, 50)
+    model_path: str = ""  # MJCF scene; "" = sdfc_description's scene.xml
+    source: str = field(default="", compare=False)  # file the values came from (for messages)
+
+    # -- loading ---------------------------------------------------------------------------------
+    @classmethod
+    def load(cls, path=None, motors: Mapping[str, MotorSpec] | None = None) -> "PlantParams":
+        """Load from a sim params file (default :func:`default_config_path`) and validate."""
+        path = pathlib.Path(path) if path else default_config_path()
+        try:
+            data = read_yaml(path)
+        except DescriptionError as exc:
+            raise ConfigError(str(exc)) from exc
+        node = data.get(ROS_NODE_KEY, {})
+        plant = node.get("ros__parameters", {}).get("plant") if isinstance(node, dict) else None
+        if not isinstance(plant, dict):
+            raise ConfigError(f"{path}: {ROS_NODE_KEY}.ros__parameters.plant: missing or not a mapping")
+        return cls.from_dict(plant, motors=motors, source=str(path))
+
+    @classmethod
+    def from_dict(cls, plant: Mapping[str, Any], motors: Mapping[str, MotorSpec] | None = None,
+                  source: str = "<dict>") -> "PlantParams":
+        """Build from the nested ``plant`` mapping (YAML layout) and validate."""
+        motors = dict(motors) if motors is not None else load_motors()
+
+        def need(mapping, key, where):
+            if not isinstance(mapping, Mapping) or key not in mapping:
+                raise ConfigError(f"{source}: plant.{where}: missing")
+            return mapping[key]
+
+        def section(klass, mapping, where):
+            kw = {}
+            for f in dataclasses.fields(klass):
+                kw[f.name] = _coerce(need(mapping, f.name, f"{where}.{f.name}"), f, f"plant.{where}.{f.name}",
+                                     source)
+            return klass(**kw)
+
+        types = need(plant, "motor_types", "motor_types")
+        joints_map = need(plant, "joints", "joints")
+        joints = []
+        for j in JOINTS:
+            spec = motors[j]
+            jm = need(joints_map, j, f"joints.{j}")
+            mt = need(types, spec.motor_type, f"motor_types.{spec.motor_type}")
+            motor = section(MotorTypeParams, mt, f"motor_types.{spec.motor_type}")
+            sections = {name: section(klass, jm, f"joints.{j}") for name, klass in _JOINT_SECTIONS}
+            joints.append(JointParams(name=j, spec=spec, motor=motor, **sections))
+        top = {}
+        for f in dataclasses.fields(cls):
+            if f.name in ("joints", "model_path", "source"):
+                continue
+            top[f.name] = _coerce(need(plant, f.name, f.name), f, f"plant.{f.name}", source)
+        out = cls(joints=tuple(joints), model_path=str(plant.get("model_path", "") or ""), source=source, **top)
+        out.validate()
+        return out
+
+    # -- flat view for ROS parameters --------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The nested ``plant`` mapping (YAML layout) these parameters came from."""
+        types: dict[str, dict] = {}
+        joints: dict[str, dict] = {}
+        for jp in self.joints:
+            types[jp.spec.motor_type] = dataclasses.asdict(jp.motor)
+            entry: dict = {}
+            for name, _ in _JOINT_SECTIONS:
+                entry.update(dataclasses.asdict(getattr(jp, name)))
+            joints[jp.name] = entry
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+               if f.name not in ("joints", "model_path", "source")}
+        out.update(motor_types=types, joints=joints)
+        return out
+
+    def to_flat(self, prefix: str = "plant") -> dict[str, Any]:
+        """``{"plant.joints.J1.gear_coulomb_nm": 8.5, ...}`` (ROS parameter names)."""
+        return _flatten(self.to_dict(), prefix)
+
+    @classmethod
+    def from_flat(cls, flat: Mapping[str, Any], prefix: str = "plant",
+                  motors: Mapping[str, MotorSpec] | None = None, source: str = "<parameters>") -> "PlantParams":
+        nested: dict = {}
+        for key, value in flat.items():
+            if not key.startswith(prefix + "."):
+                continue
+            cur = nested
+            parts = key[len(prefix) + 1:].split(".")
+            for p in parts[:-1]:
+                cur = cur.setdefault(p, {})
+            cur[parts[-1]] = value
+        return cls.from_dict(nested, motors=motors, source=source)
+
+    @staticmethod
+    def schema() -> dict[str, dict]:
+        """Field name -> metadata (description, min, max) for every leaf of the YAML layout."""
+        out = {}
+        for klass in (PlantParams, MotorTypeParams, FrictionParams, HallParams, CurrentSensorParams):
+            for f in dataclasses.fields(klass):
+                if f.metadata:
+                    out[f.name] = dict(f.metadata)
+        return out
+
+    # -- validation and variants -------------------------------------------------------------------
+    def validate(self) -> None:
+        """Check every bound and the cross-field rules; ConfigError names the offending field."""
+        if len(self.joints) != len(JOINTS) or tuple(j.name for j in self.joints) != JOINTS:
+            raise ConfigError(f"{self.source}: plant.joints: must be {JOINTS}")
+        _check_bounds(self, "plant", self.source)
+        for jp in self.joints:
+            _check_bounds(jp.motor, f"plant.motor_types.{jp.spec.motor_type}", self.source)
+            for name, _ in _JOINT_SECTIONS:
+                _check_bounds(getattr(jp, name), f"plant.joints.{jp.name}", self.source)
+            fr = jp.friction
+            if fr.gear_breakaway_nm < fr.gear_coulomb_nm:
+                raise ConfigError(f"{self.source}: plant.joints.{jp.name}.gear_breakaway_nm: "
+                                  f"{fr.gear_breakaway_nm} must be >= gear_coulomb_nm {fr.gear_coulomb_nm}")
+
+    def with_joint(self, name: str, **sections) -> "PlantParams":
+        """Copy with one joint's sections replaced, e.g. ``with_joint("J1", friction=FrictionParams(...))``."""
+        joints = tuple(dataclasses.replace(j, **sections) if j.name == name else j for j in self.joints)
+        out = dataclasses.replace(self, joints=joints)
+        out.validate()
+        return out
+
+    def with_all_joints(self, **changes) -> "PlantParams":
+        """Copy with fields changed in every joint's sections, e.g. ``with_all_joints(ripple_fraction=0)``.
+
+        Each keyword names a leaf field of MotorTypeParams / FrictionParams / HallParams /
+        CurrentSensorParams.
+        """
+        owners = {f.name: sec for sec, klass in (("motor", MotorTypeParams),) + _JOINT_SECTIONS
+                  for f in dataclasses.fields(klass)}
+        unknown = [k for k in changes if k not in owners]
+        if unknown:
+            raise ConfigError(f"with_all_joints: unknown field(s) {unknown}")
+        joints = []
+        for j in self.joints:
+            secs = {}
+            for key, value in changes.items():
+                sec = owners[key]
+                secs[sec] = dataclasses.replace(secs.get(sec, getattr(j, sec)), **{key: value})
+            joints.append(dataclasses.replace(j, **secs))
+        out = dataclasses.replace(self, joints=tuple(joints))
+        out.validate()
+        return out
+
+    def without_friction(self) -> "PlantParams":
+        """Copy with every friction term zero (for checks against rigid-body dynamics)."""
+        zero = {f.name: 0.0 for f in dataclasses.fields(FrictionParams) if f.name != "stribeck_velocity_rad_s"}
+        return self.with_all_joints(**zero)
+
+
+def default_config_path() -> pathlib.Path:
+    """sim.yaml: env ``SDFC_SIM_CONFIG``; the source tree's sdfc_sim/config; the ament share dir."""
+    env = os.environ.get("SDFC_SIM_CONFIG")
+    if env:
+        return pathlib.Path(env)
+    src = pathlib.Path(__file__).resolve().parents[3] / "sdfc_sim" / "config" / "sim.yaml"
+    if src.is_file():
+        return src
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return pathlib.Path(get_package_share_directory("sdfc_sim")) / "config" / "sim.yaml"
+    except Exception as exc:  # noqa: BLE001
+        raise ConfigError(f"sdfc_sim/config/sim.yaml not found (no source tree, not in AMENT_PREFIX_PATH): {exc}") \
+            from exc
+
+
+def _coerce(value, f: dataclasses.Field, name: str, source: str):
+    want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "bool": bool, "str": str}.get(
+        str(f.type), float)
+    if want is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{source}: {name}: must be true/false, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{source}: {name}: must be a number, got {value!r}")
+    if want is int:
+        if value != int(value):
+            raise ConfigError(f"{source}: {name}: must be an integer, got {value!r}")
+        return int(value)
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{source}: {name}: must be finite, got {value!r}")
+    return value
+
+
+def _check_bounds(obj, prefix: str, source: str) -> None:
+    for f in dataclasses.fields(obj):
+        md = f.metadata
+        if not md or md.get("min") is None and md.get("max") is None:
+            continue
+        v = getattr(obj, f.name)
+        lo, hi = md.get("min"), md.get("max")
+        name = f"{prefix}.{f.name}"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"{source}: {name}: must be a finite number, got {v!r}")
+        if lo is not None and (v <= lo if md.get("min_open") else v < lo):
+            raise ConfigError(f"{source}: {name}: must be {'>' if md.get('min_open') else '>='} {lo}, got {v!r}")
+        if hi is not None and v > hi:
+            raise ConfigError(f"{source}: {name}: must be <= {hi}, got {v!r}")
+
+
+def _flatten(d: Mapping, prefix: str) -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key))
+        else:
+            out[key] = v
+    return out
