@@ -1,0 +1,130 @@
+# sdfc_driver parameters. Two readers:
+#  * sdfc.firmware.config.load(joint) merges Table 2 (motors.yaml) + `defaults` + the joint's
+#    section + the SDFC gains (Table 6 in SI, or a tuned gains file) into a FirmwareConfig;
+#  * it is also a ROS 2 params file: `ros2 run sdfc_driver driver_node --ros-args --params-file
+#    driver.yaml -p joint:=J2`. The node's parameters are `<joint>.<field>` (e.g.
+#    J2.position_gain_per_s); their defaults come from the loader, so the `defaults` keys here are
+#    read by the loader (point the node at another copy with -p config_file:=...).
+# Field meanings, units and allowed ranges: sdfc.firmware.config.SCHEMA (one source).
+# Table 2 values (k_t, poles, gear, rated current, bus voltage) are NOT repeated here.
+#
+# How the initial gains were chosen (hand-set, before the tuning issue; see CALIBRATION.md):
+#  - position gain ~2 /s, velocity PI ~0.5 Hz bandwidth on an assumed joint-side inertia
+#    (link, Table 5 / 2, plus an assumed reflected rotor inertia): kp = 2*pi*0.5*J/(k_t*N),
+#    integral corner ~0.3 Hz (ki = kp * 2 rad/s). J1: J ~ 1 kg*m^2, k_t*N = 12.8 N*m/A.
+#  - velocity LPF: f_c = k_T*|qd_d| with k_T ~ 1/40 of the Hall edge rate per rad/s
+#    (|qd|/resolution edges/s), floor 1 Hz; servo-output LPF floor 5 Hz; current LPF 100 Hz.
+#  - current PI: integral crossover ~20 Hz on the winding resistance (ki ~ 2*pi*20*R), small kp;
+#    the voltage feedforward R*I + k_e*w does most of the work.
+#  - motor R, L: datasheet-like nominal values for these motor classes (24 V; type 1 at
+#    1000 rpm needs < 2 ohm, type 2/3 at 4840 rpm < 1.6 ohm); the plant's true values may differ.
+/**:
+  ros__parameters:
+    defaults:
+      dt_s: 0.001
+      position_gain_per_s: 2.0
+      position_loop_limit_rad_s: 1.0
+      current_kp_v_per_a: 0.3
+      current_lpf_k_t_hz_per_rad_s: 0.0
+      current_lpf_min_hz: 100.0
+      current_lpf_max_hz: 100.0
+      servo_lpf_k_t_hz_per_rad_s: 10.0
+      servo_lpf_min_hz: 5.0
+      servo_lpf_max_hz: 20.0
+      velocity_lpf_min_hz: 1.0
+      velocity_lpf_max_hz: 25.0
+      edge_timeout_s: 0.25
+      filter_velocity_reference: true
+      velocity_feedforward_enabled: true
+      sdfc_enabled: true
+      back_emf_feedforward_enabled: true
+      back_emf_estimate: observer
+      current_sign_method: model
+      current_sign_hysteresis_a: 0.1
+      current_observer_tau_s: 0.02
+      current_observer_anchor_tau_s: 0.05
+      hall_accept_double_step: true
+      hall_error_limit: 10
+      hall_error_window_ticks: 1000
+      watchdog_ticks: 20
+      dynamics_stale_ticks: 60
+      overcurrent_ticks: 50
+      final_approach_enabled: true
+      final_approach_window_counts: 10
+      final_approach_settle_ticks: 200
+      final_approach_bleed_tau_s: 0.2
+    # type 1 motors (J1-J4): k_t 0.16 N*m/A, 1:80, 0.1875 deg per count
+    J1:
+      motor_resistance_ohm: 1.2
+      motor_inductance_h: 0.0012
+      velocity_kp_a_per_rad_s: 0.25
+      velocity_ki_a_per_rad: 0.5
+      current_ki_v_per_a_s: 150.0
+      velocity_lpf_k_t_hz_per_rad_s: 7.5
+      overcurrent_limit_a: 7.2
+      final_approach_ramp_a_per_s: 2.0
+      final_approach_ramp_max_a: 1.5
+    J2:
+      motor_resistance_ohm: 1.2
+      motor_inductance_h: 0.0012
+      velocity_kp_a_per_rad_s: 0.25
+      velocity_ki_a_per_rad: 0.5
+      current_ki_v_per_a_s: 150.0
+      velocity_lpf_k_t_hz_per_rad_s: 7.5
+      overcurrent_limit_a: 7.2
+      final_approach_ramp_a_per_s: 2.0
+      final_approach_ramp_max_a: 1.5
+    J3:
+      motor_resistance_ohm: 1.2
+      motor_inductance_h: 0.0012
+      velocity_kp_a_per_rad_s: 0.14
+      velocity_ki_a_per_rad: 0.28
+      current_ki_v_per_a_s: 150.0
+      velocity_lpf_k_t_hz_per_rad_s: 7.5
+      overcurrent_limit_a: 7.2
+      final_approach_ramp_a_per_s: 2.0
+      final_approach_ramp_max_a: 1.5
+    J4:
+      motor_resistance_ohm: 1.2
+      motor_inductance_h: 0.0012
+      velocity_kp_a_per_rad_s: 0.14
+      velocity_ki_a_per_rad: 0.28
+      current_ki_v_per_a_s: 150.0
+      velocity_lpf_k_t_hz_per_rad_s: 7.5
+      overcurrent_limit_a: 7.2
+      final_approach_ramp_a_per_s: 2.0
+      final_approach_ramp_max_a: 1.5
+    # type 2 motors (J5, J7): k_t 0.037 N*m/A, 1:50, 0.15 deg per count
+    J5:
+      motor_resistance_ohm: 0.8
+      motor_inductance_h: 0.0004
+      position_loop_limit_rad_s: 2.0
+      velocity_kp_a_per_rad_s: 0.035
+      velocity_ki_a_per_rad: 0.07
+      current_ki_v_per_a_s: 100.0
+      velocity_lpf_k_t_hz_per_rad_s: 9.5
+      overcurrent_limit_a: 6.5
+      final_approach_ramp_a_per_s: 1.0
+      final_approach_ramp_max_a: 0.8
+    J7:
+      motor_resistance_ohm: 0.8
+      motor_inductance_h: 0.0004
+      position_loop_limit_rad_s: 2.0
+      velocity_kp_a_per_rad_s: 0.025
+      velocity_ki_a_per_rad: 0.05
+      current_ki_v_per_a_s: 100.0
+      velocity_lpf_k_t_hz_per_rad_s: 9.5
+      overcurrent_limit_a: 6.5
+      final_approach_ramp_a_per_s: 1.0
+      final_approach_ramp_max_a: 0.8
+    # type 3 motor (J6): k_t 0.037 N*m/A, 1:120, 0.0625 deg per count
+    J6:
+      motor_resistance_ohm: 0.8
+      motor_inductance_h: 0.0004
+      velocity_kp_a_per_rad_s: 0.055
+      velocity_ki_a_per_rad: 0.11
+      current_ki_v_per_a_s: 100.0
+      velocity_lpf_k_t_hz_per_rad_s: 23.0
+      overcurrent_limit_a: 6.5
+      final_approach_ramp_a_per_s: 1.0
+      final_approach_ramp_max_a: 0.8

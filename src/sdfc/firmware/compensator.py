@@ -1,0 +1,23 @@
+"""The Simplified Dynamic Force Compensator, equation (12), as a motor current.
+
+Hybrid approach (c) of section 3.3: velocity and acceleration from the command stream
+(qd_d [rad/s], qdd_d [rad/s^2], joint side), dynamic inertia and gravity as the normalised
+integers M_k, G_k in [-100, 100] from the kinematics node (section 4.1). Gains in SI
+(docs/INTERFACES.md): k_a0 [A*s^2/rad], k_a [A*s^2/rad per M_k count], k_v0 [A],
+k_v [A*s/rad], k_g [A per G_k count]. The result is a motor current [A] (the driver's unit
+for the compensator torque tau_d).
+"""
+from __future__ import annotations
+
+
+def sgn(x: float) -> float:
+    """sign(x) with sign(0) = 0."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
+                   M_k: int, G_k: int, qd_d: float, qdd_d: float) -> float:
+    """I_sdfc [A] of eq. (12)."""
+    # eq. (12): tau_d = (k_a0 + k_a*M_k)*qdd_d + k_v0*sgn(qd_d) + k_v*qd_d + k_g*G_k
+    s = 1.0 if qd_d > 0.0 else (-1.0 if qd_d < 0.0 else 0.0)
+    return (k_a0 + k_a * M_k) * qdd_d + k_v0 * s + k_v * qd_d + k_g * G_k

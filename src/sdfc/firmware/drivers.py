@@ -1,0 +1,63 @@
+"""LocalDrivers: the firmware of several joints in one process (the driver node's ``sim`` backend).
+
+Takes the bus' per-tick data for the whole arm (7 joints, sdfc.bus layouts), runs the
+firmware of the joints it owns and returns their duties and driver states. ROS-free.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+from sdfc import bus
+from sdfc.firmware.config import FirmwareConfig
+from sdfc.firmware.joint_firmware import JointFirmware
+
+
+class LocalDrivers:
+    """JointFirmware per owned joint; ``joint_indices`` are positions 0..6 in the bus arrays."""
+
+    def __init__(self, configs: dict[int, FirmwareConfig]):
+        self.joint_indices = sorted(configs)
+        self.firmware = {j: JointFirmware(configs[j]) for j in self.joint_indices}
+        self.homed = False
+
+    def home(self, q0: Sequence[float], hall_codes: Sequence[int]) -> None:
+        """q0 [rad], hall codes: arm-wide lists (index = joint index)."""
+        for j, fw in self.firmware.items():
+            fw.home(q0[j], hall_codes[j])
+        self.homed = True
+
+    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics):
+        """One tick. ``setpoints`` = (q_d, qd_d, qdd_d) arm-wide lists or None; ``dynamics`` = (M_k, G_k) or None.
+
+        Returns (duties: list, states: list of bus.DriverState) in joint_indices order.
+        """
+        if dynamics is not None:
+            M_k, G_k = dynamics
+            for j, fw in self.firmware.items():
+                fw.set_dynamics(M_k[j], G_k[j])
+        duties, states = [], []
+        for j in self.joint_indices:
+            fw = self.firmware[j]
+            if setpoints is None:
+                o = fw.tick(hall_codes[j], currents_a[j], None, None, None)
+            else:
+                o = fw.tick(hall_codes[j], currents_a[j], setpoints[0][j], setpoints[1][j], setpoints[2][j])
+            duties.append(o.duty)
+            states.append(bus.DriverState(j, o.q_hall_rad, o.qd_filtered_rad_s, o.i_servo_a, o.i_sdfc_a,
+                                          o.i_total_a, o.i_measured_a, o.duty, int(o.status)))
+        return duties, states
+
+    def reset_faults(self) -> dict[int, int]:
+        """Reset every owned joint; returns the fault codes they had."""
+        had = {j: int(fw.fault) for j, fw in self.firmware.items()}
+        for fw in self.firmware.values():
+            fw.reset()
+        return had
+
+    def configure(self, joint_index: int, cfg: FirmwareConfig) -> None:
+        self.firmware[joint_index].configure(cfg)
+
+    def diagnostics(self, joint_index: int) -> tuple[int, int, dict[str, int]]:
+        """(status bits, fault, counters) of one joint."""
+        fw = self.firmware[joint_index]
+        return int(fw.status), int(fw.fault), fw.counters()

@@ -1,0 +1,381 @@
+"""JointFirmware: one joint's driver interrupt (Figures 2 and 9), one :meth:`tick` per 1 ms.
+
+Signal flow of one tick (joint-side angles/velocities [rad], [rad/s]; motor current [A],
+voltage [V]):
+
+1. Hall: code -> sector -> signed count; q_hall = count * resolution; edge-timing velocity.
+2. Setpoint (q_d, qd_d, qdd_d) or, when missing, the last one extrapolated (q_d += qd_d*dt);
+   after ``watchdog_ticks`` missing ticks: hold the Hall position of that moment, qd_d = qdd_d = 0.
+3. Velocity feedback LPF with the adaptive cut-off of eq. (2), f_c = k_T * |qd_d|.
+4. Current: magnitude from the sensor, sign by ``current_sign_method`` (voltage | model,
+   see current_sign.py), then the current-feedback LPF.
+5. Protections: Hall fault, over-current -> latched fault (duty 0 until :meth:`reset`).
+6. SDFC current, eq. (12), with qd_d, qdd_d from the command stream and M_k, G_k from
+   :meth:`set_dynamics` (hybrid approach (c)); or an external feedforward ``i_ff_a``.
+7. Position P (gain [1/s]) + velocity feedforward qd_d (section 2.2) -> velocity reference,
+   filtered like the measured velocity (``filter_velocity_reference``) -> velocity PI ->
+   servo-output LPF -> I_servo (or the final-approach stage's current, final_approach.py).
+8. I_total = I_servo + I_sdfc, clipped to the rated current.
+9. Current PI on the signed, filtered measured current + voltage feedforward
+   R*I_total + k_e*w_motor_est -> V, clipped to +-V_bus -> duty = V / V_bus.
+
+All integrators have output limits and conditional-integration anti-windup (pi.py).
+Everything on the hot path is plain Python floats; no numpy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sdfc.errors import FirmwareError
+from sdfc.firmware.compensator import sdfc_current_a
+from sdfc.firmware.config import FirmwareConfig, validate
+from sdfc.firmware.current_sign import VoltageSign, WindingObserver
+from sdfc.firmware.final_approach import APPROACH, TRACK, FinalApproach
+from sdfc.firmware.hall import EdgeVelocity, HallDecoder
+from sdfc.firmware.lpf import AdaptiveLowPass
+from sdfc.firmware.pi import PI
+from sdfc.firmware.protections import CommandWatchdog, OvercurrentMonitor
+from sdfc.firmware.status import Fault, Status
+
+_isfinite = math.isfinite
+
+# status bits as plain ints on the hot path
+_NOT_HOMED = int(Status.NOT_HOMED)
+_SETPOINT_MISSING = int(Status.SETPOINT_MISSING)
+_WATCHDOG = int(Status.WATCHDOG)
+_DYNAMICS_STALE = int(Status.DYNAMICS_STALE)
+_HALL_INVALID = int(Status.HALL_INVALID)
+_HALL_JUMP = int(Status.HALL_JUMP)
+_CURRENT_LIMIT = int(Status.CURRENT_LIMIT)
+_VOLTAGE_LIMIT = int(Status.VOLTAGE_LIMIT)
+_FINAL_APPROACH = int(Status.FINAL_APPROACH)
+_HOLDING = int(Status.HOLDING)
+_OVERCURRENT_WARN = int(Status.OVERCURRENT_WARN)
+_FAULT = int(Status.FAULT)
+
+
+@dataclass(slots=True)
+class TickOutput:
+    """What one tick produced. duty in [-1, 1]; currents motor-side [A]; q, qd joint-side."""
+
+    duty: float
+    i_servo_a: float       # servo (cascade) current I_servo
+    i_sdfc_a: float        # compensator current I_sdfc, eq. (12) (or the external feedforward)
+    i_total_a: float       # I_total = I_servo + I_sdfc after the rated-current clip
+    i_measured_a: float    # sensor magnitude with the inferred sign (before the LPF)
+    i_filtered_a: float    # the current loop's feedback (after the LPF)
+    q_hall_rad: float      # Hall position
+    qd_filtered_rad_s: float  # filtered velocity estimate
+    voltage_v: float       # applied voltage V = duty * V_bus
+    status: int            # Status bits
+    fault: int             # Fault code, 0 = none
+
+
+class JointFirmware:
+    """One joint's driver firmware; see the module docstring for the signal flow."""
+
+    def __init__(self, cfg: FirmwareConfig):
+        validate(cfg)
+        self.cfg = cfg
+        dt = cfg.dt_s
+        self.hall = HallDecoder(cfg.resolution_rad, dt, cfg.hall_accept_double_step,
+                                cfg.hall_error_limit, cfg.hall_error_window_ticks)
+        self.edge_velocity = EdgeVelocity(cfg.resolution_rad, dt, cfg.edge_timeout_s)
+        self.velocity_lpf = AdaptiveLowPass(cfg.velocity_lpf_k_t_hz_per_rad_s, cfg.velocity_lpf_min_hz,
+                                            cfg.velocity_lpf_max_hz, dt)
+        self.reference_lpf = AdaptiveLowPass(cfg.velocity_lpf_k_t_hz_per_rad_s, cfg.velocity_lpf_min_hz,
+                                             cfg.velocity_lpf_max_hz, dt)
+        self.servo_lpf = AdaptiveLowPass(cfg.servo_lpf_k_t_hz_per_rad_s, cfg.servo_lpf_min_hz,
+                                         cfg.servo_lpf_max_hz, dt)
+        self.current_lpf = AdaptiveLowPass(cfg.current_lpf_k_t_hz_per_rad_s, cfg.current_lpf_min_hz,
+                                           cfg.current_lpf_max_hz, dt)
+        self.voltage_sign = VoltageSign()
+        self.winding = WindingObserver(cfg.motor_resistance_ohm, cfg.motor_inductance_h, cfg.k_e_v_s_per_rad,
+                                    dt, cfg.current_sign_hysteresis_a, cfg.current_observer_tau_s,
+                                        cfg.current_observer_anchor_tau_s)
+        self.velocity_pi = PI(cfg.velocity_kp_a_per_rad_s, cfg.velocity_ki_a_per_rad, dt)
+        self.current_pi = PI(cfg.current_kp_v_per_a, cfg.current_ki_v_per_a_s, dt)
+        self.final_approach = FinalApproach(cfg.final_approach_window_counts, cfg.final_approach_settle_ticks,
+                                            cfg.final_approach_ramp_a_per_s, cfg.final_approach_ramp_max_a,
+                                            cfg.final_approach_bleed_tau_s, dt)
+        self.watchdog = CommandWatchdog(cfg.watchdog_ticks)
+        self.overcurrent = OvercurrentMonitor(cfg.overcurrent_limit_a, cfg.overcurrent_ticks)
+        self.homed = False
+        self.fault = Fault.NONE
+        self.ticks = 0
+        self.M_k = 0
+        self.G_k = 0
+        self.dynamics_age_ticks = 0
+        self.dynamics_updates = 0
+        self.status = _NOT_HOMED
+        self._sp = (0.0, 0.0, 0.0)     # last fresh setpoint
+        self._sp_age = 0               # ticks since the last fresh setpoint
+        self._hold_q = 0.0             # watchdog hold position
+        self._rest_ticks = 0
+        self._v_applied = 0.0          # voltage applied over the last tick [V]
+        self._i_total = 0.0            # last I_total [A]
+        self._i_servo = 0.0            # last I_servo [A]
+        self.last: TickOutput | None = None
+        self._apply_config(cfg)
+
+    # --- configuration --------------------------------------------------------------------
+    def configure(self, cfg: FirmwareConfig) -> None:
+        """Apply new gains/filters/limits at run time; the state (position, integrators) is kept.
+
+        The joint and the Table 2 data cannot change (they define the Hall count).
+        """
+        validate(cfg)
+        old = self.cfg
+        for name in ("joint", "pole_pairs", "hall_edges_per_rev", "gear_ratio", "dt_s"):
+            if getattr(cfg, name) != getattr(old, name):
+                raise FirmwareError(f"{old.joint}: {name} cannot change at run time "
+                                    f"({getattr(old, name)!r} -> {getattr(cfg, name)!r})")
+        self.cfg = cfg
+        self.hall.accept_double_step = cfg.hall_accept_double_step
+        self.hall.error_limit = cfg.hall_error_limit
+        self.hall.error_window_ticks = cfg.hall_error_window_ticks
+        self.edge_velocity.timeout_s = cfg.edge_timeout_s
+        self.velocity_lpf.configure(cfg.velocity_lpf_k_t_hz_per_rad_s, cfg.velocity_lpf_min_hz, cfg.velocity_lpf_max_hz)
+        self.reference_lpf.configure(cfg.velocity_lpf_k_t_hz_per_rad_s, cfg.velocity_lpf_min_hz, cfg.velocity_lpf_max_hz)
+        self.servo_lpf.configure(cfg.servo_lpf_k_t_hz_per_rad_s, cfg.servo_lpf_min_hz, cfg.servo_lpf_max_hz)
+        self.current_lpf.configure(cfg.current_lpf_k_t_hz_per_rad_s, cfg.current_lpf_min_hz, cfg.current_lpf_max_hz)
+        self.winding.configure(cfg.motor_resistance_ohm, cfg.motor_inductance_h, cfg.k_e_v_s_per_rad,
+                                  cfg.dt_s, cfg.current_sign_hysteresis_a, cfg.current_observer_tau_s,
+                              cfg.current_observer_anchor_tau_s)
+        self.velocity_pi.kp, self.velocity_pi.ki = cfg.velocity_kp_a_per_rad_s, cfg.velocity_ki_a_per_rad
+        self.current_pi.kp, self.current_pi.ki = cfg.current_kp_v_per_a, cfg.current_ki_v_per_a_s
+        self.final_approach.configure(cfg.final_approach_window_counts, cfg.final_approach_settle_ticks,
+                                      cfg.final_approach_ramp_a_per_s, cfg.final_approach_ramp_max_a,
+                                      cfg.final_approach_bleed_tau_s, cfg.dt_s)
+        if not cfg.final_approach_enabled and self.final_approach.state != TRACK:
+            self.velocity_pi.reset(self._i_servo)
+            self.final_approach.reset()
+        self.watchdog.timeout_ticks = cfg.watchdog_ticks
+        self.overcurrent.limit_a, self.overcurrent.ticks = cfg.overcurrent_limit_a, cfg.overcurrent_ticks
+        self._apply_config(cfg)
+
+    def _apply_config(self, cfg: FirmwareConfig) -> None:
+        """Hot-path copies of the constants."""
+        self._res = cfg.resolution_rad
+        self._dt = cfg.dt_s
+        self._kp_pos = cfg.position_gain_per_s
+        self._pos_lim = cfg.position_loop_limit_rad_s
+        self._i_rated = cfg.rated_current_a
+        self._v_bus = cfg.bus_voltage_v
+        self._r = cfg.motor_resistance_ohm
+        self._k_e_gear = cfg.k_e_v_s_per_rad * cfg.gear_ratio  # V per joint rad/s
+        self._gear = cfg.gear_ratio
+        self._model_sign = cfg.current_sign_method == "model"
+        self._observer_emf = cfg.back_emf_estimate == "observer"
+        self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g)
+
+    # --- commands from outside the interrupt ---------------------------------------------------
+    def home(self, q0_rad: float, hall_code: int) -> None:
+        """Homing reference at power-up: the Hall count nearest q0 [rad] that matches ``hall_code``."""
+        self.hall.home(q0_rad, hall_code)
+        self.homed = True
+        q = self.hall.count * self._res
+        self._sp = (q, 0.0, 0.0)
+        self._hold_q = q
+        self.edge_velocity.reset()
+
+    def set_dynamics(self, M_k: int, G_k: int) -> None:
+        """Normalised M_k, G_k (integers, clipped to [-100, 100]) from the kinematics node (section 4.1)."""
+        self.M_k = max(-100, min(100, int(round(M_k))))
+        self.G_k = max(-100, min(100, int(round(G_k))))
+        self.dynamics_age_ticks = 0
+        self.dynamics_updates += 1
+
+    def reset(self) -> None:
+        """Leave the fault state: integrators, filters of the loops and error counters cleared.
+
+        The Hall count is kept (re-home with :meth:`home` if it is in doubt); the joint holds its
+        Hall position until a fresh setpoint arrives.
+        """
+        self.fault = Fault.NONE
+        self.hall.clear_errors()
+        self.overcurrent.reset()
+        self._reset_loops()
+        q = self.hall.count * self._res
+        self._hold_q = q
+        self._sp = (q, 0.0, 0.0)
+        self.watchdog.fired = True  # hold here until a fresh setpoint
+
+    def _reset_loops(self) -> None:
+        self.velocity_pi.reset()
+        self.current_pi.reset()
+        self.servo_lpf.y = 0.0
+        self.current_lpf.y = 0.0
+        self.reference_lpf.y = 0.0
+        self.final_approach.reset()
+        self.voltage_sign.reset()
+        self.winding.reset(self.edge_velocity.v_rad_s * self._gear)
+        self._v_applied = 0.0
+        self._i_total = 0.0
+        self._i_servo = 0.0
+
+    @property
+    def q_hall_rad(self) -> float:
+        """Hall position [rad] (count * resolution)."""
+        return self.hall.count * self._res
+
+    def counters(self) -> dict[str, int]:
+        """Event counters for diagnostics."""
+        return {"ticks": self.ticks, "hall_invalid": self.hall.invalid_count, "hall_jumps": self.hall.jump_count,
+                "hall_double_steps": self.hall.double_step_count, "watchdog_events": self.watchdog.events,
+                "dynamics_updates": self.dynamics_updates, "final_approach_arrivals": self.final_approach.arrivals}
+
+    # --- the 1 ms interrupt ------------------------------------------------------------------
+    def tick(self, hall_code: int, current_a: float, q_d: float | None, qd_d: float | None,
+             qdd_d: float | None, i_ff_a: float | None = None) -> TickOutput:
+        """One interrupt: sensors (Hall code 0..7, current magnitude [A]) and setpoints -> duty.
+
+        ``q_d`` [rad], ``qd_d`` [rad/s], ``qdd_d`` [rad/s^2] may be None (no fresh command).
+        ``i_ff_a`` [A], if given, replaces the SDFC current (an external current feedforward).
+        """
+        cfg = self.cfg
+        self.ticks += 1
+        if not self.homed:
+            out = TickOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, _NOT_HOMED, 0)
+            self.last = out
+            return out
+        status = 0
+        dt = self._dt
+
+        # 1. Hall position and edge velocity
+        hall = self.hall
+        steps = hall.update(hall_code, self.edge_velocity.v_rad_s)
+        if hall.invalid:
+            status |= _HALL_INVALID
+        elif hall.jump:
+            status |= _HALL_JUMP
+        v_edge = self.edge_velocity.update(steps)
+        count = hall.count
+        q_hall = count * self._res
+
+        # 2. setpoint, watchdog
+        fresh = (q_d is not None and qd_d is not None and qdd_d is not None
+                 and _isfinite(q_d) and _isfinite(qd_d) and _isfinite(qdd_d))
+        fired = self.watchdog.update(fresh)
+        if fresh:
+            self._sp = (q_d, qd_d, qdd_d)
+            self._sp_age = 0
+        else:
+            status |= _SETPOINT_MISSING
+            if fired:
+                self._hold_q = q_hall
+            if self.watchdog.fired:
+                status |= _WATCHDOG
+                q_d, qd_d, qdd_d = self._hold_q, 0.0, 0.0
+            else:  # short gap: extrapolate the last command
+                self._sp_age += 1
+                q_d = self._sp[0] + self._sp[1] * self._sp_age * dt
+                qd_d, qdd_d = self._sp[1], 0.0
+        v_abs = qd_d if qd_d >= 0.0 else -qd_d
+        self._rest_ticks = self._rest_ticks + 1 if (qd_d == 0.0 and qdd_d == 0.0) else 0
+
+        self.dynamics_age_ticks += 1
+        if self.dynamics_age_ticks > cfg.dynamics_stale_ticks:
+            status |= _DYNAMICS_STALE
+
+        # 3. velocity feedback LPF, eq. (2)
+        qd_f = self.velocity_lpf.update(v_edge, v_abs)
+
+        # 4. signed current measurement and its LPF
+        winding = self.winding
+        w_lo, w_hi = self.edge_velocity.speed_interval_rad_s()
+        k_e_gear = self._k_e_gear
+        winding.predict(self._v_applied, k_e_gear * w_lo, k_e_gear * w_hi, k_e_gear * v_edge, qdd_d * self._gear)
+        if self._model_sign:
+            sign = winding.model_sign(current_a, self._i_total)
+        else:
+            sign = self.voltage_sign.update(self._v_applied)
+        i_meas = sign * current_a
+        winding.correct(self._v_applied, i_meas)
+        i_f = self.current_lpf.update(i_meas, v_abs)
+
+        # 5. protections
+        if self.overcurrent.update(current_a):
+            self.fault = Fault.OVERCURRENT
+        elif self.overcurrent.over:
+            status |= _OVERCURRENT_WARN
+        if hall.fault and not self.fault:
+            self.fault = Fault.HALL
+        if self.fault:
+            self._reset_loops()
+            out = TickOutput(0.0, 0.0, 0.0, 0.0, i_meas, i_f, q_hall, qd_f, 0.0, status | _FAULT, int(self.fault))
+            self.status = out.status
+            self.last = out
+            return out
+
+        # 6. SDFC, eq. (12) (hybrid approach (c): qd_d, qdd_d from the commands)
+        if i_ff_a is not None:
+            i_sdfc = i_ff_a
+        elif cfg.sdfc_enabled:
+            k_a0, k_a, k_v0, k_v, k_g = self._gains
+            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, self.M_k, self.G_k, qd_d, qdd_d)
+        else:
+            i_sdfc = 0.0
+
+        # 7. position P + velocity feedforward -> velocity PI -> servo LPF
+        i_rated = self._i_rated
+        hi = i_rated - i_sdfc
+        hi = 0.0 if hi < 0.0 else (i_rated if hi > i_rated else hi)
+        lo = -i_rated - i_sdfc
+        lo = 0.0 if lo > 0.0 else (-i_rated if lo < -i_rated else lo)
+        fa_state = TRACK
+        if cfg.final_approach_enabled:
+            fa = self.final_approach
+            err_counts = round(q_d / self._res) - count
+            was = fa.state
+            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo)
+            if fa_state == TRACK and was != TRACK:
+                self.velocity_pi.reset(fa.current_a)  # bumpless back to the cascade
+                self.servo_lpf.y = fa.current_a
+        v_ref = self._kp_pos * (q_d - q_hall)
+        lim = self._pos_lim
+        v_ref = lim if v_ref > lim else (-lim if v_ref < -lim else v_ref)
+        if cfg.velocity_feedforward_enabled:
+            v_ref += qd_d  # section 2.2
+        if cfg.filter_velocity_reference:
+            v_ref = self.reference_lpf.update(v_ref, v_abs)
+        if fa_state == TRACK:
+            u = self.velocity_pi.update(v_ref - qd_f, lo, hi)
+            i_servo = self.servo_lpf.update(u, v_abs)
+        else:
+            i_servo = self.final_approach.current_a
+            i_servo = hi if i_servo > hi else (lo if i_servo < lo else i_servo)
+            self.servo_lpf.y = i_servo
+            status |= _FINAL_APPROACH if fa_state == APPROACH else _HOLDING
+
+        # 8. total current, clipped to the rated current
+        i_total = i_servo + i_sdfc
+        if i_total > i_rated:
+            i_total = i_rated
+            status |= _CURRENT_LIMIT
+        elif i_total < -i_rated:
+            i_total = -i_rated
+            status |= _CURRENT_LIMIT
+
+        # 9. current PI + resistive and back-EMF voltage feedforward -> duty
+        v_bus = self._v_bus
+        if cfg.back_emf_feedforward_enabled:
+            e_ff = winding.e_hat if self._observer_emf else self._k_e_gear * qd_f
+            v_ff = self._r * i_total + e_ff
+        else:
+            v_ff = 0.0
+        v = v_ff + self.current_pi.update(i_total - i_f, -v_bus - v_ff, v_bus - v_ff)
+        if v >= v_bus:
+            v = v_bus
+            status |= _VOLTAGE_LIMIT
+        elif v <= -v_bus:
+            v = -v_bus
+            status |= _VOLTAGE_LIMIT
+        self._v_applied = v
+        self._i_total = i_total
+        self._i_servo = i_servo
+        out = TickOutput(v / v_bus, i_servo, i_sdfc, i_total, i_meas, i_f, q_hall, qd_f, v, status, 0)
+        self.status = status
+        self.last = out
+        return out

@@ -1,0 +1,66 @@
+"""SDFC current, equation (12), alone and inside JointFirmware."""
+import math
+
+import pytest
+
+from sdfc import description
+from sdfc.firmware import JointFirmware, load
+from sdfc.firmware.compensator import sdfc_current_a, sgn
+from sdfc.firmware.hall import code_of_count
+
+
+def test_sgn_is_zero_at_zero():
+    assert sgn(0.0) == 0.0 and sgn(2.0) == 1.0 and sgn(-1e-9) == -1.0
+
+
+@pytest.mark.parametrize("M_k,G_k,qd,qdd", [(50, -80, 1.0, 2.0), (0, 0, -0.3, 0.0), (100, 100, 0.0, -4.0),
+                                             (-10, 33, 0.5, -1.5)])
+def test_sdfc_current_equals_equation_12(M_k, G_k, qd, qdd):
+    k_a0, k_a, k_v0, k_v, k_g = 0.05, 0.002, 0.145, 2.29, -0.0125
+    expected = (k_a0 + k_a * M_k) * qdd + k_v0 * (1 if qd > 0 else -1 if qd < 0 else 0) + k_v * qd + k_g * G_k
+    assert sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, M_k, G_k, qd, qdd) == pytest.approx(expected, abs=1e-15)
+
+
+def test_each_term_of_equation_12_alone():
+    assert sdfc_current_a(0.1, 0, 0, 0, 0, 0, 0, 0.0, 3.0) == pytest.approx(0.3)        # k_a0 * qdd
+    assert sdfc_current_a(0, 0.01, 0, 0, 0, 40, 0, 0.0, 3.0) == pytest.approx(1.2)      # k_a * M_k * qdd
+    assert sdfc_current_a(0, 0, 0.2, 0, 0, 0, 0, -0.1, 0.0) == pytest.approx(-0.2)      # k_v0 * sgn(qd)
+    assert sdfc_current_a(0, 0, 0, 2.0, 0, 0, 0, -0.1, 0.0) == pytest.approx(-0.2)      # k_v * qd
+    assert sdfc_current_a(0, 0, 0, 0, -0.0125, 0, 80, 0.0, 0.0) == pytest.approx(-1.0)  # k_g * G_k
+
+
+def homed(joint, **overrides):
+    fw = JointFirmware(load(joint, overrides))
+    fw.home(0.0, code_of_count(0))
+    return fw
+
+
+def test_firmware_reports_equation_12_with_table6_gains_and_set_dynamics():
+    g = description.gains_from_table6()["J2"]
+    fw = homed("J2")
+    fw.set_dynamics(60, -45)
+    out = fw.tick(code_of_count(0), 0.0, 0.0, 0.7, -1.2)
+    expected = (g.k_a0 + g.k_a * 60) * -1.2 + g.k_v0 + g.k_v * 0.7 + g.k_g * -45
+    assert out.i_sdfc_a == pytest.approx(expected)
+    assert out.i_total_a == pytest.approx(max(-3.6, min(3.6, out.i_servo_a + out.i_sdfc_a)))
+
+
+def test_dynamics_are_clipped_to_plus_minus_100():
+    fw = homed("J3")
+    fw.set_dynamics(250, -1000)
+    assert (fw.M_k, fw.G_k) == (100, -100)
+
+
+def test_sdfc_switch_and_external_feedforward():
+    fw = homed("J1", sdfc_enabled=False)
+    assert fw.tick(code_of_count(0), 0.0, 0.0, 1.0, 1.0).i_sdfc_a == 0.0
+    fw = homed("J1")
+    assert fw.tick(code_of_count(0), 0.0, 0.0, 1.0, 1.0, i_ff_a=0.42).i_sdfc_a == 0.42
+
+
+def test_total_current_is_clipped_to_the_rated_current():
+    fw = homed("J1")
+    out = fw.tick(code_of_count(0), 0.0, 0.0, 1.0, 500.0)  # absurd acceleration
+    assert out.i_total_a == pytest.approx(3.6)
+    assert out.status & 64  # CURRENT_LIMIT
+    assert math.isfinite(out.duty) and -1.0 <= out.duty <= 1.0

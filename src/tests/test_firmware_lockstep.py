@@ -1,0 +1,105 @@
+"""The lock-step tick rule of the drivers (sdfc.firmware.lockstep) and LocalDrivers."""
+import pytest
+
+from sdfc import description
+from sdfc.firmware import config
+from sdfc.firmware.drivers import LocalDrivers
+from sdfc.firmware.hall import code_of_count
+from sdfc.firmware.lockstep import TickGate
+
+
+def ticks(gate):
+    return [k for k, *_ in gate.ready()]
+
+
+def test_tick_needs_sensor_and_setpoints_of_the_same_tick():
+    g = TickGate()
+    g.add_sensor(0, "s0")
+    g.add_setpoints(1, "p1")
+    assert ticks(g) == []
+    g.add_setpoints(0, "p0")
+    assert g.ready() == [(0, "s0", "p0", None)]
+
+
+def test_ticks_run_in_order_with_their_payloads():
+    g = TickGate()
+    g.add_setpoints(0, "p0")
+    g.add_sensor(0, "s0")
+    assert g.ready() == [(0, "s0", "p0", None)]
+    g.add_sensor(1, "s1")
+    g.add_setpoints(1, "p1")
+    g.add_sensor(2, "s2")
+    g.add_setpoints(2, "p2")
+    assert g.ready() == []  # tick 1 needs dynamics(0), and tick 2 comes after it
+    g.add_dynamics(0, "d0")
+    assert g.ready() == [(1, "s1", "p1", "d0"), (2, "s2", "p2", None)]
+    g.add_sensor(1, "late")  # older than the last tick run: dropped
+    assert g.duplicates == 1 and g.ready() == []
+
+
+def test_dynamics_wait_only_on_the_20_tick_grid():
+    g = TickGate()
+    for k in range(0, 21):
+        g.add_sensor(k, k)
+        g.add_setpoints(k, k)
+        if k == 0:
+            g.ready()
+            g.add_dynamics(0, "d0")
+    assert ticks(g) == list(range(1, 21))
+    g.add_sensor(21, 21)
+    g.add_setpoints(21, 21)
+    assert ticks(g) == []  # (21-1) % 20 == 0: waits for dynamics(20)
+    g.add_dynamics(20, "d20")
+    out = g.ready()
+    assert out == [(21, 21, 21, "d20")]
+
+
+def test_real_time_mode_uses_the_latest_dynamics_and_may_run_without_setpoints():
+    g = TickGate(wait_for_dynamics=False, wait_for_setpoints=False)
+    g.add_sensor(0, "s0")
+    g.add_dynamics(3, "late")
+    assert g.ready() == [(0, "s0", None, None)]  # dynamics of a later tick are not applied early
+    g.add_sensor(1, "s1")
+    g.add_setpoints(1, "p1")
+    g.add_sensor(5, "s5")
+    assert g.ready() == [(1, "s1", "p1", None), (5, "s5", None, "late")]
+
+
+def test_duplicates_are_dropped_and_counted():
+    g = TickGate()
+    g.add_sensor(0, "a")
+    g.add_setpoints(0, "b")
+    g.ready()
+    g.add_sensor(0, "again")
+    g.add_setpoints(0, "again")
+    assert g.ready() == [] and g.duplicates == 2
+
+
+def test_tick_zero_after_later_ticks_is_a_restart():
+    g = TickGate()
+    for k in range(3):
+        g.add_sensor(k, k)
+        g.add_setpoints(k, k)
+        if k == 1:
+            g.add_dynamics(0, "d")
+    assert ticks(g) == [0, 1, 2]
+    g.add_sensor(0, "new")
+    assert g.restarted and g.restarts == 1
+    g.add_setpoints(0, "new")
+    assert ticks(g) == [0]
+
+
+def test_local_drivers_home_step_reset():
+    cfgs = {1: config.load("J2"), 5: config.load("J6")}
+    d = LocalDrivers(cfgs)
+    codes = [code_of_count(0)] * 7
+    q0 = description.load_postures()["home"]
+    d.home([0.0] * 7, codes)
+    sp = ([0.01] * 7, [0.0] * 7, [0.0] * 7)
+    duties, states = d.step(0, codes, [0.0] * 7, sp, ([0] * 7, [50] * 7))
+    assert [s.joint_index for s in states] == [1, 5] and len(duties) == 2
+    assert states[0].i_sdfc_a == pytest.approx(cfgs[1].k_g * 50)
+    duties, states = d.step(1, codes, [50.0] * 7, None, None)  # no setpoint: watchdog counts
+    assert all(s.status & 2 for s in states)
+    assert d.reset_faults() == {1: 0, 5: 0}
+    assert len(q0) == 7
