@@ -8,6 +8,11 @@
 # Field meanings, units and allowed ranges: sdfc.firmware.config.SCHEMA (one source).
 # Table 2 values (k_t, poles, gear, rated current, bus voltage) are NOT repeated here.
 #
+# Closed-loop revision (lead, with the simulated plant; see README "Closed loop"): velocity P
+# gains x4.8 (J1 0.25 -> 1.2 A per rad/s: about twice the joints' viscous slope, so that speed
+# errors are corrected at all; J1 still lags 12.5 deg at 60 deg/s without the SDFC, the paper's
+# low-gain signature), position gain 4 /s, current-loop integral x2.7 on datasheet R, back-EMF
+# feedforward from the filtered Hall velocity (the observer variant erred more at start-up).
 # How the initial gains were chosen (hand-set, before the tuning issue; see CALIBRATION.md):
 #  - position gain ~2 /s, velocity PI ~0.5 Hz bandwidth on an assumed joint-side inertia
 #    (link, Table 5 / 2, plus an assumed reflected rotor inertia): kp = 2*pi*0.5*J/(k_t*N),
@@ -16,13 +21,14 @@
 #    (|qd|/resolution edges/s), floor 1 Hz; servo-output LPF floor 5 Hz; current LPF 100 Hz.
 #  - current PI: integral crossover ~20 Hz on the winding resistance (ki ~ 2*pi*20*R), small kp;
 #    the voltage feedforward R*I + k_e*w does most of the work.
-#  - motor R, L: datasheet-like nominal values for these motor classes (24 V; type 1 at
-#    1000 rpm needs < 2 ohm, type 2/3 at 4840 rpm < 1.6 ohm); the plant's true values may differ.
+#  - motor R, L: datasheet values as a driver designer would enter them: 10 % below the plant's
+#    hot winding (sdfc_sim: 2.0 ohm / 4 mH type 1, 1.6 ohm / 0.5 mH types 2-3), i.e. the
+#    cold 20 degC figure of a winding that runs ~25 K warmer (copper +0.39 %/K).
 /**:
   ros__parameters:
     defaults:
       dt_s: 0.001
-      position_gain_per_s: 2.0
+      position_gain_per_s: 4.0
       position_loop_limit_rad_s: 1.0
       current_kp_v_per_a: 0.3
       current_lpf_k_t_hz_per_rad_s: 0.0
@@ -38,7 +44,7 @@
       velocity_feedforward_enabled: true
       sdfc_enabled: true
       back_emf_feedforward_enabled: true
-      back_emf_estimate: observer
+      back_emf_estimate: velocity
       current_sign_method: model
       current_sign_hysteresis_a: 0.1
       current_observer_tau_s: 0.02
@@ -49,81 +55,82 @@
       watchdog_ticks: 20
       dynamics_stale_ticks: 60
       overcurrent_ticks: 50
+      current_offset_calibration_ticks: 20
       final_approach_enabled: true
       final_approach_window_counts: 10
       final_approach_settle_ticks: 200
       final_approach_bleed_tau_s: 0.2
     # type 1 motors (J1-J4): k_t 0.16 N*m/A, 1:80, 0.1875 deg per count
     J1:
-      motor_resistance_ohm: 1.2
-      motor_inductance_h: 0.0012
-      velocity_kp_a_per_rad_s: 0.25
+      motor_resistance_ohm: 1.8
+      motor_inductance_h: 0.0036
+      velocity_kp_a_per_rad_s: 1.2
       velocity_ki_a_per_rad: 0.5
-      current_ki_v_per_a_s: 150.0
+      current_ki_v_per_a_s: 400.0
       velocity_lpf_k_t_hz_per_rad_s: 7.5
       overcurrent_limit_a: 7.2
       final_approach_ramp_a_per_s: 2.0
       final_approach_ramp_max_a: 1.5
     J2:
-      motor_resistance_ohm: 1.2
-      motor_inductance_h: 0.0012
-      velocity_kp_a_per_rad_s: 0.25
+      motor_resistance_ohm: 1.8
+      motor_inductance_h: 0.0036
+      velocity_kp_a_per_rad_s: 1.2
       velocity_ki_a_per_rad: 0.5
-      current_ki_v_per_a_s: 150.0
+      current_ki_v_per_a_s: 400.0
       velocity_lpf_k_t_hz_per_rad_s: 7.5
       overcurrent_limit_a: 7.2
       final_approach_ramp_a_per_s: 2.0
       final_approach_ramp_max_a: 1.5
     J3:
-      motor_resistance_ohm: 1.2
-      motor_inductance_h: 0.0012
-      velocity_kp_a_per_rad_s: 0.14
+      motor_resistance_ohm: 1.8
+      motor_inductance_h: 0.0036
+      velocity_kp_a_per_rad_s: 0.672
       velocity_ki_a_per_rad: 0.28
-      current_ki_v_per_a_s: 150.0
+      current_ki_v_per_a_s: 400.0
       velocity_lpf_k_t_hz_per_rad_s: 7.5
       overcurrent_limit_a: 7.2
       final_approach_ramp_a_per_s: 2.0
       final_approach_ramp_max_a: 1.5
     J4:
-      motor_resistance_ohm: 1.2
-      motor_inductance_h: 0.0012
-      velocity_kp_a_per_rad_s: 0.14
+      motor_resistance_ohm: 1.8
+      motor_inductance_h: 0.0036
+      velocity_kp_a_per_rad_s: 0.672
       velocity_ki_a_per_rad: 0.28
-      current_ki_v_per_a_s: 150.0
+      current_ki_v_per_a_s: 400.0
       velocity_lpf_k_t_hz_per_rad_s: 7.5
       overcurrent_limit_a: 7.2
       final_approach_ramp_a_per_s: 2.0
       final_approach_ramp_max_a: 1.5
     # type 2 motors (J5, J7): k_t 0.037 N*m/A, 1:50, 0.15 deg per count
     J5:
-      motor_resistance_ohm: 0.8
-      motor_inductance_h: 0.0004
+      motor_resistance_ohm: 1.45
+      motor_inductance_h: 0.00045
       position_loop_limit_rad_s: 2.0
-      velocity_kp_a_per_rad_s: 0.035
+      velocity_kp_a_per_rad_s: 0.168
       velocity_ki_a_per_rad: 0.07
-      current_ki_v_per_a_s: 100.0
+      current_ki_v_per_a_s: 270.0
       velocity_lpf_k_t_hz_per_rad_s: 9.5
       overcurrent_limit_a: 6.5
       final_approach_ramp_a_per_s: 1.0
       final_approach_ramp_max_a: 0.8
     J7:
-      motor_resistance_ohm: 0.8
-      motor_inductance_h: 0.0004
+      motor_resistance_ohm: 1.45
+      motor_inductance_h: 0.00045
       position_loop_limit_rad_s: 2.0
-      velocity_kp_a_per_rad_s: 0.025
+      velocity_kp_a_per_rad_s: 0.12
       velocity_ki_a_per_rad: 0.05
-      current_ki_v_per_a_s: 100.0
+      current_ki_v_per_a_s: 270.0
       velocity_lpf_k_t_hz_per_rad_s: 9.5
       overcurrent_limit_a: 6.5
       final_approach_ramp_a_per_s: 1.0
       final_approach_ramp_max_a: 0.8
     # type 3 motor (J6): k_t 0.037 N*m/A, 1:120, 0.0625 deg per count
     J6:
-      motor_resistance_ohm: 0.8
-      motor_inductance_h: 0.0004
-      velocity_kp_a_per_rad_s: 0.055
+      motor_resistance_ohm: 1.45
+      motor_inductance_h: 0.00045
+      velocity_kp_a_per_rad_s: 0.264
       velocity_ki_a_per_rad: 0.11
-      current_ki_v_per_a_s: 100.0
+      current_ki_v_per_a_s: 270.0
       velocity_lpf_k_t_hz_per_rad_s: 23.0
       overcurrent_limit_a: 6.5
       final_approach_ramp_a_per_s: 1.0

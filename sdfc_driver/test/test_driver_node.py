@@ -114,6 +114,7 @@ class Graph:
 def test_parameter_validation_rejects_bad_values_with_a_reason(ctx):
     g = Graph(ctx, "drv_params", joint="J2")
     try:
+        before = g.driver.backend.firmware[1].cfg.position_gain_per_s
         r = g.set_params("drv_params", **{"J2.position_gain_per_s": -1.0})[0]
         assert not r.successful and "position_gain_per_s" in r.reason
         r = g.set_params("drv_params", **{"J2.velocity_lpf_k_t_hz_per_rad_s": 5000.0})[0]
@@ -125,7 +126,7 @@ def test_parameter_validation_rejects_bad_values_with_a_reason(ctx):
         r = g.set_params("drv_params", **{"J2.gear_ratio": 100.0})[0]
         assert not r.successful and "read-only" in r.reason.lower()
         fw = g.driver.backend.firmware[1]
-        assert fw.cfg.position_gain_per_s == 2.0
+        assert fw.cfg.position_gain_per_s == before  # rejected values never reach the firmware
         # a good value is accepted and reaches the firmware
         r = g.set_params("drv_params", **{"J2.position_gain_per_s": 3.5, "J2.current_sign_method": "voltage"})
         assert all(x.successful for x in r)
@@ -135,7 +136,7 @@ def test_parameter_validation_rejects_bad_values_with_a_reason(ctx):
 
 
 def test_lock_step_ticks_give_duty_for_the_same_ticks_and_wait_for_dynamics(ctx):
-    g = Graph(ctx, "drv_ticks", joint="J2", diagnostics_period_s=0.2)
+    g = Graph(ctx, "drv_ticks", joint="J2", diagnostics_period_s=0.2, **{"J2.current_offset_calibration_ticks": 0})
     try:
         g.sensor(0)
         g.setpoints(0)

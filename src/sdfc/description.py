@@ -202,9 +202,14 @@ class SdfcGains:
     k_v0: float
     k_a: float
     k_a0: float
+    # extension beyond eq. (12) (0 = the paper's compensator exactly): a Stribeck term
+    # k_s * sgn(qd_d) * exp(-|qd_d| / v_s) for the breakaway excess at low commanded speed
+    k_s: float = 0.0   # [A]
+    v_s: float = 0.05  # [rad/s]
 
 
-GAIN_NAMES = ("k_g", "k_v", "k_v0", "k_a", "k_a0")
+GAIN_NAMES = ("k_g", "k_v", "k_v0", "k_a", "k_a0")  # Table 6's columns
+EXTENSION_GAIN_NAMES = ("k_s", "v_s")
 
 
 def load_table6(path=None) -> dict[str, dict[str, float]]:
@@ -236,7 +241,14 @@ def load_sdfc_gains(path) -> dict[str, SdfcGains]:
     """A gains file in SI (``gains: {J1: {k_g: .., k_v: .., k_v0: .., k_a: .., k_a0: ..}, ...}``)."""
     path = pathlib.Path(path)
     data = read_yaml(path)
-    return {j: SdfcGains(**{k: _num(data, path, f"gains.{j}.{k}") for k in GAIN_NAMES}) for j in JOINTS}
+    out = {}
+    for j in JOINTS:
+        vals = {k: _num(data, path, f"gains.{j}.{k}") for k in GAIN_NAMES}
+        for k in EXTENSION_GAIN_NAMES:  # optional columns
+            if isinstance(data.get("gains", {}).get(j), dict) and k in data["gains"][j]:
+                vals[k] = _num(data, path, f"gains.{j}.{k}", positive=(k == "v_s"))
+        out[j] = SdfcGains(**vals)
+    return out
 
 
 # --- Table 3 (arm geometry and mass points) and our distributed-inertia assumptions ---------

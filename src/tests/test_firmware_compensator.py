@@ -7,6 +7,11 @@ from sdfc import description
 from sdfc.firmware import JointFirmware, load
 from sdfc.firmware.compensator import sdfc_current_a, sgn
 from sdfc.firmware.hall import code_of_count
+from sdfc.firmware.status import Status
+
+# these tests look at the loops right after home(); the sensor-offset calibration ticks would
+# only delay them (it has its own test in test_firmware_joint.py)
+NO_CAL = {"current_offset_calibration_ticks": 0}
 
 
 def test_sgn_is_zero_at_zero():
@@ -30,7 +35,7 @@ def test_each_term_of_equation_12_alone():
 
 
 def homed(joint, **overrides):
-    fw = JointFirmware(load(joint, overrides))
+    fw = JointFirmware(load(joint, {**NO_CAL, **(overrides or {})}))
     fw.home(0.0, code_of_count(0))
     return fw
 
@@ -64,3 +69,29 @@ def test_total_current_is_clipped_to_the_rated_current():
     assert out.i_total_a == pytest.approx(3.6)
     assert out.status & 64  # CURRENT_LIMIT
     assert math.isfinite(out.duty) and -1.0 <= out.duty <= 1.0
+
+
+def test_stribeck_extension_is_zero_by_default_and_fades_with_measured_speed():
+    from sdfc.firmware.compensator import sdfc_current_a
+
+    base = sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, 0.3, 1.0)
+    assert base == sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, 0.3, 1.0, 0.0, 0.05, 0.0)
+    at_rest = sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, 0.3, 1.0, 0.25, 0.05, 0.0)
+    assert at_rest - base == pytest.approx(0.25)          # full breakaway excess while standing
+    moving = sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, 0.3, 1.0, 0.25, 0.05, 0.05)
+    assert moving - base == pytest.approx(0.25 * math.exp(-1.0))
+    back = sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, -0.3, 1.0, 0.25, 0.05, 0.0)
+    assert back - sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, -0.3, 1.0) == pytest.approx(-0.25)
+    assert sdfc_current_a(0.1, 0.001, 0.8, 0.5, -0.02, 10, 50, 0.0, 0.0, 0.25) == pytest.approx(-0.02 * 50)
+
+
+def test_current_offset_is_measured_after_home_with_the_bridge_off():
+    fw = JointFirmware(load("J1", {"current_offset_calibration_ticks": 20}))
+    fw.home(0.0, 1)
+    for _ in range(20):
+        out = fw.tick(1, 0.03, 0.0, 0.0, 0.0)
+        assert out.duty == 0.0 and out.status & Status.CALIBRATING
+    assert fw.current_offset_a == pytest.approx(0.03)
+    out = fw.tick(1, 0.03, 0.0, 0.0, 0.0)
+    assert not out.status & Status.CALIBRATING
+    assert abs(out.i_measured_a) < 1e-12          # the offset no longer reads as current

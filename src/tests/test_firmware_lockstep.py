@@ -7,6 +7,10 @@ from sdfc.firmware.drivers import LocalDrivers
 from sdfc.firmware.hall import code_of_count
 from sdfc.firmware.lockstep import TickGate
 
+# these tests look at the loops right after home(); the sensor-offset calibration ticks would
+# only delay them (it has its own test in test_firmware_joint.py)
+NO_CAL = {"current_offset_calibration_ticks": 0}
+
 
 def ticks(gate):
     return [k for k, *_ in gate.ready()]
@@ -90,7 +94,7 @@ def test_tick_zero_after_later_ticks_is_a_restart():
 
 
 def test_local_drivers_home_step_reset():
-    cfgs = {1: config.load("J2"), 5: config.load("J6")}
+    cfgs = {1: config.load("J2", NO_CAL), 5: config.load("J6", NO_CAL)}
     d = LocalDrivers(cfgs)
     codes = [code_of_count(0)] * 7
     q0 = description.load_postures()["home"]

@@ -7,11 +7,15 @@ from sdfc.firmware import Fault, JointFirmware, Status, load
 from sdfc.firmware.hall import code_of_count
 from sdfc.firmware.protections import CommandWatchdog, OvercurrentMonitor
 
+# these tests look at the loops right after home(); the sensor-offset calibration ticks would
+# only delay them (it has its own test in test_firmware_joint.py)
+NO_CAL = {"current_offset_calibration_ticks": 0}
+
 C0 = code_of_count(0)
 
 
 def homed(joint="J1", **overrides):
-    fw = JointFirmware(load(joint, overrides))
+    fw = JointFirmware(load(joint, {**NO_CAL, **(overrides or {})}))
     fw.home(0.0, C0)
     return fw
 
@@ -106,6 +110,6 @@ def test_hall_fault_from_invalid_codes_sticks_until_reset():
 
 
 def test_not_homed_gives_zero_duty():
-    fw = JointFirmware(load("J1"))
+    fw = JointFirmware(load("J1", NO_CAL))
     out = fw.tick(C0, 0.0, 1.0, 0.0, 0.0)
     assert out.duty == 0.0 and out.status == Status.NOT_HOMED

@@ -9,12 +9,16 @@ from sdfc.spi.codec import JointCommand, SlotFlags
 from sdfc.spi.emulated import EmulatedBoard, EmulatedTransport
 from sdfc.spi.link import BoardLink
 
+# these tests look at the loops right after home(); the sensor-offset calibration ticks would
+# only delay them (it has its own test in test_firmware_joint.py)
+NO_CAL = {"current_offset_calibration_ticks": 0}
+
 F = SlotFlags
 C0 = code_of_count(0)
 
 
 def board_and_link(joints=("J1", "J2")):
-    cfgs = [load(j) if j else None for j in joints]
+    cfgs = [load(j, NO_CAL) if j else None for j in joints]
     board = EmulatedBoard(1, cfgs)
     return board, BoardLink(EmulatedTransport(board), 1), cfgs
 

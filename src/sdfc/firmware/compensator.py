@@ -9,6 +9,8 @@ for the compensator torque tau_d).
 """
 from __future__ import annotations
 
+import math
+
 
 def sgn(x: float) -> float:
     """sign(x) with sign(0) = 0."""
@@ -16,8 +18,28 @@ def sgn(x: float) -> float:
 
 
 def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
-                   M_k: int, G_k: int, qd_d: float, qdd_d: float) -> float:
-    """I_sdfc [A] of eq. (12)."""
+                   M_k: int, G_k: int, qd_d: float, qdd_d: float,
+                   k_s: float = 0.0, v_s: float = 0.05, v_meas: float = 0.0) -> float:
+    """I_sdfc [A] of eq. (12), plus our optional Stribeck term (k_s = 0: eq. (12) exactly).
+
+    The Stribeck term ``k_s * sgn(qd_d) * exp(-(v_meas / v_s)^2)`` ([A]; v_s [rad/s]; v_meas the
+    Hall edge speed [rad/s]) supplies the breakaway excess of static over Coulomb friction while
+    the joint is commanded to move but (nearly) stands still: the paper notes (section 6.2) that
+    eq. (10) "cannot accurately calculate the static friction for motor starting", which costs a
+    delay at every start. Its sign follows the command (hybrid approach (c)); only its fading
+    uses the measured speed, which the Hall edges give well exactly where it matters (at rest).
+    """
     # eq. (12): tau_d = (k_a0 + k_a*M_k)*qdd_d + k_v0*sgn(qd_d) + k_v*qd_d + k_g*G_k
-    s = 1.0 if qd_d > 0.0 else (-1.0 if qd_d < 0.0 else 0.0)
-    return (k_a0 + k_a * M_k) * qdd_d + k_v0 * s + k_v * qd_d + k_g * G_k
+    if qd_d > 0.0:
+        s = 1.0
+        v = qd_d
+    elif qd_d < 0.0:
+        s = -1.0
+        v = -qd_d
+    else:
+        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k
+    i = (k_a0 + k_a * M_k) * qdd_d + k_v0 * s + k_v * qd_d + k_g * G_k
+    if k_s != 0.0:
+        x = v_meas / v_s
+        i += k_s * s * math.exp(-x * x)
+    return i

@@ -87,6 +87,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("watchdog_ticks", _I, "ticks", 1, 1000000, "driver", "no fresh setpoint for this many ticks: hold the last Hall position"),
     FieldSpec("dynamics_stale_ticks", _I, "ticks", 1, 1000000, "driver", "M_k/G_k older than this: status DYNAMICS_STALE (last ones kept)"),
     FieldSpec("overcurrent_limit_a", _F, "A", 0.01, 200.0, "driver", "measured current magnitude limit"),
+    FieldSpec("current_offset_calibration_ticks", _I, "ticks", 0, 1000, "driver",
+              "after home(): ticks of zero duty averaging the current reading as the sensor offset (0: off)"),
     FieldSpec("overcurrent_ticks", _I, "ticks", 1, 1000000, "driver", "consecutive ticks above the limit that latch the over-current fault"),
     FieldSpec("final_approach_enabled", _B, "", None, None, "driver", "final-approach / hold stage at the end of a move"),
     FieldSpec("final_approach_window_counts", _I, "Hall counts", 1, 1000, "driver", "enter the final approach when the Hall error is within this many counts"),
@@ -100,6 +102,9 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("k_v0", _F, "A", 0.0, 100.0, "sdfc", "eq. (12) Coulomb friction gain"),
     FieldSpec("k_v", _F, "A*s/rad", 0.0, 1000.0, "sdfc", "eq. (12) viscous friction gain"),
     FieldSpec("k_g", _F, "A per G_k count", -10.0, 10.0, "sdfc", "eq. (12) gravity gain"),
+    FieldSpec("k_s", _F, "A", 0.0, 10.0, "sdfc",
+              "Stribeck extension of eq. (12): breakaway excess k_s*sgn(qd_d)*exp(-|qd_d|/v_s) (0: the paper's eq. 12)"),
+    FieldSpec("v_s", _F, "rad/s", 1e-4, 10.0, "sdfc", "Stribeck extension: decay speed v_s of the breakaway excess"),
 )
 
 SPEC: dict[str, FieldSpec] = {f.name: f for f in SCHEMA}
@@ -157,6 +162,7 @@ class FirmwareConfig:
     dynamics_stale_ticks: int
     overcurrent_limit_a: float
     overcurrent_ticks: int
+    current_offset_calibration_ticks: int
     final_approach_enabled: bool
     final_approach_window_counts: int
     final_approach_settle_ticks: int
@@ -169,6 +175,8 @@ class FirmwareConfig:
     k_v0: float
     k_v: float
     k_g: float
+    k_s: float
+    v_s: float
 
     @property
     def resolution_rad(self) -> float:
@@ -293,7 +301,8 @@ def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None
     values.update(driver["defaults"])
     values.update(driver[joint])
     gains = (description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6())[joint]
-    values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g)
+    values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g,
+                  k_s=gains.k_s, v_s=gains.v_s)
     values.update(overrides or {})
     names = {f.name for f in fields(FirmwareConfig)} - {"joint"}
     missing = sorted(names - values.keys())

@@ -42,6 +42,7 @@ _isfinite = math.isfinite
 
 # status bits as plain ints on the hot path
 _NOT_HOMED = int(Status.NOT_HOMED)
+_CALIBRATING = int(Status.CALIBRATING)
 _SETPOINT_MISSING = int(Status.SETPOINT_MISSING)
 _WATCHDOG = int(Status.WATCHDOG)
 _DYNAMICS_STALE = int(Status.DYNAMICS_STALE)
@@ -102,6 +103,8 @@ class JointFirmware:
         self.watchdog = CommandWatchdog(cfg.watchdog_ticks)
         self.overcurrent = OvercurrentMonitor(cfg.overcurrent_limit_a, cfg.overcurrent_ticks)
         self.homed = False
+        self._cal_left = 0
+        self.current_offset_a = 0.0
         self.fault = Fault.NONE
         self.ticks = 0
         self.M_k = 0
@@ -168,13 +171,19 @@ class JointFirmware:
         self._gear = cfg.gear_ratio
         self._model_sign = cfg.current_sign_method == "model"
         self._observer_emf = cfg.back_emf_estimate == "observer"
-        self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g)
+        self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s)
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
         """Homing reference at power-up: the Hall count nearest q0 [rad] that matches ``hall_code``."""
         self.hall.home(q0_rad, hall_code)
         self.homed = True
+        # current-sensor offset: measured with the bridge off (duty 0) for a few ticks, as a
+        # driver does at power-up; subtracted from every reading afterwards
+        self._cal_left = self.cfg.current_offset_calibration_ticks
+        self._cal_sum = 0.0
+        self._cal_n = 0
+        self.current_offset_a = 0.0
         q = self.hall.count * self._res
         self._sp = (q, 0.0, 0.0)
         self._hold_q = q
@@ -240,6 +249,20 @@ class JointFirmware:
             out = TickOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, _NOT_HOMED, 0)
             self.last = out
             return out
+        if self._cal_left > 0:
+            self._cal_left -= 1
+            self._cal_sum += current_a
+            self._cal_n += 1
+            if self._cal_left == 0:
+                self.current_offset_a = self._cal_sum / self._cal_n
+            q = self.hall.count * self._res
+            self.hall.update(hall_code, 0.0)
+            out = TickOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, 0.0, 0.0, _CALIBRATING, 0)
+            self.last = out
+            return out
+        current_a -= self.current_offset_a
+        if current_a < 0.0:
+            current_a = 0.0
         status = 0
         dt = self._dt
 
@@ -313,8 +336,8 @@ class JointFirmware:
         if i_ff_a is not None:
             i_sdfc = i_ff_a
         elif cfg.sdfc_enabled:
-            k_a0, k_a, k_v0, k_v, k_g = self._gains
-            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, self.M_k, self.G_k, qd_d, qdd_d)
+            k_a0, k_a, k_v0, k_v, k_g, k_s, v_s = self._gains
+            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, self.M_k, self.G_k, qd_d, qdd_d, k_s, v_s, v_edge)
         else:
             i_sdfc = 0.0
 

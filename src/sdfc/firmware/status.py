@@ -25,6 +25,7 @@ class Status(IntFlag):
     OVERCURRENT_WARN = 1 << 10  # measured current above the limit (counting towards the fault)
     FAULT = 1 << 11             # latched fault state (see Fault), duty 0
     LINK_ERROR = 1 << 12        # (SPI board) the last command frame was rejected
+    CALIBRATING = 1 << 13       # after home(): duty 0 while the current-sensor offset is measured
 
 
 class Fault(IntEnum):

@@ -1,0 +1,298 @@
+"""SDFC gain tuning, section 4.2, on the simulated arm through the drivers' own signals.
+
+The three procedures per joint, in the paper's order, each from what a real driver reports
+(the servo current I_servo, the commands, the Hall position, M_k and G_k): never from the
+simulator's ground truth.
+
+(a) Gravity, eq. (13), I_g = k_g G_k: at the joint's maximum-gravity posture (G_k = +-100).
+    The paper reads the holding current at rest. At rest static friction makes that current
+    anything within +-breakaway of the gravity current, so we sweep the joint slowly through
+    the posture in both directions and average the mean total currents (servo + SDFC) of the
+    two directions: friction enters them with opposite signs and cancels, gravity does not.
+    The SDFC runs with the current gain guesses meanwhile, so the low-gain servo only has to
+    make up their error (it converges in the sweep instead of after many seconds).
+    k_g = mean(I_total) / mean(G_k) over the sweep windows.
+(b) Friction, eq. (14), i_f = k_v0 sgn(qd) + k_v qd: constant-velocity runs in both
+    directions at several speeds (Figure 10), the mean servo current over the second half of
+    each run's constant-speed period, a linear regression per direction (slope k_v, intercept
+    k_v0), and the two directions averaged. The current regressed is the total current less
+    the gravity term k_g G_k (at constant speed the inertia term is zero): the servo's share
+    plus the friction guess the SDFC already supplies.
+(c) Inertia, eq. (15), i_inertia = (k_a0 + k_a M_k) qdd: k_a0 at the joint's lowest-inertia
+    posture, then k_a at its highest-inertia posture, each by minimising the mean |I_servo| over
+    the acceleration and deceleration intervals of a move (golden-section search).
+
+Gains are in SI (see sdfc.description.SdfcGains); the result is written in Table 6's layout.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, replace
+
+import numpy as np
+import yaml
+
+from sdfc import description, metrics, model, urdf
+from sdfc import trajectory as tj
+from sdfc.description import JOINTS, SdfcGains
+from sdfc.experiments import Session
+
+TICK_S = 0.001
+FRICTION_SPEEDS_DEG_S = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+
+
+def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains) -> Session:
+    """A Session started at ``pose`` with ``gains`` for every joint and ``joint_gains`` for ``joint``."""
+    over = {}
+    for j in JOINTS:
+        g = joint_gains if j == joint else gains[j]
+        over[j] = asdict(g)
+    return Session(compensator="sdfc", seed=seed, keyframe=list(pose), firmware_overrides=over)
+
+
+def _window_mean(log, stream_fn, k0: int, k1: int) -> float:
+    ticks = log.ticks("driver_state")
+    i0, i1 = np.searchsorted(ticks, [k0, k1])
+    return float(np.mean(stream_fn()[i0:i1]))
+
+
+def _posture_extremes(chain, ranges):
+    """Per joint: poses of max |G_k|, max M_k and min M_k over the work ranges."""
+    maxima = model.table5_maxima(chain, ranges)
+    return maxima
+
+
+def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float = 4.0,
+                 speed_deg_s: float = 8.0) -> tuple[float, dict]:
+    """(a) k_g [A per G_k count] from slow sweeps through ``pose`` in both directions."""
+    j = JOINTS.index(joint)
+    g0 = gains[joint]
+    r_lo, r_hi = description.load_work_ranges()[joint]
+    span = math.radians(2 * sweep_deg)
+    a = min(max(pose[j] - span / 2, r_lo + 1e-3), r_hi - 1e-3 - span)  # stay inside the work range
+    lo = list(pose)
+    lo[j] = a
+    hi = list(pose)
+    hi[j] = a + span
+    s = _session(gains, lo, seed, joint, g0)
+    s.run_for(2.0)
+    frac = speed_deg_s / 60.0
+    currents, g_ks = [], []
+    for target in (hi, lo, hi, lo):
+        ev = s.move(target, frac, joint)
+        k0, k1 = ev["accel_end"], ev["decel_start"]
+        mid0 = k0 + (k1 - k0) // 3           # skip the servo's settling after the ramp
+        currents.append(_window_mean(s.log, lambda: s.log.driver(j, "i_total_a"), mid0, k1))
+        dyn = s.log.array("dynamics")
+        sel = (dyn[:, 0] >= mid0) & (dyn[:, 0] < k1)
+        g_ks.append(float(np.mean(dyn[sel, 1 + 7 + j])))
+    i_g = float(np.mean(currents))
+    G_k = float(np.mean(g_ks))
+    if abs(G_k) < 1.0:
+        return 0.0, {"i_g_a": i_g, "G_k": G_k, "note": "no gravity torque on this joint"}
+    return i_g / G_k, {"i_g_a": i_g, "G_k": G_k, "sweep_currents_a": currents}
+
+
+def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float = 80.0,
+                  speeds_deg_s=FRICTION_SPEEDS_DEG_S) -> tuple[tuple[float, float], dict]:
+    """(b) (k_v0 [A], k_v [A*s/rad]) by regression of the constant-speed servo current (eq. 14)."""
+    j = JOINTS.index(joint)
+    g0 = gains[joint]
+    ranges = description.load_work_ranges()
+    lo_r, hi_r = ranges[joint]
+    mid = min(max(pose[j], lo_r + math.radians(span_deg / 2 + 2)), hi_r - math.radians(span_deg / 2 + 2))
+    a = list(pose)
+    a[j] = mid - math.radians(span_deg / 2)
+    b = list(pose)
+    b[j] = mid + math.radians(span_deg / 2)
+    s = _session(gains, a, seed, joint, g0)
+    s.run_for(1.0)
+    pts = {+1: ([], []), -1: ([], [])}
+    for v in speeds_deg_s:
+        for target, sign in ((b, +1), (a, -1)):
+            ev = s.move(target, v / 60.0, joint)
+            k0, k1 = ev["accel_end"], ev["decel_start"]
+            if k1 - k0 < 100:
+                continue
+            half = (k0 + k1) // 2
+            dyn = s.log.array("dynamics")
+            sel = (dyn[:, 0] >= half) & (dyn[:, 0] < k1)
+            i_grav = g0.k_g * float(np.mean(dyn[sel, 1 + 7 + j])) if sel.any() else 0.0
+            i_f = _window_mean(s.log, lambda: s.log.driver(j, "i_total_a"), half, k1) - i_grav
+            pts[sign][0].append(math.radians(v))
+            pts[sign][1].append(sign * i_f)   # magnitude along the direction of motion
+            s.run_for(0.3)
+    fits = {}
+    for sign, (vs, cs) in pts.items():
+        slope, intercept = np.polyfit(np.array(vs), np.array(cs), 1)
+        fits[sign] = (float(intercept), float(slope))
+    k_v0 = 0.5 * (fits[+1][0] + fits[-1][0])
+    k_v = 0.5 * (fits[+1][1] + fits[-1][1])
+    data = {"v_pos_rad_s": pts[+1][0], "i_pos_a": pts[+1][1], "v_neg_rad_s": pts[-1][0],
+            "i_neg_a": pts[-1][1], "fit_pos": fits[+1], "fit_neg": fits[-1]}
+    return (k_v0, k_v), data
+
+
+def _servo_cost(joint: str, gains: dict, pose, joint_gains: SdfcGains, seed: int,
+                distance_deg: float) -> float:
+    """Mean |I_servo| [A] over the accel and decel intervals of one move of ``joint`` from ``pose``."""
+    j = JOINTS.index(joint)
+    ranges = description.load_work_ranges()
+    lo_r, hi_r = ranges[joint]
+    start = list(pose)
+    target = list(pose)
+    if pose[j] + math.radians(distance_deg) <= hi_r:
+        target[j] = pose[j] + math.radians(distance_deg)
+    else:
+        target[j] = pose[j] - math.radians(distance_deg)
+    s = _session(gains, start, seed, joint, joint_gains)
+    s.run_for(0.5)
+    ev = s.move(target, 1.0, joint)
+    s.run_for(0.3)
+    i_servo = np.abs(s.log.driver(j, "i_servo_a"))
+    ticks = s.log.ticks("driver_state")
+    a0, a1, d0, d1 = np.searchsorted(ticks, [ev["start"], ev["accel_end"], ev["decel_start"], ev["end"] + 200])
+    return float(np.mean(np.concatenate([i_servo[a0:a1], i_servo[d0:d1]])))
+
+
+def _golden(f, lo: float, hi: float, iters: int) -> tuple[float, list]:
+    phi = (math.sqrt(5) - 1) / 2
+    a, b = lo, hi
+    c, d = b - phi * (b - a), a + phi * (b - a)
+    fc, fd = f(c), f(d)
+    trace = [(c, fc), (d, fd)]
+    for _ in range(iters):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - phi * (b - a)
+            fc = f(c)
+            trace.append((c, fc))
+        else:
+            a, c, fc = c, d, fd
+            d = a + phi * (b - a)
+            fd = f(d)
+            trace.append((d, fd))
+    return (c if fc < fd else d), trace
+
+
+def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_high: float,
+                 seed: int = 0, iters: int = 6, distance_deg: float = 60.0) -> tuple[tuple[float, float], dict]:
+    """(c) k_a0 at the low-inertia pose, then k_a at the high-inertia pose (eq. 15)."""
+    g = gains[joint]
+    scale = max(abs(g.k_a0) * 4.0, 0.05)
+    k_a0, trace0 = _golden(lambda x: _servo_cost(joint, gains, pose_low, replace(g, k_a0=x, k_a=0.0), seed,
+                                                 distance_deg), 0.0, scale, iters)
+    k_a = 0.0
+    trace1 = []
+    if M_high - M_low >= 5.0:
+        total_hi = k_a0 + g.k_a * M_high
+        span = max(abs(total_hi) * 3.0, 0.05)
+
+        def cost_hi(x):
+            return _servo_cost(joint, gains, pose_high, replace(g, k_a0=k_a0, k_a=(x - k_a0) / M_high), seed,
+                               distance_deg)
+        total, trace1 = _golden(cost_hi, k_a0, k_a0 + span, iters)
+        k_a = (total - k_a0) / M_high
+    return (k_a0, k_a), {"trace_k_a0": trace0, "trace_k_a_total": trace1, "M_low": M_low, "M_high": M_high}
+
+
+def write_gains(path, gains: dict, provenance: str) -> None:
+    """Write SI gains in Table 6's layout (k_g, k_v, k_v0, k_a, k_a0 per joint)."""
+    doc = {
+        "units": {"k_g": "A per G_k count", "k_v": "A*s/rad", "k_v0": "A", "k_a": "A*s^2/rad per M_k count",
+                  "k_a0": "A*s^2/rad"},
+        "provenance": provenance,
+        "gains": {j: {k: float(getattr(gains[j], k)) for k in description.GAIN_NAMES + description.EXTENSION_GAIN_NAMES}
+                  for j in JOINTS},
+    }
+    with open(path, "w") as fh:
+        fh.write("# SDFC gains, eq. (12), in SI; Table 6's layout. Written by `sdfc tune`.\n")
+        yaml.safe_dump(doc, fh, sort_keys=False)
+
+
+def _min_inertia_pose(chain, ranges, joint: str, pose_max):
+    """A low-inertia posture for k_a0: joints beyond ``joint`` folded so M_k is smallest
+    (coarse grid over the next two joints that move mass; others at 0)."""
+    j = JOINTS.index(joint)
+    best, best_pose = math.inf, None
+    cand = [x for x in range(j + 1, len(JOINTS))][:3]
+    grids = []
+    for c in cand:
+        lo, hi = ranges[JOINTS[c]]
+        grids.append(np.linspace(max(lo, -math.pi / 2), min(hi, math.pi / 2), 7))
+    import itertools
+
+    for combo in itertools.product(*grids) if grids else [()]:
+        q = [0.0] * len(JOINTS)
+        for c, v in zip(cand, combo):
+            q[c] = float(v)
+        q[j] = float(np.clip(pose_max[j], *ranges[joint]))
+        M, _ = model.mk_gk(chain, q)
+        if M[j] < best:
+            best, best_pose = M[j], q
+    return best_pose
+
+
+def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress=print) -> tuple[dict, dict]:
+    """Section 4.2 for every joint: returns (gains per joint, fit data per joint)."""
+    chain = urdf.load_chain(description.urdf_path())
+    ranges = description.load_work_ranges()
+    P = description.load_normalisers()
+    ext = model.table5_maxima(chain, ranges)
+    gains = dict(initial or description.gains_from_table6())
+    data = {}
+    for joint in joints:
+        j = JOINTS.index(joint)
+        P_M, P_G = P[joint]
+        d = data[joint] = {}
+        pose_g = ext[joint]["G_k_pose"]
+        if P_G > 0:
+            k_g, d["gravity"] = tune_gravity(joint, gains, pose_g, seed)
+        else:
+            k_g, d["gravity"] = 0.0, {"note": "P_G = 0: no gravity torque on this joint (Table 5)"}
+        gains[joint] = replace(gains[joint], k_g=k_g)
+        progress(f"tune {joint}: k_g = {k_g:.6g} A/count")
+        pose_f = list(description.load_postures()["home"])
+        (k_v0, k_v), d["friction"] = tune_friction(joint, gains, pose_f, seed)
+        gains[joint] = replace(gains[joint], k_v0=k_v0, k_v=k_v)
+        progress(f"tune {joint}: k_v0 = {k_v0:.4g} A, k_v = {k_v:.4g} A*s/rad")
+        pose_hi = ext[joint]["M_k_pose"]
+        pose_lo = _min_inertia_pose(chain, ranges, joint, pose_hi)
+        M_lo = model.normalise([model.mk_gk(chain, pose_lo)[0][j]], [P_M])[0]
+        M_hi = model.normalise([model.mk_gk(chain, pose_hi)[0][j]], [P_M])[0]
+        (k_a0, k_a), d["inertia"] = tune_inertia(joint, gains, pose_lo, pose_hi, M_lo, M_hi, seed)
+        gains[joint] = replace(gains[joint], k_a0=k_a0, k_a=k_a)
+        progress(f"tune {joint}: k_a0 = {k_a0:.4g}, k_a = {k_a:.4g} A*s^2/rad(/count)")
+    return gains, data
+
+
+def main_tune(out_path=None, seed: int = 0, joints=None) -> dict:
+    """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10."""
+    import json
+    import pathlib
+
+    from sdfc.experiments import default_gains_path
+
+    out_path = pathlib.Path(out_path or default_gains_path())
+    joints = tuple(joints or JOINTS)
+    initial = description.gains_from_table6()
+    if out_path.is_file():
+        try:
+            initial.update(description.load_sdfc_gains(out_path))
+        except Exception:  # noqa: BLE001 - a broken old file is replaced, not trusted
+            pass
+    gains, data = tune_all(seed, joints, initial)
+    write_gains(out_path, gains, provenance=f"sdfc tune --seed {seed} (section 4.2 procedures on the simulated arm)")
+    fit_path = out_path.with_suffix(".fits.json")
+    fit_path.write_text(json.dumps(data, indent=1, default=float))
+    try:
+        from sdfc import plots
+
+        plots.plot_friction({j: {"v": data[j]["friction"]["v_pos_rad_s"] + [-v for v in data[j]["friction"]["v_neg_rad_s"]],
+                                 "i": data[j]["friction"]["i_pos_a"] + [-i for i in data[j]["friction"]["i_neg_a"]],
+                                 "fit_pos": data[j]["friction"]["fit_pos"], "fit_neg": data[j]["friction"]["fit_neg"]}
+                             for j in joints}, out_path.with_suffix(".figure10.png"))
+    except Exception as exc:  # noqa: BLE001
+        print(f"tune: Figure 10 not drawn: {exc}")
+    print(f"tune: gains written to {out_path}; fits to {fit_path}")
+    return gains
