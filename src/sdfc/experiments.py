@@ -1,0 +1,257 @@
+"""The paper's experiments (section 4.3 and 6) on the simulated arm, in-process (ROS-free).
+
+A :class:`Session` is one simulated arm driven by seven emulated drivers under one compensator:
+``sdfc`` (eq. 12 with the tuned gains), ``none`` (the low-gain servo loops alone, with velocity
+feedforward) or ``model`` (the full rigid-body model, Pinocchio RNEA with the URDF's parameters,
+as a current feedforward in place of the SDFC: what a user would pick instead). Sessions move
+the arm with the trajectory generator and write ``move`` / ``measure`` events into the RunLog
+from which :mod:`sdfc.metrics` computes the figures.
+
+Experiments:
+  phase        Figure 12: J1 0 -> 90 deg at 60 deg/s, the dynamic error and the delay.
+  single-axis  experiment 1: random targets per joint in Table 8's range, accel 0.5 s,
+               decel 1 s, speeds 20-100 % of 60 deg/s in 10 % steps; steady-state errors.
+  multi-axis   experiment 2: P1 -> P2 -> P3 -> P4 cycles at 60 deg/s; steady-state errors.
+  efficiency   experiment 3: each joint 0 -> 90 deg at 60 deg/s (J2: 0 -> -90 deg, its range),
+               E of eq. (16) in periods I (accel), II (constant speed), III (decel).
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+import random
+import time
+from dataclasses import dataclass, field
+
+from sdfc import bus, description, metrics
+from sdfc import trajectory as tj
+from sdfc.description import JOINTS
+from sdfc.harness import Harness, Kinematics
+from sdfc.runlog import RunLog
+
+COMPENSATORS = ("sdfc", "none", "model")
+EXPERIMENTS = ("phase", "single-axis", "multi-axis", "efficiency")
+TICK_S = bus.TICK_S
+SETTLE_S = 1.0     # wait after a trajectory ends before measuring the steady state [s]
+MEASURE_S = 0.2    # steady-state window [s]
+
+
+def default_gains_path() -> pathlib.Path:
+    """The committed tuned SDFC gains (SI, Table 6's layout), written by ``sdfc tune``."""
+    return description.config_path("sdfc_gains_tuned.yaml")
+
+
+class RigidBodyFeedforward:
+    """The ``model`` compensator: I_ff = RNEA(q_hall, qd_d, qdd_d) / (k_t * r) per joint [A].
+
+    Pinocchio with the URDF's parameters (the same point of view as the SDFC: commands for
+    velocity and acceleration, Hall positions for the pose), no friction, no rotor inertia.
+    """
+
+    def __init__(self, motors):
+        import numpy as np
+        import pinocchio as pin
+
+        self._pin = pin
+        self._np = np
+        self.model = pin.buildModelFromUrdf(str(description.urdf_path()))
+        self.data = self.model.createData()
+        self.scale = [1.0 / (motors[j].k_t * motors[j].gear_ratio) for j in JOINTS]
+
+    def __call__(self, tick, q_hall, q_d, qd_d, qdd_d):
+        np = self._np
+        tau = self._pin.rnea(self.model, self.data, np.asarray(q_hall), np.asarray(qd_d), np.asarray(qdd_d))
+        return [float(t) * s for t, s in zip(tau, self.scale)]
+
+
+@dataclass
+class Session:
+    """One simulated arm + drivers + controller, stepped in-process in lock-step."""
+
+    compensator: str = "sdfc"
+    seed: int = 0
+    keyframe: str = "home"
+    gains_path: pathlib.Path | None = None
+    firmware_overrides: dict = field(default_factory=dict)
+    plant_params: object = None
+    record_every: int = 1
+
+    def __post_init__(self):
+        from sdfc.firmware import config as fw_config
+        from sdfc.firmware.joint_firmware import JointFirmware
+        from sdfc.plant.arm import ArmPlant
+        from sdfc import urdf
+
+        if self.compensator not in COMPENSATORS:
+            raise ValueError(f"compensator must be one of {COMPENSATORS}, got {self.compensator!r}")
+        gains = self.gains_path
+        if gains is None and default_gains_path().is_file():
+            gains = default_gains_path()
+        self.gains_path = gains
+        self.plant = ArmPlant(self.plant_params, seed=self.seed, keyframe=self.keyframe)
+        self.motors = description.load_motors()
+        q0 = self.plant.truth().q  # homing reference: the arm is started in a known posture
+        frames = self.plant.sensor_frames()
+        self.firmwares = []
+        for j, name in enumerate(JOINTS):
+            over = dict(self.firmware_overrides.get(name, {}))
+            over.update(self.firmware_overrides.get("*", {}))
+            if self.compensator != "sdfc":
+                over["sdfc_enabled"] = False
+            cfg = fw_config.load(name, overrides=over, gains_path=gains)
+            fw = JointFirmware(cfg)
+            fw.home(q0[j], frames[j].hall_code)
+            self.firmwares.append(fw)
+        chain = urdf.load_chain(description.urdf_path())
+        self.kinematics = Kinematics(chain, description.load_normalisers())
+        self.generator = tj.TrajectoryGenerator(tj.JointLimits.from_description(), tj.RampTimes(0.5, 1.0))
+        self.q_home = list(q0)
+        self.traj = tj.Trajectory([fw.q_hall_rad for fw in self.firmwares], 0.0)
+        self.log = RunLog(meta={"compensator": self.compensator, "seed": self.seed,
+                                "keyframe": self.keyframe, "gains": str(gains) if gains else "table6"})
+        ff = RigidBodyFeedforward(self.motors) if self.compensator == "model" else None
+        self.harness = Harness(self.plant, self.firmwares, self.kinematics, self._setpoints, self.log,
+                               feedforward_fn=ff, record_every=self.record_every)
+
+    def _setpoints(self, k: int):
+        return self.traj.sample(k * TICK_S)
+
+    @property
+    def tick(self) -> int:
+        return self.plant.tick
+
+    def run_for(self, seconds: float) -> None:
+        self.harness.run(int(round(seconds / TICK_S)))
+
+    def move(self, target: list[float], speed_fraction: float = 1.0, joint: str | None = None,
+             ramp: tj.Ramp | None = None) -> dict:
+        """Plan a move to ``target`` [rad, 7 joints] from the current desired state, starting at
+        the current tick, run it to its end, and log a ``move`` event with its periods."""
+        k0 = self.tick
+        goal = self.generator.make_goal(JOINTS, [target], speed_fraction=speed_fraction, ramp=ramp)
+        self.traj = self.generator.plan(goal, k0 * TICK_S, self.traj)
+        if not self.traj.segments or self.traj.segments[-1].t_end <= k0 * TICK_S:
+            ev = {"joint": joint, "start": k0, "accel_end": k0, "decel_start": k0, "end": k0,
+                  "target_rad": list(target), "speed_fraction": speed_fraction}
+            self.log.event(k0, "move", **ev)
+            return ev  # already there: nothing to move
+        seg = self.traj.segments[-1]
+
+        def tick_of(t):
+            return int(math.ceil(t / TICK_S - 1e-9))
+        ev = {"joint": joint, "start": tick_of(seg.t_start), "accel_end": tick_of(seg.t_accel_end),
+              "decel_start": tick_of(seg.t_decel_start), "end": tick_of(seg.t_end),
+              "target_rad": list(target), "speed_fraction": speed_fraction}
+        self.log.event(k0, "move", **ev)
+        self.harness.run(ev["end"] - self.tick)
+        return ev
+
+    def measure(self, joints, target: list[float], settle_s: float = SETTLE_S,
+                window_s: float = MEASURE_S) -> None:
+        """Wait ``settle_s`` then log a steady-state window of ``window_s`` for ``joints``."""
+        self.run_for(settle_s)
+        k = self.tick
+        self.run_for(window_s)
+        self.log.event(k, "measure", joints=list(joints), **{"from": k, "to": self.tick},
+                       target_rad={j: target[JOINTS.index(j)] for j in joints})
+
+
+# --- the experiments ---------------------------------------------------------------------------
+def _deg(v):
+    return [math.radians(x) for x in v]
+
+
+def run_phase(session: Session, joint: str = "J1", distance_deg: float = 90.0) -> dict:
+    """Figure 12: one joint 0 -> 90 deg at 60 deg/s (accel 0.5 s, decel 1 s)."""
+    session.run_for(0.5)
+    target = list(session.traj.q_final)
+    target[JOINTS.index(joint)] += math.radians(distance_deg)
+    session.move(target, 1.0, joint)
+    session.measure([joint], target)
+    return {joint: metrics.phase(session.log, joint) | metrics.accuracy(session.log, joint)}
+
+
+def run_efficiency(session: Session, joints=JOINTS) -> dict:
+    """Experiment 3: each joint 0 -> 90 deg at 60 deg/s from home (J2 to -90 deg: its range)."""
+    ranges = description.load_work_ranges()
+    out = {}
+    session.run_for(0.5)
+    for joint in joints:
+        j = JOINTS.index(joint)
+        target = list(session.q_home)
+        lo, hi = ranges[joint]
+        sign = 1.0 if hi >= math.radians(90.0) else -1.0
+        target[j] = sign * math.radians(90.0)
+        session.move(target, 1.0, joint)
+        session.measure([joint], target, settle_s=0.5)
+        ev = metrics.moves(session.log, joint)[-1]
+        out[joint] = metrics.efficiency(_only(session.log, ev), joint)
+        home = list(session.q_home)
+        session.move(home, 1.0, None)
+        session.run_for(0.3)
+    return out
+
+
+def _only(log: RunLog, ev: dict) -> RunLog:
+    """A view of ``log`` whose events are just ``ev`` (metrics take a joint's first move)."""
+    view = RunLog(meta=log.meta, events=[ev], _streams=log._streams)
+    return view
+
+
+def single_axis_targets(seed: int, joints=JOINTS, n_targets: int = 20) -> dict:
+    """Experiment 1's random targets [rad] and speed fractions per joint, from the seed."""
+    rng = random.Random(seed)
+    ranges = description.load_work_ranges()
+    plan = {}
+    for joint in joints:
+        lo, hi = ranges[joint]
+        plan[joint] = [(rng.uniform(lo, hi), rng.choice([0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0]))
+                       for _ in range(n_targets)]
+    return plan
+
+
+def run_single_axis(session: Session, joints=JOINTS, n_targets: int = 20) -> dict:
+    """Experiment 1: per joint, n random targets in its range; the others hold at home."""
+    plan = single_axis_targets(session.seed, joints, n_targets)
+    session.run_for(0.5)
+    out = {}
+    for joint in joints:
+        j = JOINTS.index(joint)
+        for q_t, frac in plan[joint]:
+            target = list(session.q_home)
+            target[j] = q_t
+            session.move(target, frac, joint)
+            session.measure([joint], target)
+        out[joint] = metrics.accuracy(session.log, joint)
+        session.move(list(session.q_home), 1.0, None)
+    return out
+
+
+def run_multi_axis(session: Session, cycles: int = 100) -> dict:
+    """Experiment 2: P1 -> P2 -> P3 -> P4, ``cycles`` times at 60 deg/s; every joint measured."""
+    postures = description.load_postures()
+    session.run_for(0.5)
+    for _ in range(cycles):
+        for name in ("P1", "P2", "P3", "P4"):
+            target = postures[name]
+            session.move(target, 1.0, None)
+            session.measure(JOINTS, target)
+    return {j: metrics.accuracy(session.log, j) for j in JOINTS}
+
+
+RUNNERS = {"phase": run_phase, "single-axis": run_single_axis, "multi-axis": run_multi_axis,
+           "efficiency": run_efficiency}
+
+
+def run(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, **kwargs) -> tuple[dict, RunLog]:
+    """Run one experiment in-process; returns (report dict in report.json's schema, RunLog)."""
+    if name not in RUNNERS:
+        raise ValueError(f"experiment must be one of {EXPERIMENTS}, got {name!r}")
+    t0 = time.perf_counter()
+    session = Session(compensator=compensator, seed=seed, gains_path=gains_path)
+    joints = RUNNERS[name](session, **kwargs)
+    report = {"experiment": name, "compensator": compensator, "mode": "inprocess", "seed": seed,
+              "sim_seconds": session.tick * TICK_S, "wall_seconds": time.perf_counter() - t0,
+              "gains": session.log.meta["gains"], "joints": joints}
+    session.log.meta.update({k: v for k, v in report.items() if k != "joints"})
+    return report, session.log
