@@ -13,6 +13,8 @@
 # errors are corrected at all; J1 still lags 12.5 deg at 60 deg/s without the SDFC, the paper's
 # low-gain signature), position gain 4 /s, current-loop integral x2.7 on datasheet R, back-EMF
 # feedforward from the filtered Hall velocity (the observer variant erred more at start-up).
+# Wrist joints J5-J7: their friction currents are as large as J1's (sdfc_sim README) although
+# their inertia is tiny, so their velocity P gains follow friction, not inertia: 0.6-0.8.
 # How the initial gains were chosen (hand-set, before the tuning issue; see CALIBRATION.md):
 #  - position gain ~2 /s, velocity PI ~0.5 Hz bandwidth on an assumed joint-side inertia
 #    (link, Table 5 / 2, plus an assumed reflected rotor inertia): kp = 2*pi*0.5*J/(k_t*N),
@@ -56,6 +58,7 @@
       dynamics_stale_ticks: 60
       overcurrent_ticks: 50
       current_offset_calibration_ticks: 20
+      current_offset_max_a: 0.15
       final_approach_enabled: true
       final_approach_window_counts: 10
       final_approach_settle_ticks: 200
@@ -106,8 +109,8 @@
       motor_resistance_ohm: 1.45
       motor_inductance_h: 0.00045
       position_loop_limit_rad_s: 2.0
-      velocity_kp_a_per_rad_s: 0.168
-      velocity_ki_a_per_rad: 0.07
+      velocity_kp_a_per_rad_s: 0.6
+      velocity_ki_a_per_rad: 0.5
       current_ki_v_per_a_s: 270.0
       velocity_lpf_k_t_hz_per_rad_s: 9.5
       overcurrent_limit_a: 6.5
@@ -117,8 +120,8 @@
       motor_resistance_ohm: 1.45
       motor_inductance_h: 0.00045
       position_loop_limit_rad_s: 2.0
-      velocity_kp_a_per_rad_s: 0.12
-      velocity_ki_a_per_rad: 0.05
+      velocity_kp_a_per_rad_s: 0.6
+      velocity_ki_a_per_rad: 0.5
       current_ki_v_per_a_s: 270.0
       velocity_lpf_k_t_hz_per_rad_s: 9.5
       overcurrent_limit_a: 6.5
@@ -128,8 +131,8 @@
     J6:
       motor_resistance_ohm: 1.45
       motor_inductance_h: 0.00045
-      velocity_kp_a_per_rad_s: 0.264
-      velocity_ki_a_per_rad: 0.11
+      velocity_kp_a_per_rad_s: 0.8
+      velocity_ki_a_per_rad: 0.5
       current_ki_v_per_a_s: 270.0
       velocity_lpf_k_t_hz_per_rad_s: 23.0
       overcurrent_limit_a: 6.5

@@ -39,15 +39,22 @@ from sdfc.experiments import Session
 
 TICK_S = 0.001
 FRICTION_SPEEDS_DEG_S = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
+STRIBECK_V_S = 0.02  # [rad/s] fading speed of the breakaway term (about 1 deg/s at the joint)
 
 
 def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains) -> Session:
-    """A Session started at ``pose`` with ``gains`` for every joint and ``joint_gains`` for ``joint``."""
+    """A Session with ``gains`` for every joint and ``joint_gains`` for ``joint``, powered up at
+    home (where the drivers calibrate their current sensors at rest, as on the real arm) and
+    then moved to ``pose`` and settled."""
     over = {}
     for j in JOINTS:
         g = joint_gains if j == joint else gains[j]
         over[j] = asdict(g)
-    return Session(compensator="sdfc", seed=seed, keyframe=list(pose), firmware_overrides=over)
+    s = Session(compensator="sdfc", seed=seed, keyframe="home", firmware_overrides=over)
+    s.run_for(0.1)
+    s.move(list(pose), 0.5, None)
+    s.run_for(0.5)
+    return s
 
 
 def _window_mean(log, stream_fn, k0: int, k1: int) -> float:
@@ -62,14 +69,34 @@ def _posture_extremes(chain, ranges):
     return maxima
 
 
-def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float = 4.0,
-                 speed_deg_s: float = 8.0) -> tuple[float, dict]:
+SWEEP_RAMP = tj.RampTimes(0.2, 0.2)  # short ramps: the sweeps are about their constant-speed part
+
+
+def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float = 6.0,
+                 speed_deg_s: float = 6.0, margin_deg: float = 12.0, passes: int = 1) -> tuple[float, dict]:
+    """(a) k_g, in ``passes`` rounds (each starts from the last round's k_g, so the low-gain
+    servo's sag under a wrong guess shrinks); the sweep stays ``margin_deg`` inside the work
+    range, because maximum-gravity postures lie on its edge and a sagging joint resting on its
+    end stop would carry part of its load on the stop instead of the motor."""
+    g = dict(gains)
+    data = {}
+    k_g = gains[joint].k_g
+    for p in range(passes):
+        g[joint] = replace(gains[joint], k_g=k_g)
+        k_g, data[f"pass{p + 1}"] = _gravity_pass(joint, g, pose, seed, sweep_deg, speed_deg_s, margin_deg)
+        if data[f"pass{p + 1}"].get("note"):
+            break
+    return k_g, data
+
+
+def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg) -> tuple[float, dict]:
     """(a) k_g [A per G_k count] from slow sweeps through ``pose`` in both directions."""
     j = JOINTS.index(joint)
     g0 = gains[joint]
     r_lo, r_hi = description.load_work_ranges()[joint]
     span = math.radians(2 * sweep_deg)
-    a = min(max(pose[j] - span / 2, r_lo + 1e-3), r_hi - 1e-3 - span)  # stay inside the work range
+    m = math.radians(margin_deg)
+    a = min(max(pose[j] - span / 2, r_lo + m), r_hi - m - span)  # stay inside the work range
     lo = list(pose)
     lo[j] = a
     hi = list(pose)
@@ -79,9 +106,9 @@ def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float 
     frac = speed_deg_s / 60.0
     currents, g_ks = [], []
     for target in (hi, lo, hi, lo):
-        ev = s.move(target, frac, joint)
+        ev = s.move(target, frac, joint, ramp=SWEEP_RAMP)
         k0, k1 = ev["accel_end"], ev["decel_start"]
-        mid0 = k0 + (k1 - k0) // 3           # skip the servo's settling after the ramp
+        mid0 = k0 + (k1 - k0) * 2 // 5       # skip the servo's settling after the ramp
         currents.append(_window_mean(s.log, lambda: s.log.driver(j, "i_total_a"), mid0, k1))
         dyn = s.log.array("dynamics")
         sel = (dyn[:, 0] >= mid0) & (dyn[:, 0] < k1)
@@ -119,11 +146,22 @@ def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float 
             sel = (dyn[:, 0] >= half) & (dyn[:, 0] < k1)
             i_grav = g0.k_g * float(np.mean(dyn[sel, 1 + 7 + j])) if sel.any() else 0.0
             i_f = _window_mean(s.log, lambda: s.log.driver(j, "i_total_a"), half, k1) - i_grav
-            pts[sign][0].append(math.radians(v))
+            ticks = s.log.ticks("driver_state")
+            i0, i1 = np.searchsorted(ticks, [half, k1 - 1])
+            q_h = s.log.driver(j, "q_hall_rad")
+            v_meas = abs(q_h[i1] - q_h[i0]) / ((ticks[i1] - ticks[i0]) * TICK_S)  # Hall speed over the window
+            if v_meas < 0.5 * math.radians(v):
+                continue  # the joint did not follow the command (stuck or stick-slip): no point
+            pts[sign][0].append(v_meas)
             pts[sign][1].append(sign * i_f)   # magnitude along the direction of motion
             s.run_for(0.3)
     fits = {}
     for sign, (vs, cs) in pts.items():
+        if len(vs) < 2:
+            g = gains[joint]
+            return (g.k_v0, g.k_v), {"note": f"direction {sign:+d}: the joint followed fewer than 2 runs; "
+                                             "gains kept", "v_pos_rad_s": [], "i_pos_a": [], "v_neg_rad_s": [],
+                                     "i_neg_a": [], "fit_pos": (g.k_v0, g.k_v), "fit_neg": (g.k_v0, g.k_v)}
         slope, intercept = np.polyfit(np.array(vs), np.array(cs), 1)
         fits[sign] = (float(intercept), float(slope))
     k_v0 = 0.5 * (fits[+1][0] + fits[-1][0])
@@ -131,6 +169,49 @@ def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float 
     data = {"v_pos_rad_s": pts[+1][0], "i_pos_a": pts[+1][1], "v_neg_rad_s": pts[-1][0],
             "i_neg_a": pts[-1][1], "fit_pos": fits[+1], "fit_neg": fits[-1]}
     return (k_v0, k_v), data
+
+
+def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: float = 1.0) -> tuple[float, dict]:
+    """Extension: k_s [A], the breakaway excess over k_v0 for the Stribeck term.
+
+    From rest, a slow current ramp in each direction until the joint breaks away: the SDFC is
+    the ramp generator (k_v0 = k_s = 0 and a large temporary k_v, so I_sdfc = k_v * qd_d grows
+    with the commanded velocity of a move with a 2 s acceleration). The total current less the
+    gravity term at the first Hall edge is the breakaway current; k_s = mean - k_v0.
+    """
+    j = JOINTS.index(joint)
+    accel_s = 2.0
+    ranges = description.load_work_ranges()
+    lo_r, hi_r = ranges[joint]
+    span = math.radians(20.0)
+    start = list(pose)
+    start[j] = min(max(pose[j], lo_r + span + 0.05), hi_r - span - 0.05)
+    v_peak = math.radians(60.0)
+    g0 = replace(gains[joint], k_v0=0.0, k_s=0.0, k_v=ramp_a_per_s * accel_s / v_peak)
+    s = _session(gains, start, seed, joint, g0)
+    s.run_for(1.0)
+    breaks = []
+    for sign in (+1, -1):
+        target = list(s.traj.q_final)
+        target[j] += sign * span
+        k0 = s.tick
+        q0 = s.firmwares[j].q_hall_rad
+        s.move(target, 1.0, joint, ramp=tj.RampTimes(accel_s, 1.0))
+        ticks = s.log.ticks("driver_state")
+        i0 = int(np.searchsorted(ticks, k0))
+        q_h = s.log.driver(j, "q_hall_rad")[i0:]
+        moved = np.nonzero(np.abs(q_h - q0) > 1e-12)[0]
+        if moved.size:
+            i = i0 + int(moved[0])
+            dyn = s.log.array("dynamics")
+            before = dyn[dyn[:, 0] <= ticks[i]]
+            G_k = float(before[-1, 1 + 7 + j]) if before.size else 0.0
+            breaks.append(sign * (float(s.log.driver(j, "i_total_a")[i]) - g0.k_g * G_k))
+        s.run_for(0.5)
+    if not breaks:
+        return 0.0, {"note": "no breakaway seen"}
+    i_break = float(np.mean(breaks))
+    return max(0.0, i_break - gains[joint].k_v0), {"i_break_a": breaks}
 
 
 def _servo_cost(joint: str, gains: dict, pose, joint_gains: SdfcGains, seed: int,
@@ -233,36 +314,51 @@ def _min_inertia_pose(chain, ranges, joint: str, pose_max):
     return best_pose
 
 
-def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress=print) -> tuple[dict, dict]:
-    """Section 4.2 for every joint: returns (gains per joint, fit data per joint)."""
+def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress=print,
+             rounds: int = 2) -> tuple[dict, dict]:
+    """Section 4.2 for every joint, ``rounds`` times ("this process was repeated for further
+    adjustment"): returns (gains per joint, fit data per joint and round).
+
+    Why more than one round: on most joints static friction exceeds gravity, so with untuned
+    friction gains the low-gain servo cannot move the joint through the gravity sweep at all.
+    Round 1's friction fit does not need good gravity gains (gravity errors enter the two
+    directions' intercepts with opposite signs and cancel in their average), so round 2's
+    gravity sweep runs with working friction feedforward. Inertia is tuned in the last round,
+    when gravity and friction are in place.
+    """
     chain = urdf.load_chain(description.urdf_path())
     ranges = description.load_work_ranges()
     P = description.load_normalisers()
     ext = model.table5_maxima(chain, ranges)
     gains = dict(initial or description.gains_from_table6())
-    data = {}
-    for joint in joints:
-        j = JOINTS.index(joint)
-        P_M, P_G = P[joint]
-        d = data[joint] = {}
-        pose_g = ext[joint]["G_k_pose"]
-        if P_G > 0:
-            k_g, d["gravity"] = tune_gravity(joint, gains, pose_g, seed)
-        else:
-            k_g, d["gravity"] = 0.0, {"note": "P_G = 0: no gravity torque on this joint (Table 5)"}
-        gains[joint] = replace(gains[joint], k_g=k_g)
-        progress(f"tune {joint}: k_g = {k_g:.6g} A/count")
-        pose_f = list(description.load_postures()["home"])
-        (k_v0, k_v), d["friction"] = tune_friction(joint, gains, pose_f, seed)
-        gains[joint] = replace(gains[joint], k_v0=k_v0, k_v=k_v)
-        progress(f"tune {joint}: k_v0 = {k_v0:.4g} A, k_v = {k_v:.4g} A*s/rad")
-        pose_hi = ext[joint]["M_k_pose"]
-        pose_lo = _min_inertia_pose(chain, ranges, joint, pose_hi)
-        M_lo = model.normalise([model.mk_gk(chain, pose_lo)[0][j]], [P_M])[0]
-        M_hi = model.normalise([model.mk_gk(chain, pose_hi)[0][j]], [P_M])[0]
-        (k_a0, k_a), d["inertia"] = tune_inertia(joint, gains, pose_lo, pose_hi, M_lo, M_hi, seed)
-        gains[joint] = replace(gains[joint], k_a0=k_a0, k_a=k_a)
-        progress(f"tune {joint}: k_a0 = {k_a0:.4g}, k_a = {k_a:.4g} A*s^2/rad(/count)")
+    data = {j: {} for j in joints}
+    home = list(description.load_postures()["home"])
+    for rnd in range(1, rounds + 1):
+        last = rnd == rounds
+        for joint in joints:
+            j = JOINTS.index(joint)
+            P_M, P_G = P[joint]
+            d = data[joint][f"round{rnd}"] = {}
+            if P_G > 0:
+                k_g, d["gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed)
+            else:
+                k_g, d["gravity"] = 0.0, {"note": "P_G = 0: no gravity torque on this joint (Table 5)"}
+            gains[joint] = replace(gains[joint], k_g=k_g)
+            (k_v0, k_v), d["friction"] = tune_friction(joint, gains, home, seed)
+            gains[joint] = replace(gains[joint], k_v0=k_v0, k_v=k_v)
+            k_s, d["breakaway"] = tune_breakaway(joint, gains, home, seed)
+            gains[joint] = replace(gains[joint], k_s=k_s, v_s=STRIBECK_V_S)
+            msg = (f"tune round {rnd} {joint}: k_g = {k_g:.5g} A/count, k_v0 = {k_v0:.4g} A, "
+                   f"k_v = {k_v:.4g} A*s/rad, k_s = {k_s:.4g} A")
+            if last:
+                pose_hi = ext[joint]["M_k_pose"]
+                pose_lo = _min_inertia_pose(chain, ranges, joint, pose_hi)
+                M_lo = model.normalise([model.mk_gk(chain, pose_lo)[0][j]], [P_M])[0]
+                M_hi = model.normalise([model.mk_gk(chain, pose_hi)[0][j]], [P_M])[0]
+                (k_a0, k_a), d["inertia"] = tune_inertia(joint, gains, pose_lo, pose_hi, M_lo, M_hi, seed)
+                gains[joint] = replace(gains[joint], k_a0=k_a0, k_a=k_a)
+                msg += f", k_a0 = {k_a0:.4g} A*s^2/rad, k_a = {k_a:.4g} A*s^2/rad/count"
+            progress(msg)
     return gains, data
 
 
@@ -275,12 +371,7 @@ def main_tune(out_path=None, seed: int = 0, joints=None) -> dict:
 
     out_path = pathlib.Path(out_path or default_gains_path())
     joints = tuple(joints or JOINTS)
-    initial = description.gains_from_table6()
-    if out_path.is_file():
-        try:
-            initial.update(description.load_sdfc_gains(out_path))
-        except Exception:  # noqa: BLE001 - a broken old file is replaced, not trusted
-            pass
+    initial = description.gains_from_table6()  # always from Table 6: the result depends on nothing else
     gains, data = tune_all(seed, joints, initial)
     write_gains(out_path, gains, provenance=f"sdfc tune --seed {seed} (section 4.2 procedures on the simulated arm)")
     fit_path = out_path.with_suffix(".fits.json")
@@ -288,10 +379,11 @@ def main_tune(out_path=None, seed: int = 0, joints=None) -> dict:
     try:
         from sdfc import plots
 
-        plots.plot_friction({j: {"v": data[j]["friction"]["v_pos_rad_s"] + [-v for v in data[j]["friction"]["v_neg_rad_s"]],
-                                 "i": data[j]["friction"]["i_pos_a"] + [-i for i in data[j]["friction"]["i_neg_a"]],
-                                 "fit_pos": data[j]["friction"]["fit_pos"], "fit_neg": data[j]["friction"]["fit_neg"]}
-                             for j in joints}, out_path.with_suffix(".figure10.png"))
+        last = {j: data[j][sorted(data[j])[-1]]["friction"] for j in joints}
+        plots.plot_friction({j: {"v": f["v_pos_rad_s"] + [-v for v in f["v_neg_rad_s"]],
+                                 "i": f["i_pos_a"] + [-i for i in f["i_neg_a"]],
+                                 "fit_pos": f["fit_pos"], "fit_neg": f["fit_neg"]}
+                             for j, f in last.items()}, out_path.with_suffix(".figure10.png"))
     except Exception as exc:  # noqa: BLE001
         print(f"tune: Figure 10 not drawn: {exc}")
     print(f"tune: gains written to {out_path}; fits to {fit_path}")

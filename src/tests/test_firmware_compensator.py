@@ -95,3 +95,16 @@ def test_current_offset_is_measured_after_home_with_the_bridge_off():
     out = fw.tick(1, 0.03, 0.0, 0.0, 0.0)
     assert not out.status & Status.CALIBRATING
     assert abs(out.i_measured_a) < 1e-12          # the offset no longer reads as current
+
+
+def test_current_offset_calibration_is_rejected_when_the_joint_moves_or_reads_too_much():
+    fw = JointFirmware(load("J1", {"current_offset_calibration_ticks": 5}))
+    fw.home(0.0, 1)
+    for _ in range(5):
+        fw.tick(1, 0.9, 0.0, 0.0, 0.0)     # a falling joint's braking current, not an offset
+    assert fw.current_offset_a == 0.0 and fw.offset_calibration_rejected
+    fw = JointFirmware(load("J1", {"current_offset_calibration_ticks": 5}))
+    fw.home(0.0, 1)
+    for code in (1, 3, 3, 3, 3):            # an edge during calibration: the joint moved
+        fw.tick(code, 0.02, 0.0, 0.0, 0.0)
+    assert fw.current_offset_a == 0.0 and fw.offset_calibration_rejected

@@ -89,6 +89,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("overcurrent_limit_a", _F, "A", 0.01, 200.0, "driver", "measured current magnitude limit"),
     FieldSpec("current_offset_calibration_ticks", _I, "ticks", 0, 1000, "driver",
               "after home(): ticks of zero duty averaging the current reading as the sensor offset (0: off)"),
+    FieldSpec("current_offset_max_a", _F, "A", 0.0, 1.0, "driver",
+              "largest plausible sensor offset; a larger calibration reading (or a joint that moved) is rejected"),
     FieldSpec("overcurrent_ticks", _I, "ticks", 1, 1000000, "driver", "consecutive ticks above the limit that latch the over-current fault"),
     FieldSpec("final_approach_enabled", _B, "", None, None, "driver", "final-approach / hold stage at the end of a move"),
     FieldSpec("final_approach_window_counts", _I, "Hall counts", 1, 1000, "driver", "enter the final approach when the Hall error is within this many counts"),
@@ -163,6 +165,7 @@ class FirmwareConfig:
     overcurrent_limit_a: float
     overcurrent_ticks: int
     current_offset_calibration_ticks: int
+    current_offset_max_a: float
     final_approach_enabled: bool
     final_approach_window_counts: int
     final_approach_settle_ticks: int

@@ -105,6 +105,7 @@ class JointFirmware:
         self.homed = False
         self._cal_left = 0
         self.current_offset_a = 0.0
+        self.offset_calibration_rejected = False
         self.fault = Fault.NONE
         self.ticks = 0
         self.M_k = 0
@@ -183,7 +184,9 @@ class JointFirmware:
         self._cal_left = self.cfg.current_offset_calibration_ticks
         self._cal_sum = 0.0
         self._cal_n = 0
+        self._cal_moved = False
         self.current_offset_a = 0.0
+        self.offset_calibration_rejected = False
         q = self.hall.count * self._res
         self._sp = (q, 0.0, 0.0)
         self._hold_q = q
@@ -253,10 +256,20 @@ class JointFirmware:
             self._cal_left -= 1
             self._cal_sum += current_a
             self._cal_n += 1
-            if self._cal_left == 0:
-                self.current_offset_a = self._cal_sum / self._cal_n
-            q = self.hall.count * self._res
+            count0 = self.hall.count
             self.hall.update(hall_code, 0.0)
+            if self.hall.count != count0:
+                self._cal_moved = True
+            if self._cal_left == 0:
+                offset = self._cal_sum / self._cal_n
+                # plausible only if the joint stood still (a falling joint drives current through
+                # the shorted bridge) and the reading is within a sensor's offset range
+                if not self._cal_moved and offset <= self.cfg.current_offset_max_a:
+                    self.current_offset_a = offset
+                else:
+                    self.current_offset_a = 0.0
+                    self.offset_calibration_rejected = True
+            q = self.hall.count * self._res
             out = TickOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, 0.0, 0.0, _CALIBRATING, 0)
             self.last = out
             return out
