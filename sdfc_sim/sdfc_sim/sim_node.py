@@ -12,6 +12,8 @@ Modes (parameter ``mode``, read-only):
   code give bit-identical runs, in-process and on the graph). While waiting, the frames of the
   current tick are re-sent every ``republish_period_s`` of wall time with the same tick number,
   so subscribers that appear late still get them (receivers de-duplicate by tick).
+  Parameter ``hold_at_tick`` (>= 0) is a barrier: the sim does not step from that tick on
+  until the parameter is raised (an orchestrator, sdfc.rosrun, acts between ticks with it).
 * ``realtime``: a wall-clock 1 kHz absolute-deadline loop (own thread); at each deadline the
   plant steps with the newest duty per joint (zero-order hold). A tick whose duties had not all
   arrived is counted late and reported in /diagnostics, with deadline lateness and re-syncs.
@@ -193,6 +195,12 @@ class SimNode(Node):
         self.counters = dict(stale_duties=0, future_dropped=0, bad_frames=0, republished=0, late_ticks=0,
                              resyncs=0)
         self._max_lateness_s = 0.0
+        # lockstep barrier for an orchestrator (sdfc.rosrun): do not step past this tick (-1 = none)
+        self._hold_at_tick = -1
+        self.declare_parameter("hold_at_tick", -1, _desc(
+            _P.PARAMETER_INTEGER, "lockstep: do not step from this tick on (the graph waits at it; -1 = no "
+            "hold); raise it at run time to let the run go on", False, -1, 2 ** 62))
+        self._hold_at_tick = self.get_parameter("hold_at_tick").value
         self._last_publish_wall = time.monotonic()
         self._diag_last = (time.monotonic(), 0)
         self._layout_frames = _layout("sensor_frames")
@@ -246,6 +254,12 @@ class SimNode(Node):
         if any(p.name.startswith("fault.") for p in params):
             with self._lock:
                 self._apply_faults(changed={p.name for p in params})
+        for p in params:
+            if p.name == "hold_at_tick":
+                with self._lock:
+                    self._hold_at_tick = p.value
+                    if self.mode == "lockstep":
+                        self._advance_lockstep()
 
     def _apply_faults(self, changed=None) -> None:
         g = lambda n: list(self.get_parameter(n).value)  # noqa: E731
@@ -336,6 +350,8 @@ class SimNode(Node):
     def _advance_lockstep(self) -> None:
         while not self.paused and not self.finished:
             k = self.plant.tick
+            if 0 <= self._hold_at_tick <= k:
+                return
             pend = self._pending.get(k)
             if pend is None or len(pend) < N:
                 return
@@ -407,12 +423,14 @@ class SimNode(Node):
             c = dict(self.counters)
             lateness, self._max_lateness_s = self._max_lateness_s, 0.0
         level = DiagnosticStatus.OK
-        msg = "finished" if self.finished else "paused" if self.paused else "running"
+        held = self.mode == "lockstep" and 0 <= self._hold_at_tick <= k
+        msg = "finished" if self.finished else "paused" if self.paused else f"held at tick {k}" if held else "running"
         if self.mode == "realtime" and c["late_ticks"]:
             level = DiagnosticStatus.WARN
             msg += f", {c['late_ticks']} late ticks"
         values = dict(mode=self.mode, tick=k, sim_time_s=f"{k * bus.TICK_S:.3f}", real_time_factor=f"{rtf:.3f}",
-                      paused=self.paused, finished=self.finished, faults=self.active_faults(),
+                      paused=self.paused, finished=self.finished, hold_at_tick=self._hold_at_tick,
+                      faults=self.active_faults(),
                       max_deadline_lateness_us=f"{lateness * 1e6:.0f}", **c)
         st = DiagnosticStatus(level=level, name="sdfc_sim: sim_node", message=msg, hardware_id="sdfc_sim",
                               values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])

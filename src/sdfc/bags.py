@@ -621,18 +621,25 @@ def read_runlog(path) -> RunLog:
     driver_parts: dict[int, dict[int, np.ndarray]] = {}
     width = len(bus.DRIVER_STATE_FIELDS)
     meta: dict | None = None
+    seen: dict[str, set] = {}
     for topic, msgtype, t_ns, raw in src.messages():
         stream = STREAM_OF_TOPIC.get(topic)
         if stream is not None and msgtype == T_ARRAY:
             data = ts.deserialize_cdr(raw, T_ARRAY).data
             if data.size == 0:
                 raise BagError(f"{src.file}: empty array on {topic} at t = {t_ns} ns")
+            if stream != "driver_state":
+                # a lock-step graph re-sends a tick while it waits (late subscribers): first copy wins
+                ticks_seen = seen.setdefault(stream, set())
+                if data[0] in ticks_seen:
+                    continue
+                ticks_seen.add(data[0])
             if stream == "driver_state":
                 if (data.size - 1) % width:
                     raise BagError(f"{src.file}: {topic} at t = {t_ns} ns: length {data.size} is not 1 + n*{width}")
                 parts = driver_parts.setdefault(int(data[0]), {})
                 for r in data[1:].reshape(-1, width):
-                    parts[int(r[0])] = r
+                    parts.setdefault(int(r[0]), r)
                 continue
             try:
                 log.append(stream, data)

@@ -85,8 +85,15 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
     from sdfc import bags, experiments
 
     print(f"-- {name} / {compensator} (seed {args.seed})", file=sys.stderr)
-    report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
-                                  **_kwargs_for(name, args))
+    if args.mode == "ros":
+        from sdfc import rosrun
+
+        report, log = rosrun.run_ros(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
+                                     driver_layout=args.driver_layout, log_dir=out / f"{name}-{compensator}-logs",
+                                     **_kwargs_for(name, args))
+    else:
+        report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
+                                      **_kwargs_for(name, args))
     stem = f"{name}-{compensator}"
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
     if not args.no_bag:
@@ -154,6 +161,8 @@ def _cmd_demo(args) -> int:
         tuning.main_tune(out_path=experiments.default_gains_path(), seed=args.seed)
     plan = [("phase", "sdfc"), ("phase", "none"), ("phase", "model"),
             ("efficiency", "sdfc"), ("single-axis", "sdfc"), ("multi-axis", "sdfc")]
+    if args.mode == "ros":  # the model compensator is in-process only
+        plan = [p for p in plan if p[1] != "model"]
     reports, logs = [], []
     for name, comp in plan:
         r, log = _run_experiment(name, comp, args, out)
@@ -196,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sdfc", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+    from sdfc import bringup
+
+    bringup.add_subcommands(sub)
 
     s = sub.add_parser("tables", help="print Table 5 (M_k, G_k maxima) computed from the URDF")
     s.set_defaults(fn=_cmd_tables)
@@ -214,7 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--targets", type=int, default=20, help="single-axis: targets per joint (paper: 20)")
         sp.add_argument("--cycles", type=int, default=100, help="multi-axis: P1-P4 cycles (paper: 100)")
         sp.add_argument("--joints", nargs="*", default=None, help="restrict to these joints (J1 .. J7)")
-        sp.add_argument("--mode", choices=["inprocess"], default="inprocess", help="in-process lock-step")
+        sp.add_argument("--mode", choices=["inprocess", "ros"], default="inprocess",
+                        help="inprocess, or ros: the same run on the ROS graph (separate processes, lock-step, same numbers)")
+        sp.add_argument("--driver-layout", choices=["bus", "per-joint"], default="bus", help="--mode ros: driver processes")
 
     s = sub.add_parser("experiment", help="run one of the paper's experiments on the simulated arm",
                        description="Experiments: phase (Figure 12), single-axis (experiment 1), "

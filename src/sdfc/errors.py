@@ -73,3 +73,9 @@ class ReportError(SdfcError):
 class ModelError(SdfcError):
     """A model computation (eq. 7, 8, normalisation) got bad input: a pose of the wrong length,
     a non-finite angle or value; the message names it."""
+
+
+class BringupError(SdfcError):
+    """The ROS graph cannot be started, a process of it died, or a ROS-mode run lost sync with
+    it (an executable or params file missing, a node exiting, a bus stream with a gap); the
+    message names the process or stream and what happened."""

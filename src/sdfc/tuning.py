@@ -388,3 +388,34 @@ def main_tune(out_path=None, seed: int = 0, joints=None) -> dict:
         print(f"tune: Figure 10 not drawn: {exc}")
     print(f"tune: gains written to {out_path}; fits to {fit_path}")
     return gains
+
+
+def gravity_truth_check(gains: dict, seed: int = 0) -> dict:
+    """Evaluation only (the simulator's ground truth, never used by the tuning itself): at each
+    joint's maximum-gravity posture, the motor current the plant really needs to hold gravity,
+    G(q) / (r * eta * k_t) from MuJoCo at rest, against the tuned k_g * G_k. Percent error per joint."""
+    import mujoco
+
+    from sdfc.plant.arm import ArmPlant
+
+    chain = urdf.load_chain(description.urdf_path())
+    ranges = description.load_work_ranges()
+    ext = model.table5_maxima(chain, ranges)
+    P = description.load_normalisers()
+    out = {}
+    for joint in JOINTS:
+        if P[joint][1] <= 0:
+            continue
+        j = JOINTS.index(joint)
+        pose = ext[joint]["G_k_pose"]
+        plant = ArmPlant(seed=seed, keyframe=list(pose))
+        m, d = plant.model, plant.data
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        jp = plant.params.joints[j]
+        i_true = float(d.qfrc_bias[j]) / (jp.spec.gear_ratio * jp.motor.efficiency * jp.spec.k_t)
+        G_k = model.normalise([model.mk_gk(chain, pose)[1][j]], [P[joint][1]])[0]
+        i_sdfc = gains[joint].k_g * G_k
+        out[joint] = {"i_true_a": i_true, "i_sdfc_a": i_sdfc, "G_k": G_k,
+                      "k_g_error_percent": 100.0 * (i_sdfc - i_true) / i_true if i_true else float("nan")}
+    return out

@@ -1,0 +1,229 @@
+"""`sdfc bringup`: the graph's command lines, the supervisor's stop order and death reports
+(ROS-free, fake children), and the real graph as processes (mark ros, slow): lock-step time
+and /joint_states advance; a killed child is reported and stops the rest (exit code != 0); one
+SIGINT stops every process with exit code 0.
+"""
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from sdfc import bringup
+from sdfc.description import JOINTS
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def _args(spec):
+    """``-p name:=value`` pairs of a spec as a dict."""
+    a = spec.argv
+    return dict(a[i + 1].split(":=", 1) for i in range(len(a) - 1) if a[i] == "-p")
+
+
+# --- command lines (no processes) -----------------------------------------------------------------
+def test_bus_layout_lockstep_command_lines():
+    specs = bringup.graph_specs(bringup.GraphOptions(seed=7, gains_path="/tmp/gains.yaml"))
+    names = [s.name for s in specs]
+    assert sorted(names) == sorted(["joint_state_node", "kinematics_node", "trajectory_node", "driver_bus",
+                                    "sim_node"])
+    assert names[-1] == "trajectory_node" and specs[-1].stage == 1      # lock-step: setpoints(0) last
+    assert all(s.stage == 0 for s in specs[:-1])
+    pkg_of = {"sim_node": "sdfc_sim", "driver_bus": "sdfc_driver"}
+    for s in specs:
+        pkg = pkg_of.get(s.name, "sdfc_controller")
+        assert pathlib.Path(s.argv[0]).name == ("driver_node" if s.name == "driver_bus" else s.name)
+        assert s.argv[1:3] == ["--ros-args", "--params-file"]
+        assert pathlib.Path(s.argv[3]).parts[-3:-1] == (pkg, "config") and pathlib.Path(s.argv[3]).is_file()
+        assert _args(s)["use_sim_time"] == "true"
+    by = {s.name: s for s in specs}
+    assert _args(by["sim_node"])["mode"] == "lockstep" and _args(by["sim_node"])["seed"] == "7"
+    assert by["sim_node"].rank < by["driver_bus"].rank
+    d = _args(by["driver_bus"])
+    assert d["joints"] == "[" + ",".join(JOINTS) + "]" and d["sdfc_gains_file"] == "/tmp/gains.yaml"
+    assert "wait_for_dynamics" not in d and not any(k.endswith("sdfc_enabled") for k in d)
+
+
+def test_per_joint_realtime_no_sdfc_command_lines():
+    specs = bringup.graph_specs(bringup.GraphOptions(realtime=True, driver_layout="per-joint",
+                                                     sdfc_enabled=False, record_dir="/tmp/x.bag"))
+    by = {s.name: s for s in specs}
+    assert [n for n in by if n.startswith("driver_")] == [f"driver_{j}" for j in JOINTS]
+    for j in JOINTS:
+        d = _args(by[f"driver_{j}"])
+        assert d["joint"] == j and d[f"{j}.sdfc_enabled"] == "false" and d["wait_for_dynamics"] == "false"
+        assert not any(k.endswith("sdfc_enabled") and not k.startswith(j) for k in d)
+    assert _args(by["sim_node"])["mode"] == "realtime"
+    assert specs[-1].name == "sim_node" and specs[-1].stage == 1      # real time: physics starts last
+    assert by["bag_recorder"].rank > by["driver_J1"].rank > by["sim_node"].rank
+    assert _args(by["bag_recorder"])["path"] == "/tmp/x.bag"
+
+
+def test_unknown_layout_is_refused():
+    with pytest.raises(bringup.BringupError, match="driver layout"):
+        bringup.graph_specs(bringup.GraphOptions(driver_layout="star"))
+
+
+# --- the supervisor with fake children ---------------------------------------------------------------
+FAKE = textwrap.dedent("""
+    import signal, sys, time
+    name, stamp_file, mode = sys.argv[1], sys.argv[2], sys.argv[3]
+    def on_int(signum, frame):
+        if mode == "stubborn":
+            return
+        with open(stamp_file, "a") as f:
+            f.write(f"{name} {time.monotonic()}\\n")
+        sys.exit(0)
+    signal.signal(signal.SIGINT, on_int)
+    print(f"{name} up", flush=True)
+    if mode == "die":
+        time.sleep(0.5)
+        print("[ERROR] lost the bus", flush=True)
+        sys.exit(3)
+    while True:
+        time.sleep(0.05)
+""")
+
+
+def _fake_specs(tmp_path, modes):
+    script = tmp_path / "fake.py"
+    script.write_text(FAKE)
+    stamps = tmp_path / "stamps.txt"
+    ranks = {"sim_node": bringup.RANK_SIM, "bag_recorder": bringup.RANK_RECORDER}
+    return [bringup.ProcessSpec(n, [sys.executable, str(script), n, str(stamps), m], ranks.get(n, bringup.RANK_NODES))
+            for n, m in modes.items()], stamps
+
+
+def test_stop_signals_the_sim_first_and_the_recorder_last(tmp_path):
+    specs, stamps = _fake_specs(tmp_path, {"driver_bus": "ok", "sim_node": "ok", "bag_recorder": "ok",
+                                           "trajectory_node": "ok"})
+    sup = bringup.Supervisor(specs, tmp_path / "logs", echo=lambda n, line: None)
+    sup.start()
+    deadline = time.monotonic() + 20
+    while not all(c.ready.is_set() for c in sup.children):
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    codes = sup.stop()
+    assert codes == {n: 0 for n in ("driver_bus", "sim_node", "bag_recorder", "trajectory_node")}
+    order = [line.split()[0] for line in stamps.read_text().splitlines()]
+    assert order[0] == "sim_node" and order[-1] == "bag_recorder"
+    assert sorted(order[1:3]) == ["driver_bus", "trajectory_node"]
+    assert "driver_bus up" in (tmp_path / "logs" / "driver_bus.log").read_text()
+    info = json.loads((tmp_path / "logs" / "graph.json").read_text())
+    assert {i["name"]: i["exit_code"] for i in info} == codes
+
+
+def test_a_child_ignoring_sigint_gets_sigterm(tmp_path):
+    specs, _ = _fake_specs(tmp_path, {"sim_node": "stubborn", "driver_bus": "ok"})
+    sup = bringup.Supervisor(specs, tmp_path / "logs", echo=lambda n, line: None, sigint_timeout_s=0.5)
+    sup.start()
+    time.sleep(0.5)
+    codes = sup.stop()
+    assert codes["sim_node"] == -signal.SIGTERM and codes["driver_bus"] == 0
+
+
+def test_a_dying_child_is_reported_and_stops_the_rest_with_exit_code_1(tmp_path):
+    specs, stamps = _fake_specs(tmp_path, {"sim_node": "ok", "driver_bus": "die", "kinematics_node": "ok"})
+    lines = []
+    sup = bringup.Supervisor(specs, tmp_path / "logs", echo=lambda n, line: lines.append((n, line)))
+    t0 = time.monotonic()
+    assert sup.run() == 1
+    assert time.monotonic() - t0 < 15
+    report = "\n".join(line for n, line in lines if n == "bringup")
+    assert "driver_bus ended (exit code 3)" in report and "[ERROR] lost the bus" in report
+    assert ("driver_bus", "[ERROR] lost the bus") in lines          # the important line was echoed
+    assert [line.split()[0] for line in stamps.read_text().splitlines()] == ["sim_node", "kinematics_node"]
+    assert sup.alive() == []
+
+
+# --- the real graph -------------------------------------------------------------------------------------
+def _bringup(tmp_path, *extra):
+    log_dir = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "sdfc.bringup", "--log-dir", str(log_dir), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return proc, log_dir
+
+
+def _pids(log_dir):
+    return {i["name"]: i["pid"] for i in json.loads((log_dir / "graph.json").read_text())}
+
+
+def _gone(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_lockstep_graph_runs_and_a_killed_child_stops_it(tmp_path):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    proc, log_dir = _bringup(tmp_path)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("bringup_probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    clock, stamps = [], []
+    node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    node.create_subscription(JointState, "/joint_states",
+                             lambda m: stamps.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), 100)
+    try:
+        deadline = time.monotonic() + 60
+        while not (clock and clock[-1] >= 1.0 and len(stamps) >= 5):
+            assert proc.poll() is None, proc.communicate()[0]
+            assert time.monotonic() < deadline, f"no progress: clock {clock[-1:]}, {len(stamps)} joint states"
+            ex.spin_once(timeout_sec=0.05)
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))         # sim time advances in /joint_states
+        assert stamps[-1] - stamps[0] >= 0.04
+        print(f"lock-step graph reached {clock[-1]:.2f} s of sim time")
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    pids = _pids(log_dir)
+    assert set(pids) == {"sim_node", "driver_bus", "kinematics_node", "trajectory_node", "joint_state_node"}
+    os.kill(pids["kinematics_node"], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode != 0, out
+    assert "kinematics_node ended (killed by signal 9)" in out
+    assert out.index("a process died") < out.index("stopping: sim first")
+    assert all(_gone(p) for p in pids.values())
+    codes = {i["name"]: i["exit_code"] for i in json.loads((log_dir / "graph.json").read_text())}
+    assert codes.pop("kinematics_node") == -9 and codes == {n: 0 for n in codes}, codes
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_one_sigint_stops_every_process_with_exit_code_0(tmp_path):
+    proc, log_dir = _bringup(tmp_path, "--driver-layout", "per-joint")
+    deadline = time.monotonic() + 90
+    while True:   # every node up: the trajectory node (started last) has logged its first line
+        assert proc.poll() is None
+        assert time.monotonic() < deadline, "the graph did not come up"
+        log = log_dir / "trajectory_node.log"
+        if log.exists() and "holding posture" in log.read_text():
+            break
+        time.sleep(0.2)
+    time.sleep(1.0)
+    pids = _pids(log_dir)
+    assert len(pids) == 4 + len(JOINTS)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert f"all {len(pids)} processes stopped (exit code 0)" in out
+    assert all(_gone(p) for p in pids.values())
+    for name in pids:
+        assert "Traceback" not in (log_dir / f"{name}.log").read_text(), name

@@ -1,0 +1,490 @@
+"""`sdfc bringup`: the whole ROS graph as separate processes, as a launch file would start it.
+
+ROS-free (no rclpy here): this module builds the command lines of the nodes and supervises the
+processes. The graph (docs/INTERFACES.md):
+
+  sim_node            sdfc_sim         simulated arm, /clock, sensor frames, ground truth
+  driver_bus          sdfc_driver      one driver_node with all seven joints (bus layout, default)
+  driver_J1..J7       sdfc_driver      or one driver_node per joint (per-joint layout)
+  kinematics_node     sdfc_controller  M_k, G_k every 20 ms
+  trajectory_node     sdfc_controller  setpoints(k) per tick
+  joint_state_node    sdfc_controller  /joint_states, /robot_description
+  bag_recorder        sdfc_controller  optional (--record DIR)
+
+Each node gets its package's params file (install/<pkg>/share/<pkg>/config/*.yaml, else the
+source tree's config/) with ``--ros-args --params-file``, ``use_sim_time:=true``, and the
+environment with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Lock-step by default (the sim
+steps when every duty of the tick is in); ``--realtime`` runs the sim on the wall clock at
+1 kHz and lets the drivers use the newest dynamics instead of waiting for them.
+
+Start order: every node but one at once; when each has printed its first line (its node is
+built) and a settle time has passed, the last one: trajectory_node in lock-step (nothing can
+happen at tick 0 before its setpoints(0), so every one-shot message of tick 0 finds its
+subscribers), sim_node in real time (the physics starts with the graph complete).
+
+Supervision: every child's output goes to ``<run dir>/<name>.log``; warnings, errors and each
+node's first line are echoed with a ``[name]`` prefix. One Ctrl-C (SIGINT) or SIGTERM stops
+the graph: SIGINT to the sim first (the arm is not left driven by a half-stopped graph), then
+to the drivers and controller nodes, the recorder last; SIGTERM, then SIGKILL, to any that
+outlive the timeouts. A child that exits on its own is reported (name, exit code, the last
+lines of its log) and brings the rest to the same safe stop; the exit code is then 1. A clean
+stop on request exits 0 when every child exited 0.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import pathlib
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+from sdfc.description import JOINTS
+from sdfc.errors import BringupError
+
+SOURCE_ROOT = pathlib.Path(__file__).resolve().parents[2]
+LAYOUTS = ("bus", "per-joint")
+# stop rank: lower ranks are stopped first and waited for before the next rank is signalled
+RANK_SIM, RANK_NODES, RANK_RECORDER = 0, 1, 2
+IMPORTANT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|Error|error:|exception", re.IGNORECASE)
+TAIL_LINES = 15
+
+
+# --- where the executables and params files are --------------------------------------------------
+def package_prefix(pkg: str) -> pathlib.Path:
+    """Install prefix of ament package ``pkg``: the first AMENT_PREFIX_PATH entry that indexes it,
+    else this checkout's install/<pkg>. Raises BringupError when neither exists."""
+    for entry in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if entry and (pathlib.Path(entry) / "share/ament_index/resource_index/packages" / pkg).exists():
+            return pathlib.Path(entry)
+    local = SOURCE_ROOT / "install" / pkg
+    if (local / "share" / pkg).is_dir():
+        return local
+    raise BringupError(f"package {pkg} is not installed (not in AMENT_PREFIX_PATH, no {local}); "
+                       f"run `bash tools/setup.sh` and `source env.sh`")
+
+
+def executable(pkg: str, exe: str) -> pathlib.Path:
+    """``<prefix>/lib/<pkg>/<exe>``, what `ros2 run pkg exe` would start."""
+    path = package_prefix(pkg) / "lib" / pkg / exe
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        raise BringupError(f"{pkg}: executable {path} is missing; rebuild the package with colcon "
+                           f"(see README, 'Set-up')")
+    return path
+
+
+def params_file(pkg: str, name: str) -> pathlib.Path:
+    """The package's installed params file config/<name>, else the source tree's."""
+    try:
+        installed = package_prefix(pkg) / "share" / pkg / "config" / name
+        if installed.is_file():
+            return installed
+    except BringupError:
+        pass
+    source = SOURCE_ROOT / pkg / "config" / name
+    if source.is_file():
+        return source
+    raise BringupError(f"{pkg}: params file config/{name} not found (installed or in {SOURCE_ROOT / pkg})")
+
+
+# --- the graph --------------------------------------------------------------------------------------
+@dataclass
+class ProcessSpec:
+    """One child process: ``name`` (log file stem), its argv, its stop rank and start stage."""
+
+    name: str
+    argv: list[str]
+    rank: int = RANK_NODES
+    stage: int = 0
+
+
+@dataclass
+class GraphOptions:
+    """What `sdfc bringup` and the ROS-mode experiments start.
+
+    ``seed`` None keeps sim.yaml's; ``gains_path`` None gives the drivers' default (Table 6 in
+    SI); ``sdfc_enabled`` False switches the SDFC off in every joint (compensator ``none``);
+    ``hold_at_tick`` (lock-step) makes the sim wait at that tick until the parameter is raised;
+    ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``extra`` adds
+    ``-p name:=value`` arguments per process name.
+    """
+
+    realtime: bool = False
+    driver_layout: str = "bus"
+    keyframe: str = "home"
+    seed: int | None = None
+    gains_path: str | None = None
+    sdfc_enabled: bool = True
+    record_dir: str | None = None
+    storage: str = "mcap"
+    max_ticks: int = 0
+    hold_at_tick: int | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _p(name: str, value) -> list[str]:
+    if isinstance(value, bool):
+        value = "true" if value else "false"
+    elif isinstance(value, (list, tuple)):
+        value = "[" + ",".join(str(v) for v in value) + "]"
+    return ["-p", f"{name}:={value}"]
+
+
+def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
+    """The processes of the graph; stage 1 (started last): trajectory_node in lock-step, the sim
+    in real time."""
+    if opts.driver_layout not in LAYOUTS:
+        raise BringupError(f"driver layout must be one of {', '.join(LAYOUTS)}, got {opts.driver_layout!r}")
+    sim_cfg = params_file("sdfc_sim", "sim.yaml")
+    drv_cfg = params_file("sdfc_driver", "driver.yaml")
+    ctl_cfg = params_file("sdfc_controller", "controller.yaml")
+    sim_time = _p("use_sim_time", True)
+
+    def node(pkg, exe, cfg, name, args, rank=RANK_NODES):
+        argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *sim_time, *args]
+        for key, value in opts.extra.get(name, {}).items():
+            argv += _p(key, value)
+        return ProcessSpec(name, argv, rank)
+
+    specs = []
+    if opts.record_dir:
+        specs.append(node("sdfc_controller", "bag_recorder", ctl_cfg, "bag_recorder",
+                          _p("path", opts.record_dir) + _p("storage", opts.storage), RANK_RECORDER))
+    specs.append(node("sdfc_controller", "joint_state_node", ctl_cfg, "joint_state_node", []))
+    specs.append(node("sdfc_controller", "kinematics_node", ctl_cfg, "kinematics_node", []))
+    specs.append(node("sdfc_controller", "trajectory_node", ctl_cfg, "trajectory_node",
+                      _p("initial_posture", opts.keyframe)))
+    groups = [("driver_bus", list(JOINTS))] if opts.driver_layout == "bus" else [(f"driver_{j}", [j]) for j in JOINTS]
+    for name, joints in groups:
+        args = _p("joints", joints) if len(joints) > 1 else _p("joint", joints[0])
+        args += _p("initial_keyframe", opts.keyframe)
+        if opts.gains_path:
+            args += _p("sdfc_gains_file", str(opts.gains_path))
+        if opts.realtime:
+            args += _p("wait_for_dynamics", False)  # free-running: use the newest M_k, G_k
+        if not opts.sdfc_enabled:
+            for j in joints:
+                args += _p(f"{j}.sdfc_enabled", False)
+        specs.append(node("sdfc_driver", "driver_node", drv_cfg, name, args))
+    sim_args = _p("mode", "realtime" if opts.realtime else "lockstep") + _p("keyframe", opts.keyframe)
+    if opts.seed is not None:
+        sim_args += _p("seed", int(opts.seed))
+    if opts.max_ticks:
+        sim_args += _p("max_ticks", int(opts.max_ticks))
+    if opts.hold_at_tick is not None:
+        sim_args += _p("hold_at_tick", int(opts.hold_at_tick))
+    specs.append(node("sdfc_sim", "sim_node", sim_cfg, "sim_node", sim_args, RANK_SIM))
+    last = "sim_node" if opts.realtime else "trajectory_node"
+    for spec in specs:
+        spec.stage = 1 if spec.name == last else 0
+    return sorted(specs, key=lambda sp: sp.stage)
+
+
+def child_environment(domain_id: int | None = None) -> dict:
+    """The children's environment: ours, loopback discovery, unbuffered Python output."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    return env
+
+
+# --- supervision -----------------------------------------------------------------------------------
+@dataclass
+class Exit:
+    """A child that ended: name, exit code (negative: killed by that signal), its log's tail."""
+
+    name: str
+    code: int
+    log_path: pathlib.Path
+    tail: list[str]
+
+    def describe(self) -> str:
+        how = f"killed by signal {-self.code}" if self.code < 0 else f"exit code {self.code}"
+        lines = "\n".join(f"    {line}" for line in self.tail) or "    (no output)"
+        return f"{self.name} ended ({how}); last lines of {self.log_path}:\n{lines}"
+
+
+class _Child:
+    def __init__(self, spec: ProcessSpec, log_path: pathlib.Path, env: dict, echo):
+        self.spec = spec
+        self.log_path = log_path
+        self.tail: collections.deque[str] = collections.deque(maxlen=TAIL_LINES)
+        self.ready = threading.Event()   # set on the first line of output (the node is built)
+        self._echo = echo
+        self._log = open(log_path, "w", buffering=1)
+        self._log.write("$ " + " ".join(spec.argv) + "\n")
+        self.proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, env=env, start_new_session=True,
+                                     text=True, errors="replace", bufsize=1)
+        self._pump = threading.Thread(target=self._read, name=f"log:{spec.name}", daemon=True)
+        self._pump.start()
+
+    def _read(self) -> None:
+        first = True
+        for line in self.proc.stdout:
+            line = line.rstrip("\n")
+            self._log.write(line + "\n")
+            self.tail.append(line)
+            if first or IMPORTANT.search(line):
+                self._echo(self.spec.name, line)
+            first = False
+            self.ready.set()
+        self.ready.set()
+
+    def finish(self) -> None:
+        self._pump.join(timeout=2.0)
+        self._log.close()
+
+    def signal(self, sig) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+
+
+def _stderr_echo(name: str, line: str) -> None:
+    sys.stderr.write(f"[{name}] {line}\n")
+    sys.stderr.flush()
+
+
+class Supervisor:
+    """Starts ``specs`` as child processes and stops them in rank order (see module docstring).
+
+    ``finish_on``: names whose exit with code 0 ends the run normally (e.g. the sim after
+    ``max_ticks``); any other exit of a child is a death.
+    """
+
+    def __init__(self, specs: list[ProcessSpec], run_dir, env: dict | None = None, echo=_stderr_echo,
+                 finish_on: frozenset = frozenset(), sigint_timeout_s: float = 8.0,
+                 sigterm_timeout_s: float = 3.0):
+        self.specs = list(specs)
+        self.run_dir = pathlib.Path(run_dir)
+        self.env = env if env is not None else child_environment()
+        self.echo = echo
+        self.finish_on = frozenset(finish_on)
+        self.sigint_timeout_s = sigint_timeout_s
+        self.sigterm_timeout_s = sigterm_timeout_s
+        self.children: list[_Child] = []
+        self.exits: dict[str, Exit] = {}
+        self.stopping = False
+
+    def start(self, only=None) -> None:
+        """Start the specs (or just those named in ``only``) in order, without waiting."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        for spec in self.specs:
+            if only is not None and spec.name not in only:
+                continue
+            self.children.append(_Child(spec, self.run_dir / f"{spec.name}.log", self.env, self.echo))
+        self._write_graph()
+
+    def start_staged(self, stop_event: threading.Event | None = None, ready_timeout_s: float = 60.0,
+                     settle_s: float = 1.0) -> bool:
+        """Start stage by stage: each stage once the previous one's children have all printed
+        their first line, plus ``settle_s`` for discovery. False if a child ended or
+        ``stop_event`` was set meanwhile (nothing more is started)."""
+        for stage in sorted({sp.stage for sp in self.specs}):
+            if stage > 0:
+                end = time.monotonic() + ready_timeout_s
+                while not all(c.ready.is_set() for c in self.children):
+                    if any(c.proc.poll() is not None for c in self.children) or \
+                            (stop_event is not None and stop_event.is_set()):
+                        return False
+                    if time.monotonic() > end:
+                        slow = [c.spec.name for c in self.children if not c.ready.is_set()]
+                        self.echo("bringup", f"{', '.join(slow)} silent after {ready_timeout_s:.0f} s: going on")
+                        break
+                    time.sleep(0.05)
+                if stop_event is not None and stop_event.wait(settle_s):
+                    return False
+            self.start(only={sp.name for sp in self.specs if sp.stage == stage})
+        return True
+
+    def _write_graph(self) -> None:
+        info = [{"name": c.spec.name, "pid": c.proc.pid, "argv": c.spec.argv, "log": str(c.log_path),
+                 "exit_code": c.proc.returncode} for c in self.children]
+        (self.run_dir / "graph.json").write_text(json.dumps(info, indent=2))
+
+    def child(self, name: str) -> _Child:
+        for c in self.children:
+            if c.spec.name == name:
+                return c
+        raise KeyError(name)
+
+    def poll(self) -> Exit | None:
+        """The first child found ended since the last call (recorded in ``exits``), else None."""
+        for c in self.children:
+            if c.spec.name not in self.exits and c.proc.poll() is not None:
+                c.finish()
+                ex = Exit(c.spec.name, c.proc.returncode, c.log_path, list(c.tail))
+                self.exits[ex.name] = ex
+                return ex
+        return None
+
+    def alive(self) -> list[str]:
+        return [c.spec.name for c in self.children if c.proc.poll() is None]
+
+    def stop(self, fast: threading.Event | None = None) -> dict[str, int]:
+        """Stop every child, sim first, then the nodes, the recorder last; returns exit codes.
+
+        Per rank: SIGINT, wait ``sigint_timeout_s``; SIGTERM, wait ``sigterm_timeout_s``; SIGKILL.
+        ``fast`` set (a second Ctrl-C) skips the waiting."""
+        self.stopping = True
+        for rank in sorted({c.spec.rank for c in self.children}):
+            group = [c for c in self.children if c.spec.rank == rank]
+            for sig, timeout in ((signal.SIGINT, self.sigint_timeout_s), (signal.SIGTERM, self.sigterm_timeout_s),
+                                 (signal.SIGKILL, 5.0)):
+                running = [c for c in group if c.proc.poll() is None]
+                if not running:
+                    break
+                if sig != signal.SIGINT:
+                    self.echo("bringup", f"{', '.join(c.spec.name for c in running)} still running: "
+                                         f"sending {signal.Signals(sig).name}")
+                for c in running:
+                    c.signal(sig)
+                end = time.monotonic() + timeout
+                while time.monotonic() < end and any(c.proc.poll() is None for c in running):
+                    if fast is not None and fast.is_set() and sig != signal.SIGKILL:
+                        break
+                    time.sleep(0.02)
+        codes = {}
+        for c in self.children:
+            c.proc.wait()
+            if c.spec.name not in self.exits:
+                c.finish()
+                self.exits[c.spec.name] = Exit(c.spec.name, c.proc.returncode, c.log_path, list(c.tail))
+            codes[c.spec.name] = c.proc.returncode
+        self._write_graph()
+        return codes
+
+    def run(self, stop_event: threading.Event | None = None, start: bool = True) -> int:
+        """Start (staged), then supervise until SIGINT/SIGTERM (or ``stop_event``), a death or a
+        ``finish_on`` exit; stop; return the exit code (0: clean stop, every child exited 0;
+        1 otherwise)."""
+        stop_event = stop_event or threading.Event()
+        fast = threading.Event()
+        signals = {"n": 0}
+
+        def on_signal(signum, frame):
+            signals["n"] += 1
+            if signals["n"] > 1:
+                fast.set()
+            stop_event.set()
+
+        old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        code = 0
+        try:
+            if start:
+                self.start_staged(stop_event)
+            while not stop_event.is_set():
+                ex = self.poll()
+                if ex is not None:
+                    if ex.name in self.finish_on and ex.code == 0:
+                        self.echo("bringup", f"{ex.name} finished: stopping the graph")
+                    else:
+                        self.echo("bringup", "a process died: " + ex.describe())
+                        code = 1
+                    break
+                stop_event.wait(0.05)
+            self.echo("bringup", "stopping: sim first, then the nodes" +
+                      (", the recorder last" if any(c.spec.rank == RANK_RECORDER for c in self.children) else ""))
+            codes = self.stop(fast)
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+        bad = {n: c for n, c in codes.items() if c != 0}
+        if bad:
+            self.echo("bringup", "not every process exited cleanly: " +
+                      ", ".join(f"{n} ({c})" for n, c in bad.items()))
+            code = 1
+        else:
+            self.echo("bringup", f"all {len(codes)} processes stopped (exit code 0); logs in {self.run_dir}")
+        return code
+
+
+# --- the command ---------------------------------------------------------------------------------------
+def default_run_dir(stem: str = "bringup") -> pathlib.Path:
+    return pathlib.Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def default_gains() -> str | None:
+    """The committed tuned gains the in-process experiments use, when present (else Table 6)."""
+    from sdfc import description
+
+    path = description.config_path("sdfc_gains_tuned.yaml")
+    return str(path) if path.is_file() else None
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--realtime", action="store_true",
+                   help="wall-clock 1 kHz sim (zero-order hold on late duties); default: lock-step")
+    p.add_argument("--driver-layout", choices=LAYOUTS, default="bus",
+                   help="bus: one driver_node with all seven joints (default, fastest); "
+                        "per-joint: seven driver_node processes (-p joint:=Jk)")
+    p.add_argument("--record", metavar="DIR", default=None,
+                   help="also run bag_recorder into DIR (a new rosbag2 folder)")
+    p.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap", help="bag storage (default mcap)")
+    p.add_argument("--keyframe", default="home", help="initial posture of the sim, drivers' homing and the "
+                   "trajectory's hold (home, P1..P4; default home)")
+    p.add_argument("--seed", type=int, default=None, help="plant seed (default: sim.yaml's)")
+    p.add_argument("--gains", default=None, help="SDFC gains YAML (default: the committed tuned gains, "
+                   "else Table 6)")
+    p.add_argument("--no-sdfc", action="store_true", help="switch the SDFC off in every joint")
+    p.add_argument("--max-ticks", type=int, default=0, help="lock-step: stop the graph after this many "
+                   "ticks (0 = run until Ctrl-C)")
+    p.add_argument("--log-dir", default=None, help="folder for the per-process logs "
+                   "(default runs/bringup-<time>)")
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for the graph (default: the "
+                   "environment's)")
+
+
+def options_from_args(args) -> GraphOptions:
+    gains = args.gains if args.gains is not None else default_gains()
+    return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
+                        seed=args.seed, gains_path=gains, sdfc_enabled=not args.no_sdfc,
+                        record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks)
+
+
+def cmd_bringup(args) -> int:
+    try:
+        opts = options_from_args(args)
+        specs = graph_specs(opts)
+    except BringupError as exc:
+        print(f"bringup: {exc}", file=sys.stderr)
+        return 2
+    run_dir = pathlib.Path(args.log_dir) if args.log_dir else default_run_dir()
+    sup = Supervisor(specs, run_dir, env=child_environment(args.domain_id),
+                     finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset())
+    mode = "real time" if opts.realtime else "lock-step"
+    print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, keyframe {opts.keyframe}, "
+          f"gains {opts.gains_path or 'Table 6'}; logs in {run_dir}/ (Ctrl-C stops all)", file=sys.stderr)
+    return sup.run()
+
+
+def add_subcommands(sub) -> None:
+    """Register `bringup` on the `sdfc` command's subparsers (called by sdfc.cli.build_parser)."""
+    s = sub.add_parser("bringup", help="start the whole ROS graph as separate processes (Ctrl-C stops all)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(s)
+    s.set_defaults(fn=cmd_bringup)
+
+
+def main(argv=None) -> int:
+    """`python -m sdfc.bringup ...`: the same as `sdfc bringup ...`."""
+    p = argparse.ArgumentParser(prog="sdfc bringup", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    return cmd_bringup(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

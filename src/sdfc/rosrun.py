@@ -1,0 +1,493 @@
+"""ROS-mode experiments (`sdfc experiment NAME --mode ros`): the same runs on the ROS graph.
+
+A tool, not core: it imports rclpy (the core modules never do). :func:`run_ros` starts the
+graph of :mod:`sdfc.bringup` in lock-step (bus driver layout by default) and runs the same
+experiment functions as the in-process mode (:data:`sdfc.experiments.RUNNERS`) against a
+:class:`RosSession`, which has the interface of :class:`sdfc.experiments.Session`:
+
+* the RunLog is assembled from the bus topics (sensor_frames, setpoints, driver_state,
+  ground_truth, dynamics), one row per tick, by a subscriber in this process;
+* moves are planned here with the same generator (for the events and their ticks) and sent to
+  trajectory_node as JointTrajectory goals stamped with their exact start time, so it starts
+  them at the same tick as the in-process run; the speed fraction goes as its parameter;
+* the sim's ``hold_at_tick`` parameter is the barrier between the two: before a goal for
+  tick k0 the sim is held at tick k0 - 1 (every node has done that tick and waits), the goal is
+  sent and accepted, then the hold is raised. Reading the log (metrics) holds the graph at the
+  session's tick - 1 and waits until every stream has it;
+* after the run, the recorded setpoints are checked against the planned trajectory tick by
+  tick and every stream for gaps (a missed message is an error, never a silent difference).
+
+Same tick order as the harness (docs/INTERFACES.md), same plant seed, firmware config and
+gains file, same homing (keyframe ``home``), so in lock-step the report's numbers equal the
+in-process ones. Not available in ROS mode: compensator ``model`` (the driver node has no
+current-feedforward input) and moves with a custom ramp.
+"""
+from __future__ import annotations
+
+import json
+import math
+import pathlib
+import threading
+import time
+
+import rclpy
+from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, Header, String
+from builtin_interfaces.msg import Time
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from sdfc import bags, bringup, bus, experiments
+from sdfc import trajectory as tj
+from sdfc.description import JOINTS
+from sdfc.errors import BringupError, ConfigError, TrajectoryError
+from sdfc.runlog import TOPIC_OF, RunLog
+
+TICK_S = bus.TICK_S
+NS_PER_TICK = 1_000_000
+PER_TICK = ("sensor_frames", "setpoints", "driver_state", "ground_truth")
+TOPIC_GOALS = "/sdfc/trajectory/joint_trajectory"
+TOPIC_STATUS = "/sdfc/trajectory/status"
+RAMP = tj.RampTimes(0.5, 1.0)   # the in-process Session's ramp (experiment 1: accel 0.5 s, decel 1 s)
+
+
+def _stamp(tick: int) -> Time:
+    ns = int(tick) * NS_PER_TICK
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --- the RunLog from the bus ---------------------------------------------------------------------
+class BusRecorder:
+    """Appends bus arrays to a RunLog, one row per tick and stream, in tick order.
+
+    Repeats of a tick (the sim re-sends a held tick's frames) are dropped; driver_state records
+    of one tick from several driver nodes are merged into one row (joint order); a tick that
+    skips ahead is recorded in ``gaps``. ``last[stream]`` is the newest tick appended.
+    """
+
+    def __init__(self, log: RunLog):
+        self.log = log
+        self.last = {s: -1 for s in (*PER_TICK, "dynamics")}
+        self.gaps: list[tuple[str, int, int]] = []
+        self.duplicates = 0
+        self._driver_open: dict[int, dict[int, list[float]]] = {}
+        self.cond = threading.Condition()
+
+    def _append(self, stream: str, tick: int, row, step: int = 1) -> None:
+        last = self.last[stream]
+        if tick <= last:
+            self.duplicates += 1
+            return
+        expected = last + step if last >= 0 else 0
+        if tick != expected:
+            self.gaps.append((stream, expected, tick))
+        with self.cond:
+            self.log.append(stream, row)
+            self.last[stream] = tick
+            self.cond.notify_all()
+
+    def on_array(self, stream: str, data) -> None:
+        tick = int(data[0])
+        if stream == "driver_state":
+            self._on_driver_state(tick, data)
+        elif stream == "dynamics":
+            self._append(stream, tick, data, bus.KINEMATICS_PERIOD_TICKS)
+        else:
+            self._append(stream, tick, data)
+
+    def _on_driver_state(self, tick: int, data) -> None:
+        width = len(bus.DRIVER_STATE_FIELDS)
+        if len(data) == 1 + width * len(JOINTS):   # the bus layout: all joints in one message
+            self._append("driver_state", tick, data)
+            return
+        if tick <= self.last["driver_state"]:
+            self.duplicates += 1
+            return
+        records = self._driver_open.setdefault(tick, {})
+        for i in range(1, len(data), width):
+            records[int(data[i])] = list(data[i:i + width])
+        if len(records) == len(JOINTS):
+            del self._driver_open[tick]
+            row = [float(tick)]
+            for j in range(len(JOINTS)):
+                row += records[j]
+            self._append("driver_state", tick, row)
+
+    def reached(self, tick: int) -> bool:
+        """Every per-tick stream has ``tick`` and the dynamics have the last grid tick <= it."""
+        grid = tick - tick % bus.KINEMATICS_PERIOD_TICKS
+        return all(self.last[s] >= tick for s in PER_TICK) and self.last["dynamics"] >= grid
+
+    def missing(self, tick: int) -> str:
+        grid = tick - tick % bus.KINEMATICS_PERIOD_TICKS
+        parts = [f"{s} at {self.last[s]}" for s in PER_TICK if self.last[s] < tick]
+        if self.last["dynamics"] < grid:
+            parts.append(f"dynamics at {self.last['dynamics']} (want {grid})")
+        return ", ".join(parts) or "nothing"
+
+    def progress(self) -> int:
+        return min(self.last[s] for s in PER_TICK)
+
+
+class _Orchestrator(Node):
+    """This process on the graph: records the bus, sends goals, sets the sim's hold."""
+
+    def __init__(self, recorder: BusRecorder, context: Context):
+        super().__init__("sdfc_experiment", context=context)
+        self.recorder = recorder
+        deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+        self.subs = {}
+        for stream in (*PER_TICK, "dynamics"):
+            self.subs[stream] = self.create_subscription(
+                Float64MultiArray, TOPIC_OF[stream], lambda msg, s=stream: recorder.on_array(s, msg.data), deep)
+        self.status_cond = threading.Condition()
+        self.statuses: list[dict] = []
+        self.create_subscription(String, TOPIC_STATUS, self._on_status, 100)
+        self.pub_goal = self.create_publisher(JointTrajectory, TOPIC_GOALS, 10)
+        self.pub_events = self.create_publisher(String, bags.TOPIC_EVENTS, 10)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_meta = self.create_publisher(String, bags.TOPIC_META, latched)
+        self.clients_ = {n: self.create_client(SetParameters, f"/{n}/set_parameters")
+                         for n in ("sim_node", "trajectory_node")}
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            s = json.loads(msg.data)
+        except ValueError:
+            return
+        with self.status_cond:
+            self.statuses.append(s)
+            self.status_cond.notify_all()
+
+
+# --- the graph as one object -------------------------------------------------------------------------
+class RosGraph:
+    """The supervised graph (sdfc.bringup) plus this process's orchestrator node, in lock-step."""
+
+    def __init__(self, opts: bringup.GraphOptions, run_dir, domain_id: int | None = None,
+                 stall_timeout_s: float = 30.0, echo=None):
+        if opts.realtime:
+            raise ConfigError("ROS-mode experiments run in lock-step (realtime=False)")
+        self.opts = opts
+        self.run_dir = pathlib.Path(run_dir)
+        self.domain_id = domain_id
+        self.stall_timeout_s = stall_timeout_s
+        self.echo = echo or bringup._stderr_echo
+        self.log = RunLog()
+        self.recorder = BusRecorder(self.log)
+        self.hold = 0
+        self.goals_sent = 0
+        self._speed_fraction = None
+        self.supervisor = None
+        self.context = None
+        self.node = None
+        self._spin_thread = None
+        self.t_released = None
+
+    # lifecycle ---------------------------------------------------------------------------------
+    def start(self) -> None:
+        import dataclasses
+
+        opts = dataclasses.replace(self.opts, hold_at_tick=0)
+        specs = bringup.graph_specs(opts)
+        env = bringup.child_environment(self.domain_id)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.node = _Orchestrator(self.recorder, self.context)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._spin_thread = threading.Thread(target=self._spin, name="sdfc_experiment", daemon=True)
+        self._spin_thread.start()
+        self.supervisor = bringup.Supervisor(specs, self.run_dir, env=env, echo=self.echo)
+        # stage 0 (all but trajectory_node; the sim held at tick 0) until this node hears every
+        # publisher and the graph has every subscriber; then trajectory_node, whose setpoints(0)
+        # set tick 0 going (its outputs are repeated on the sim's repeated frames, the others'
+        # one-shot messages of tick 0 then find this recorder matched)
+        self.supervisor.start(only={s.name for s in specs if s.stage == 0})
+        n_drivers = sum(1 for s in specs if s.name.startswith("driver_"))
+        n_bag = 1 if opts.record_dir else 0
+        node = self.node
+        heard = {"sensor_frames": 1, "ground_truth": 1, "driver_state": n_drivers, "dynamics": 1}
+        listened = {bus.TOPIC_SENSOR_FRAMES: n_drivers + 1 + n_bag, bus.TOPIC_DRIVER_STATE: 2 + n_bag,
+                    bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag, bus.TOPIC_DUTY: 1, "/joint_states": 1}
+        self._wait(lambda: all(node.subs[s].get_publisher_count() >= n for s, n in heard.items())
+                   and all(node.count_subscribers(t) >= n for t, n in listened.items())
+                   and node.clients_["sim_node"].service_is_ready(),
+                   90.0, "the nodes to come up (" + ", ".join(s.name for s in specs if s.stage == 0) + ")")
+        time.sleep(0.5)   # let the other side of each match settle
+        self.supervisor.start(only={s.name for s in specs if s.stage == 1})
+        self._wait(lambda: node.pub_goal.get_subscription_count() >= 1, 60.0, "trajectory_node to come up")
+        self.wait_for_tick(0)
+        if n_bag:   # held at tick 0 the sim re-sends frames(0) every 0.1 s and trajectory_node its
+            time.sleep(0.5)   # setpoints(0): the bag recorder, matched later than us, gets them too
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: BLE001 - the context went down under the executor
+                if not self.context.ok():
+                    return
+                raise
+
+    def stop(self) -> dict[str, int]:
+        """Stop the graph (sim first) and this node; returns the children's exit codes."""
+        codes = self.supervisor.stop() if self.supervisor is not None else {}
+        if self.context is not None and self.context.ok():
+            if self.node is not None:
+                self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+        if self._spin_thread is not None:
+            self._spin_thread.join(timeout=2.0)
+        return codes
+
+    # waiting ----------------------------------------------------------------------------------------
+    def _check_children(self) -> None:
+        ex = self.supervisor.poll() if self.supervisor is not None else None
+        if ex is not None:
+            raise BringupError("a process of the graph died: " + ex.describe())
+
+    def _wait(self, predicate, timeout_s: float, what: str) -> None:
+        end = time.monotonic() + timeout_s
+        while not predicate():
+            self._check_children()
+            if time.monotonic() > end:
+                raise BringupError(f"timed out after {timeout_s:.0f} s waiting for {what}")
+            time.sleep(0.05)
+
+    def wait_for_tick(self, tick: int, progress=None) -> None:
+        """Block until every stream has ``tick``; error on a death or no progress for
+        ``stall_timeout_s``."""
+        rec = self.recorder
+        last_progress, last_change = rec.progress(), time.monotonic()
+        while True:
+            with rec.cond:
+                if rec.reached(tick):
+                    return
+                rec.cond.wait(0.2)
+            self._check_children()
+            p = rec.progress()
+            if p != last_progress:
+                last_progress, last_change = p, time.monotonic()
+                if progress is not None:
+                    progress(p)
+            elif time.monotonic() - last_change > self.stall_timeout_s:
+                raise BringupError(f"the graph stalled: waiting for tick {tick}, have {rec.missing(tick)} "
+                                   f"(no progress for {self.stall_timeout_s:.0f} s; logs in {self.run_dir})")
+
+    # acting between ticks ------------------------------------------------------------------------------
+    def _set(self, node_name: str, name: str, value) -> None:
+        client = self.node.clients_[node_name]
+        if not client.wait_for_service(timeout_sec=30.0):
+            raise BringupError(f"{node_name}: set_parameters service not available")
+        req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        done = threading.Event()
+        future = client.call_async(req)
+        future.add_done_callback(lambda f: done.set())
+        while not done.wait(0.2):
+            self._check_children()
+        result = future.result().results[0]
+        if not result.successful:
+            raise BringupError(f"{node_name}: setting {name} = {value!r} refused: {result.reason}")
+
+    def hold_at(self, tick: int, progress=None) -> None:
+        """Let the graph run up to ``tick`` and hold it there (every node has done that tick)."""
+        if tick < self.hold:
+            raise BringupError(f"cannot hold at tick {tick}: the graph may be at {self.hold} already")
+        if tick > self.hold:
+            if self.t_released is None:
+                self.t_released = time.monotonic()
+            self._set("sim_node", "hold_at_tick", int(tick))
+            self.hold = tick
+        self.wait_for_tick(tick, progress)
+
+    def send_goal(self, k0: int, target, speed_fraction: float, progress=None) -> None:
+        """Goal to ``target`` [rad] at ``speed_fraction``, stamped to start exactly at tick ``k0``."""
+        if k0 < 1:
+            raise ConfigError("a ROS-mode move cannot start at tick 0 (the trajectory node runs it already)")
+        self.hold_at(k0 - 1, progress)
+        if speed_fraction != self._speed_fraction:
+            self._set("trajectory_node", "speed_fraction", float(speed_fraction))
+            self._speed_fraction = speed_fraction
+        self.goals_sent += 1
+        goal_id = self.goals_sent
+        with self.node.status_cond:
+            self.node.statuses.clear()
+        self.node.pub_goal.publish(JointTrajectory(
+            header=Header(stamp=_stamp(k0)), joint_names=list(JOINTS),
+            points=[JointTrajectoryPoint(positions=[float(q) for q in target])]))
+        end = time.monotonic() + 30.0
+        while True:
+            with self.node.status_cond:
+                for s in self.node.statuses:
+                    rej = s.get("last_rejection") or {}
+                    if rej.get("goal_id") == goal_id:
+                        raise TrajectoryError(f"trajectory_node rejected the goal for tick {k0}: {rej.get('reason')}")
+                    if s.get("pending_goal_id") == goal_id:
+                        return
+                self.node.status_cond.wait(0.2)
+            self._check_children()
+            if time.monotonic() > end:
+                raise BringupError(f"trajectory_node did not acknowledge the goal for tick {k0} within 30 s")
+
+    def publish_log_info(self, meta: dict, events: list) -> None:
+        """Events and meta for a bag_recorder on the graph (bags.read_runlog reads them back)."""
+        node = self.node
+        if node.pub_events.get_subscription_count() < 1:
+            return
+        node.pub_events.publish(String(data=bags.to_json(events)))
+        node.pub_meta.publish(String(data=bags.to_json(meta)))
+        time.sleep(0.5)
+
+
+# --- the session ---------------------------------------------------------------------------------------
+class RosSession:
+    """:class:`sdfc.experiments.Session`'s interface over a lock-step :class:`RosGraph`.
+
+    ``tick`` is the tick the in-process session would be at; the graph runs ahead freely up to
+    the next point where this session must act (a goal) or read (``log``).
+    """
+
+    def __init__(self, graph: RosGraph, compensator: str, seed: int, gains: str | None,
+                 keyframe: str = "home", progress=None):
+        from sdfc.plant.arm import ArmPlant
+
+        self.graph = graph
+        self.compensator = compensator
+        self.seed = seed
+        self.keyframe = keyframe
+        self.progress = progress
+        # the in-process session's home: the plant's keyframe posture (its truth, read once)
+        self.q_home = list(ArmPlant(None, seed=seed, keyframe=keyframe).truth().q)
+        self.generator = tj.TrajectoryGenerator(tj.JointLimits.from_description(), RAMP)
+        self.traj = tj.Trajectory(list(self.q_home), 0.0)
+        self.pieces: list[tuple[int, tj.Trajectory]] = [(0, self.traj)]
+        self._tick = 0
+        self._log = graph.log
+        self._log.meta.update({"compensator": compensator, "seed": seed, "keyframe": keyframe,
+                               "gains": gains or "table6"})
+
+    @property
+    def tick(self) -> int:
+        return self._tick
+
+    @property
+    def log(self) -> RunLog:
+        """The RunLog up to the current tick (waits for the graph to get there)."""
+        self.sync()
+        return self._log
+
+    def sync(self) -> None:
+        if self._tick >= 1:
+            self.graph.hold_at(self._tick - 1, self.progress)
+
+    def run_for(self, seconds: float) -> None:
+        self._tick += int(round(seconds / TICK_S))
+
+    def move(self, target, speed_fraction: float = 1.0, joint: str | None = None, ramp=None) -> dict:
+        """As Session.move: plan here, send the goal stamped with its start tick, log the event."""
+        if ramp is not None:
+            raise ConfigError("ROS mode: a move with its own ramp is not supported (trajectory_node's ramp "
+                              "parameters apply to every goal)")
+        k0 = self._tick
+        goal = self.generator.make_goal(JOINTS, [target], speed_fraction=speed_fraction)
+        self.traj = self.generator.plan(goal, k0 * TICK_S, self.traj)
+        self.pieces.append((k0, self.traj))
+        if not self.traj.segments or self.traj.segments[-1].t_end <= k0 * TICK_S:
+            ev = {"joint": joint, "start": k0, "accel_end": k0, "decel_start": k0, "end": k0,
+                  "target_rad": list(target), "speed_fraction": speed_fraction}
+            self._log.event(k0, "move", **ev)
+            return ev
+        seg = self.traj.segments[-1]
+
+        def tick_of(t):
+            return int(math.ceil(t / TICK_S - 1e-9))
+        ev = {"joint": joint, "start": tick_of(seg.t_start), "accel_end": tick_of(seg.t_accel_end),
+              "decel_start": tick_of(seg.t_decel_start), "end": tick_of(seg.t_end),
+              "target_rad": list(target), "speed_fraction": speed_fraction}
+        self._log.event(k0, "move", **ev)
+        self.graph.send_goal(k0, target, speed_fraction, self.progress)
+        self._tick = ev["end"]
+        return ev
+
+    def measure(self, joints, target, settle_s: float = experiments.SETTLE_S,
+                window_s: float = experiments.MEASURE_S) -> None:
+        self.run_for(settle_s)
+        k = self._tick
+        self.run_for(window_s)
+        self._log.event(k, "measure", joints=list(joints), **{"from": k, "to": self._tick},
+                        target_rad={j: target[JOINTS.index(j)] for j in joints})
+
+    def check(self) -> None:
+        """The recorded run is complete (no gaps) and its setpoints are the planned trajectory."""
+        rec = self.graph.recorder
+        if rec.gaps:
+            raise BringupError(f"bus messages were lost: {rec.gaps[:5]} (stream, expected tick, got)")
+        sp = self._log.array("setpoints")
+        ticks = self._log.ticks("setpoints")
+        if ticks.size != self._tick or (ticks.size and (ticks[0] != 0 or ticks[-1] != self._tick - 1)):
+            raise BringupError(f"setpoints: recorded ticks {ticks[:1]}..{ticks[-1:]}, expected 0..{self._tick - 1}")
+        bounds = [k for k, _ in self.pieces[1:]] + [self._tick]
+        for (k_start, traj), k_end in zip(self.pieces, bounds):
+            for k in range(k_start, k_end):
+                want = bus.pack_setpoints(k, *traj.sample(k * TICK_S))
+                if list(sp[k]) != want:
+                    raise BringupError(f"setpoints on the bus differ from the planned trajectory at tick {k} "
+                                       f"(a goal started at another tick?)")
+
+
+# --- the entry point ------------------------------------------------------------------------------------------
+def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
+            log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
+            progress=None, echo=None, **kwargs) -> tuple[dict, RunLog]:
+    """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
+    schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
+    (driver layout, graph wall time, real-time factor, log folder).
+
+    ``kwargs`` go to the experiment function (e.g. ``distance_deg`` for phase, ``n_targets``).
+    ``log_dir``: the processes' logs (default runs/ros-<name>-<compensator>-<time>);
+    ``record_dir``: also record a bag with bag_recorder; ``domain_id``: the graph's ROS domain.
+    """
+    if name not in experiments.RUNNERS:
+        raise ValueError(f"experiment must be one of {experiments.EXPERIMENTS}, got {name!r}")
+    if compensator not in ("sdfc", "none"):
+        raise ConfigError(f"compensator {compensator!r} is not available in ROS mode (sdfc or none): "
+                          f"the driver node has no current-feedforward input for 'model'")
+    t0 = time.perf_counter()
+    gains = str(gains_path) if gains_path else bringup.default_gains()
+    limits = tj.JointLimits.from_description()
+    opts = bringup.GraphOptions(
+        driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains,
+        sdfc_enabled=compensator == "sdfc", record_dir=str(record_dir) if record_dir else None, storage=storage,
+        extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
+                                   "max_acceleration_rad_s2": list(limits.qdd_max)}})
+    run_dir = pathlib.Path(log_dir) if log_dir else bringup.default_run_dir(f"ros-{name}-{compensator}")
+    graph = RosGraph(opts, run_dir, domain_id=domain_id, echo=echo)
+    try:
+        graph.start()
+        session = RosSession(graph, compensator, seed, gains, progress=progress)
+        joints = experiments.RUNNERS[name](session, **kwargs)
+        session.sync()
+        t_graph = time.monotonic() - (graph.t_released or time.monotonic())
+        session.check()
+        report = {"experiment": name, "compensator": compensator, "mode": "ros", "seed": seed,
+                  "sim_seconds": session.tick * TICK_S, "wall_seconds": time.perf_counter() - t0,
+                  "gains": session._log.meta["gains"], "joints": joints,
+                  "ros": {"driver_layout": driver_layout, "graph_wall_seconds": t_graph,
+                          "real_time_factor": session.tick * TICK_S / t_graph if t_graph > 0 else math.nan,
+                          "log_dir": str(run_dir)}}
+        session._log.meta.update({k: v for k, v in report.items() if k != "joints"})
+        if record_dir:
+            graph.publish_log_info(session._log.meta, session._log.events)
+    finally:
+        codes = graph.stop()
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad:
+        raise BringupError(f"the run finished but not every process exited cleanly: {bad} (logs in {run_dir})")
+    report["wall_seconds"] = time.perf_counter() - t0
+    return report, session._log
