@@ -46,6 +46,7 @@ echo "sdfc setup: installing pinned dependencies (first time: a few minutes, ~90
 "$VENV/bin/python" -m pip install -q -r requirements.txt -c requirements.lock
 "$VENV/bin/python" -m pip install -q --no-deps --no-build-isolation -e src
 
+mkdir -p "$ROOT/log"
 echo "sdfc setup: building the ROS 2 packages with colcon"
 (
   export AMENT_PREFIX_PATH="$VENV"
