@@ -47,7 +47,7 @@
       sdfc_enabled: true
       back_emf_feedforward_enabled: true
       back_emf_estimate: velocity
-      current_sign_method: model
+      current_sign_method: hybrid   # voltage: the paper; model: winding physics; hybrid: physics, else the command sign
       current_sign_hysteresis_a: 0.1
       current_observer_tau_s: 0.02
       current_observer_anchor_tau_s: 0.05
@@ -60,8 +60,9 @@
       current_offset_calibration_ticks: 20
       current_offset_max_a: 0.15
       final_approach_enabled: true
-      final_approach_window_counts: 10
-      final_approach_settle_ticks: 200
+      final_approach_window_counts: 80   # 15 deg on J1-J4 (0.1875 deg/count); J5-J7 below
+      final_approach_settle_ticks: 150
+      final_approach_creep_rad_s: 0.02   # ~1.1 deg/s: slow enough to stop within a sector
       final_approach_bleed_tau_s: 0.2
     # type 1 motors (J1-J4): k_t 0.16 N*m/A, 1:80, 0.1875 deg per count
     J1:
@@ -106,6 +107,7 @@
       final_approach_ramp_max_a: 1.5
     # type 2 motors (J5, J7): k_t 0.037 N*m/A, 1:50, 0.15 deg per count
     J5:
+      final_approach_window_counts: 100
       motor_resistance_ohm: 1.45
       motor_inductance_h: 0.00045
       position_loop_limit_rad_s: 2.0
@@ -117,6 +119,7 @@
       final_approach_ramp_a_per_s: 1.0
       final_approach_ramp_max_a: 0.8
     J7:
+      final_approach_window_counts: 100
       motor_resistance_ohm: 1.45
       motor_inductance_h: 0.00045
       position_loop_limit_rad_s: 2.0
@@ -129,6 +132,7 @@
       final_approach_ramp_max_a: 0.8
     # type 3 motor (J6): k_t 0.037 N*m/A, 1:120, 0.0625 deg per count
     J6:
+      final_approach_window_counts: 240
       motor_resistance_ohm: 1.45
       motor_inductance_h: 0.00045
       velocity_kp_a_per_rad_s: 0.8

@@ -98,7 +98,7 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
     if not args.no_bag:
         bag_path = out / f"{stem}.bag"
-        bags.write_runlog(bag_path, log, storage=args.storage)
+        bags.write_runlog(bag_path, log, storage=args.storage, compression=args.bag_compression)
         report["bag"] = str(bag_path)
     return report, log
 
@@ -120,9 +120,10 @@ def _write_report(out, reports, logs) -> str:
                 figures.append(plots.plot_currents(log, out / f"figure18_currents_{j}.png", joint=j))
             except Exception as exc:  # noqa: BLE001 - a missing joint is not a failed report
                 print(f"report: no current plot for {j}: {exc}", file=sys.stderr)
-    acc = [r for r in reports if r["experiment"] in ("single-axis", "multi-axis")]
-    if acc:
-        figures.append(plots.plot_accuracy(acc, out / "figure15_17_accuracy.png"))
+    for exp, fig in (("single-axis", "figure15_single_axis.png"), ("multi-axis", "figure17_multi_axis.png")):
+        acc = [r for r in reports if r["experiment"] == exp]
+        if acc:
+            figures.append(plots.plot_accuracy(acc, out / fig))
     if figures:
         md += "\n## Figures\n\n" + "\n".join(f"![{p.name}]({p.name})" for p in figures) + "\n"
     (out / "report.md").write_text(md)
@@ -223,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--out", default=None, help="output folder (default runs/<name>-<time>)")
         sp.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap", help="bag storage (default mcap)")
         sp.add_argument("--no-bag", action="store_true", help="do not write bags")
+        sp.add_argument("--bag-compression", choices=["none", "zstd"], default="none",
+                        help="bag compression (zstd: ~4x smaller, e.g. for committed samples)")
         sp.add_argument("--targets", type=int, default=20, help="single-axis: targets per joint (paper: 20)")
         sp.add_argument("--cycles", type=int, default=100, help="multi-axis: P1-P4 cycles (paper: 100)")
         sp.add_argument("--joints", nargs="*", default=None, help="restrict to these joints (J1 .. J7)")

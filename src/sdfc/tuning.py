@@ -359,6 +359,13 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
                 gains[joint] = replace(gains[joint], k_a0=k_a0, k_a=k_a)
                 msg += f", k_a0 = {k_a0:.4g} A*s^2/rad, k_a = {k_a:.4g} A*s^2/rad/count"
             progress(msg)
+    # a last gravity pass with every other term tuned: the friction feedforward now moves the
+    # sweeps cleanly, and on the light joints gravity is a small part of the current
+    for joint in joints:
+        if P[joint][1] > 0:
+            k_g, data[joint]["final_gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed)
+            gains[joint] = replace(gains[joint], k_g=k_g)
+            progress(f"tune final gravity pass {joint}: k_g = {k_g:.5g} A/count")
     return gains, data
 
 

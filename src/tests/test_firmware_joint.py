@@ -5,7 +5,7 @@ import pytest
 
 from sdfc.errors import FirmwareError
 from sdfc.firmware import JointFirmware, Status, load
-from sdfc.firmware.final_approach import APPROACH, HOLD, TRACK, FinalApproach
+from sdfc.firmware.final_approach import APPROACH, COAST, HOLD, TRACK, FinalApproach
 from sdfc.firmware.hall import CODE_OF_SECTOR, code_of_count
 
 DT = 0.001
@@ -21,32 +21,43 @@ def test_final_approach_enters_only_at_rest_and_within_the_window():
     f = fa()
     assert f.update(rest_ticks=4, error_counts=2, servo_current_a=0.1) == TRACK   # not settled
     assert f.update(rest_ticks=10, error_counts=4, servo_current_a=0.1) == TRACK  # outside window
-    assert f.update(rest_ticks=10, error_counts=2, servo_current_a=0.1) == APPROACH
-    assert f.direction == 1 and f.base_a == 0.1
+    assert f.update(rest_ticks=10, error_counts=2, servo_current_a=0.1, creep_ff_a=0.8) == APPROACH
+    assert f.direction == 1 and f.current_a == pytest.approx(0.8)   # the creep feedforward, no ramp yet
 
 
-def test_ramp_rises_at_its_rate_to_its_max_and_is_cut_at_the_target_edge():
+def test_creep_ramp_grows_only_without_edges_and_each_edge_halves_it():
     f = fa()
-    f.update(10, -2, 0.0)
+    f.update(10, -3, 0.0, creep_ff_a=0.7)
     currents = [f.current_a]
     for _ in range(10):
-        f.update(10, -2, 0.0)
+        f.update(10, -3, 0.0, creep_ff_a=0.7)   # no edge: the ramp rises at 100 A/s to its max
         currents.append(f.current_a)
-    assert currents[0] == pytest.approx(-0.1)            # 100 A/s * 1 ms
-    assert currents[3] == pytest.approx(-0.4)
-    assert min(currents) == pytest.approx(-0.5)          # ramp_max_a
-    assert f.update(10, 0, 0.0) == HOLD                  # the edge that reached the target
-    assert f.ramp_a == 0.0 and f.arrivals == 1
+    assert currents[1] == pytest.approx(-0.8)
+    assert min(currents) == pytest.approx(-1.2)  # 0.7 + ramp_max_a 0.5
+    f.update(10, -2, 0.0, creep_ff_a=0.7)        # an edge: the ramp halves
+    assert f.ramp_a == pytest.approx(0.25)
 
 
-def test_hold_bleeds_the_current_and_restarts_on_a_one_count_error():
+def test_arrival_coasts_half_an_edge_interval_then_holds_and_bleeds():
+    f = fa(bleed_tau_s=0.01)
+    f.update(10, 1, 0.0, creep_ff_a=0.5)
+    assert f.update(10, 0, 0.0, creep_ff_a=0.5, edge_interval_ticks=8) == COAST   # entered the count
+    assert f.arrivals == 1 and f.coast_left == 4 and f.current_a == pytest.approx(0.5)
+    states = [f.update(10, 0, 0.0, creep_ff_a=0.5) for _ in range(4)]
+    assert states[:3] == [COAST] * 3 and states[3] == HOLD
+    held = f.current_a
+    f.update(10, 0, 0.0)
+    assert abs(f.current_a) <= abs(held)
+    assert f.update(10, -1, 0.0, creep_ff_a=0.5) == APPROACH and f.direction == -1   # pushed off: again
+
+
+def test_hold_at_entry_bleeds_the_servo_current():
     f = fa(bleed_tau_s=0.01)
     f.update(10, 0, 0.3)
     assert f.state == HOLD
     for _ in range(10):
         f.update(10, 0, 0.0)
     assert f.current_a == pytest.approx(0.3 * math.exp(-11 * DT / 0.01))
-    assert f.update(10, 1, 0.0) == APPROACH
 
 
 def test_overshoot_flips_the_direction_and_motion_returns_to_track():
@@ -54,7 +65,7 @@ def test_overshoot_flips_the_direction_and_motion_returns_to_track():
     f.update(10, 2, 0.0)
     f.update(10, 2, 0.0)
     f.update(10, -1, 0.0)
-    assert f.direction == -1 and f.ramp_a == pytest.approx(0.1)
+    assert f.direction == -1 and f.ramp_a == 0.0
     assert f.update(0, -1, 0.0) == TRACK  # the setpoint moves again
 
 

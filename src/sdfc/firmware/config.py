@@ -24,7 +24,7 @@ from typing import Any, Mapping, NamedTuple
 from sdfc import description
 from sdfc.errors import ConfigError, DescriptionError
 
-CURRENT_SIGN_METHODS = ("voltage", "model")
+CURRENT_SIGN_METHODS = ("voltage", "model", "hybrid")
 BACK_EMF_ESTIMATES = ("velocity", "observer")
 
 
@@ -97,6 +97,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("final_approach_settle_ticks", _I, "ticks", 0, 1000000, "driver", "ticks the setpoint must have been at rest before the final approach starts"),
     FieldSpec("final_approach_ramp_a_per_s", _F, "A/s", 0.0, 1000.0, "driver", "breakaway ramp rate of the final approach current"),
     FieldSpec("final_approach_ramp_max_a", _F, "A", 0.0, 100.0, "driver", "largest final approach ramp current"),
+    FieldSpec("final_approach_creep_rad_s", _F, "rad/s", 1e-4, 1.0, "driver",
+              "final approach: creep speed whose friction feedforward (SDFC gains) moves the joint count by count"),
     FieldSpec("final_approach_bleed_tau_s", _F, "s", 1e-3, 1000.0, "driver", "time constant of the servo current bleed while holding"),
     # --- eq. (12) SDFC gains, SI (INTERFACES.md) ------------------------------------------------
     FieldSpec("k_a0", _F, "A*s^2/rad", 0.0, 100.0, "sdfc", "eq. (12) constant inertia gain"),
@@ -172,6 +174,7 @@ class FirmwareConfig:
     final_approach_ramp_a_per_s: float
     final_approach_ramp_max_a: float
     final_approach_bleed_tau_s: float
+    final_approach_creep_rad_s: float
     # eq. (12)
     k_a0: float
     k_a: float

@@ -1,21 +1,26 @@
-"""Final approach and hold at the end of a move (a hook for the steady-state problem).
+"""Final approach and hold at the end of a move: the steady-state strategy.
 
-CALIBRATION.md: with low gains and Coulomb/static friction the joint often stops a few Hall
-counts short of the target (the servo current never reaches breakaway, or raising the gains at
-rest makes it stick-slip against the 0.1875 deg quantisation). This stage replaces the velocity
-PI's output once the command is at rest and the joint is within a few counts:
+CALIBRATION.md: with low gains and Coulomb/static friction the joint often stops some Hall
+counts short of (or past) the target, and raising the gains at rest makes it stick-slip against
+the quantisation. This stage replaces the cascade's servo current once the command is at rest
+and the joint is off its target count:
 
 * TRACK: normal cascade. Enter the stage when the setpoint has been at rest (qd_d = qdd_d = 0)
   for ``settle_ticks`` and 0 < |error| <= ``window_counts`` Hall counts (error = target count -
   Hall count); with error 0, go straight to HOLD.
-* APPROACH: servo current = base + dir * ramp, base = the servo current at entry, dir = sign of
-  the error, ramp rising at ``ramp_a_per_s`` up to ``ramp_max_a``: a slow breakaway push that
-  moves the joint by one count at a time without a velocity loop fighting the quantisation.
-  The ramp is cut at the Hall edge that reaches the target count (-> HOLD); if an edge
-  overshoots to the other side, the direction flips and the ramp restarts from 0.
-* HOLD: on the target count, the ramp is gone and the held current bleeds towards zero with
-  time constant ``bleed_tau_s`` (the integrator is bled: static friction holds the joint, the
-  SDFC's k_g*G_k holds gravity). An error of one count restarts APPROACH from the held current.
+* APPROACH (creep): the joint is moved towards the target at a slow creep speed with the
+  friction feedforward the SDFC already knows, ``dir * (k_v0 + k_s + k_v * v_creep)`` (the
+  breakaway term fades with the Hall speed as in eq. 12's extension), plus a slow ramp
+  (``ramp_a_per_s`` up to ``ramp_max_a``) that grows only while no Hall edge arrives, for the
+  model's errors; each edge halves the ramp. Friction-dominated joints thus move count by count
+  at a speed the friction curve sets, instead of breaking away with a wound-up integrator.
+* COAST: at the edge that enters the target count the true angle is at the sector's border,
+  half a resolution from its centre (which the Hall position reports). The creep current is kept
+  for the time the last edge interval says the joint needs for half a sector (capped), so the
+  joint comes to rest near the sector centre, not at its border.
+* HOLD: the stage's current bleeds towards zero with time constant ``bleed_tau_s``: static
+  friction holds the joint, the SDFC's k_g * G_k holds gravity. An error of a count restarts the
+  approach; an overshoot flips its direction.
 * Any motion of the setpoint or an error beyond the window returns to TRACK; the caller then
   seeds the velocity PI's integrator with the stage's last current (bumpless).
 """
@@ -23,26 +28,30 @@ from __future__ import annotations
 
 import math
 
-TRACK, APPROACH, HOLD = 0, 1, 2
+TRACK, APPROACH, HOLD, COAST = 0, 1, 2, 3
+MAX_COAST_TICKS = 300
 
 
 class FinalApproach:
     """State machine of the final approach; :meth:`update` once per tick while enabled."""
 
-    __slots__ = ("window_counts", "settle_ticks", "ramp_step_a", "ramp_max_a", "bleed",
-                 "state", "base_a", "ramp_a", "direction", "current_a", "arrivals")
+    __slots__ = ("window_counts", "settle_ticks", "ramp_step_a", "ramp_max_a", "bleed", "creep_rad_s",
+                 "state", "base_a", "ramp_a", "direction", "current_a", "arrivals", "coast_left",
+                 "_last_error", "_ticks_since_edge")
 
     def __init__(self, window_counts: int, settle_ticks: int, ramp_a_per_s: float,
-                 ramp_max_a: float, bleed_tau_s: float, dt_s: float):
-        self.configure(window_counts, settle_ticks, ramp_a_per_s, ramp_max_a, bleed_tau_s, dt_s)
+                 ramp_max_a: float, bleed_tau_s: float, dt_s: float, creep_rad_s: float = 0.02):
+        self.configure(window_counts, settle_ticks, ramp_a_per_s, ramp_max_a, bleed_tau_s, dt_s, creep_rad_s)
         self.reset()
 
-    def configure(self, window_counts, settle_ticks, ramp_a_per_s, ramp_max_a, bleed_tau_s, dt_s) -> None:
+    def configure(self, window_counts, settle_ticks, ramp_a_per_s, ramp_max_a, bleed_tau_s, dt_s,
+                  creep_rad_s=0.02) -> None:
         self.window_counts = window_counts
         self.settle_ticks = settle_ticks
         self.ramp_step_a = ramp_a_per_s * dt_s
         self.ramp_max_a = ramp_max_a
         self.bleed = math.exp(-dt_s / bleed_tau_s)
+        self.creep_rad_s = creep_rad_s
 
     def reset(self) -> None:
         self.state = TRACK
@@ -51,46 +60,73 @@ class FinalApproach:
         self.direction = 0
         self.current_a = 0.0
         self.arrivals = 0  # times the target count was reached by the stage
+        self.coast_left = 0
+        self._last_error = 0
+        self._ticks_since_edge = 0
 
-    def _start_approach(self, base_a: float, error_counts: int) -> None:
+    def _start_approach(self, error_counts: int) -> None:
         self.state = APPROACH
-        self.base_a = base_a
         self.ramp_a = 0.0
         self.direction = 1 if error_counts > 0 else -1
+        self._ticks_since_edge = 0
 
-    def update(self, rest_ticks: int, error_counts: int, servo_current_a: float) -> int:
-        """Advance one tick; returns the state. In APPROACH/HOLD use :attr:`current_a` as I_servo.
+    def update(self, rest_ticks: int, error_counts: int, servo_current_a: float,
+               creep_ff_a: float = 0.0, edge_interval_ticks: int = 0) -> int:
+        """Advance one tick; returns the state. In APPROACH/COAST/HOLD use :attr:`current_a` as I_servo.
 
         ``rest_ticks``: ticks the setpoint has been at rest (0 while it moves);
         ``error_counts``: target Hall count - Hall count; ``servo_current_a``: the cascade's
-        servo current of the last tick (the entry value of the stage).
+        servo current of the last tick (kept as the base of the hold);
+        ``creep_ff_a`` [A]: the friction feedforward magnitude for creeping (>= 0), from the SDFC
+        gains and the Hall speed; ``edge_interval_ticks``: ticks between the last two Hall edges
+        (0: unknown), for the coast to the sector centre.
         """
         inside = rest_ticks >= self.settle_ticks and abs(error_counts) <= self.window_counts
+        edge = error_counts != self._last_error
+        self._last_error = error_counts
         if self.state == TRACK:
             if not inside:
                 return TRACK
+            self.base_a = 0.0
             if error_counts == 0:
                 self.state = HOLD
                 self.base_a = servo_current_a
             else:
-                self._start_approach(servo_current_a, error_counts)
+                self._start_approach(error_counts)
         elif not inside:
             self.state = TRACK
             return TRACK
         elif self.state == APPROACH:
-            if error_counts == 0:
-                self.state = HOLD  # the edge that reached the target: cut the ramp
-                self.ramp_a = 0.0
+            if error_counts == 0:  # the edge that entered the target count
                 self.arrivals += 1
+                half = edge_interval_ticks // 2 if edge_interval_ticks > 0 else 0
+                self.coast_left = min(half, MAX_COAST_TICKS)
+                self.state = COAST if self.coast_left > 0 else HOLD
+                if self.state == HOLD:
+                    self.base_a = 0.0
             elif (error_counts > 0) != (self.direction > 0):
-                self._start_approach(self.base_a, error_counts)  # overshot: flip, restart the ramp
+                self._start_approach(error_counts)  # overshot: flip, restart
+        elif self.state == COAST:
+            if error_counts != 0:
+                self._start_approach(error_counts)  # coasted out of the sector: approach again
+            else:
+                self.coast_left -= 1
+                if self.coast_left <= 0:
+                    self.state = HOLD
+                    self.base_a = 0.0
         elif error_counts != 0:  # HOLD, pushed off the target count
-            self._start_approach(self.base_a, error_counts)
+            self._start_approach(error_counts)
 
-        if self.state == APPROACH:
-            r = self.ramp_a + self.ramp_step_a
-            self.ramp_a = r if r < self.ramp_max_a else self.ramp_max_a
-            self.current_a = self.base_a + self.direction * self.ramp_a
+        if self.state in (APPROACH, COAST):
+            if self.state == APPROACH:
+                if edge:
+                    self.ramp_a *= 0.5
+                    self._ticks_since_edge = 0
+                else:
+                    self._ticks_since_edge += 1
+                    r = self.ramp_a + self.ramp_step_a
+                    self.ramp_a = r if r < self.ramp_max_a else self.ramp_max_a
+            self.current_a = self.direction * (creep_ff_a + self.ramp_a)
         else:  # HOLD
             self.base_a *= self.bleed
             self.current_a = self.base_a

@@ -31,7 +31,7 @@ from sdfc.errors import FirmwareError
 from sdfc.firmware.compensator import sdfc_current_a
 from sdfc.firmware.config import FirmwareConfig, validate
 from sdfc.firmware.current_sign import VoltageSign, WindingObserver
-from sdfc.firmware.final_approach import APPROACH, TRACK, FinalApproach
+from sdfc.firmware.final_approach import HOLD, TRACK, FinalApproach
 from sdfc.firmware.hall import EdgeVelocity, HallDecoder
 from sdfc.firmware.lpf import AdaptiveLowPass
 from sdfc.firmware.pi import PI
@@ -99,7 +99,7 @@ class JointFirmware:
         self.current_pi = PI(cfg.current_kp_v_per_a, cfg.current_ki_v_per_a_s, dt)
         self.final_approach = FinalApproach(cfg.final_approach_window_counts, cfg.final_approach_settle_ticks,
                                             cfg.final_approach_ramp_a_per_s, cfg.final_approach_ramp_max_a,
-                                            cfg.final_approach_bleed_tau_s, dt)
+                                            cfg.final_approach_bleed_tau_s, dt, cfg.final_approach_creep_rad_s)
         self.watchdog = CommandWatchdog(cfg.watchdog_ticks)
         self.overcurrent = OvercurrentMonitor(cfg.overcurrent_limit_a, cfg.overcurrent_ticks)
         self.homed = False
@@ -151,7 +151,7 @@ class JointFirmware:
         self.current_pi.kp, self.current_pi.ki = cfg.current_kp_v_per_a, cfg.current_ki_v_per_a_s
         self.final_approach.configure(cfg.final_approach_window_counts, cfg.final_approach_settle_ticks,
                                       cfg.final_approach_ramp_a_per_s, cfg.final_approach_ramp_max_a,
-                                      cfg.final_approach_bleed_tau_s, cfg.dt_s)
+                                      cfg.final_approach_bleed_tau_s, cfg.dt_s, cfg.final_approach_creep_rad_s)
         if not cfg.final_approach_enabled and self.final_approach.state != TRACK:
             self.velocity_pi.reset(self._i_servo)
             self.final_approach.reset()
@@ -170,9 +170,13 @@ class JointFirmware:
         self._r = cfg.motor_resistance_ohm
         self._k_e_gear = cfg.k_e_v_s_per_rad * cfg.gear_ratio  # V per joint rad/s
         self._gear = cfg.gear_ratio
-        self._model_sign = cfg.current_sign_method == "model"
+        self._model_sign = cfg.current_sign_method in ("model", "hybrid")
+        self._hybrid_sign = cfg.current_sign_method == "hybrid"
+        self._sign_h = cfg.current_sign_hysteresis_a
+        self._last_sign = 1.0
         self._observer_emf = cfg.back_emf_estimate == "observer"
         self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s)
+        self._creep = cfg.final_approach_creep_rad_s
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
@@ -325,6 +329,18 @@ class JointFirmware:
         winding.predict(self._v_applied, k_e_gear * w_lo, k_e_gear * w_hi, k_e_gear * v_edge, qdd_d * self._gear)
         if self._model_sign:
             sign = winding.model_sign(current_a, self._i_total)
+            if self._hybrid_sign and not winding.decisive:
+                # hybrid: where the winding physics is not decisive (small |i|, near a zero
+                # crossing) the current loop keeps the current near its command, so the
+                # command's sign is the better guess; an error there is bounded by the small |i|
+                i_c = self._i_total
+                if i_c > self._sign_h:
+                    sign = 1.0
+                elif i_c < -self._sign_h:
+                    sign = -1.0
+                else:
+                    sign = self._last_sign
+            self._last_sign = sign
         else:
             sign = self.voltage_sign.update(self._v_applied)
         i_meas = sign * current_a
@@ -365,7 +381,18 @@ class JointFirmware:
             fa = self.final_approach
             err_counts = round(q_d / self._res) - count
             was = fa.state
-            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo)
+            creep_ff = 0.0
+            if cfg.sdfc_enabled:  # the friction the SDFC knows (eq. 12 + its Stribeck extension)
+                k_a0, k_a, k_v0, k_v, k_g, k_s, v_s = self._gains
+                x = v_edge / v_s
+                # creep speed: the position gain on the remaining error, between the creep
+                # speed and 10x it, so a far-off joint comes back quickly and the last counts slowly
+                v_c = self._kp_pos * abs(err_counts) * self._res
+                v_c = self._creep if v_c < self._creep else (10.0 * self._creep if v_c > 10.0 * self._creep else v_c)
+                creep_ff = k_v0 + k_s * math.exp(-x * x) + k_v * v_c
+            ve = v_edge if v_edge >= 0.0 else -v_edge
+            interval = int(self._res / (ve * dt)) if ve > 0.0 else 0
+            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval)
             if fa_state == TRACK and was != TRACK:
                 self.velocity_pi.reset(fa.current_a)  # bumpless back to the cascade
                 self.servo_lpf.y = fa.current_a
@@ -383,7 +410,7 @@ class JointFirmware:
             i_servo = self.final_approach.current_a
             i_servo = hi if i_servo > hi else (lo if i_servo < lo else i_servo)
             self.servo_lpf.y = i_servo
-            status |= _FINAL_APPROACH if fa_state == APPROACH else _HOLDING
+            status |= _HOLDING if fa_state == HOLD else _FINAL_APPROACH
 
         # 8. total current, clipped to the rated current
         i_total = i_servo + i_sdfc

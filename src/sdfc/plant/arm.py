@@ -40,6 +40,7 @@ from sdfc.plant.params import TICK_S, PlantParams
 
 N_JOINTS = len(JOINTS)
 _NOISE_BLOCK = 1024  # ticks of sensor noise drawn at once
+_ROUND_HALF_EVEN = 6755399441055744.0  # 1.5 * 2^52: (y + it) - it == round(y) for |y| < 2^51
 
 
 class SensorFrame(NamedTuple):
@@ -104,28 +105,37 @@ class ArmPlant:
             raise ConfigError(f"model_path: cannot load MJCF {path}: {exc}") from exc
         self._configure_model(path)
         self.data = mujoco.MjData(self.model)
+        # views into MjData's fixed buffers, bound once (the properties build a new array per access)
+        self._qpos = memoryview(self.data.qpos)
+        self._qvel = memoryview(self.data.qvel)
+        self._qfrc_applied = self.data.qfrc_applied
 
         seq = np.random.SeedSequence(self.seed)
         hall_seq, self._noise_seq, self._fault_seq = seq.spawn(3)
         hall_rng = np.random.default_rng(hall_seq)
         p = self.params
-        self.motors: list[BldcMotor] = []
+        # the per-joint models: their constants feed the flat hot loops below; the motor state
+        # (winding current) lives in the plant (self._i, self._i_avg), not in these objects
+        self._motors: list[BldcMotor] = []
         self.frictions: list[JointFriction] = []
         self.halls: list[HallSensor] = []
         self.current_sensors: list[CurrentSensor] = []
         for jp in p.joints:
             s, m = jp.spec, jp.motor
             limit = m.current_limit_a if m.current_limit_enabled else math.inf
-            self.motors.append(BldcMotor(s.k_t, m.resistance_ohm, m.inductance_h, p.bus_voltage_v, limit,
-                                         m.ripple_fraction, s.pole_pairs, TICK_S))
+            self._motors.append(BldcMotor(s.k_t, m.resistance_ohm, m.inductance_h, p.bus_voltage_v, limit,
+                                          m.ripple_fraction, s.pole_pairs, TICK_S))
             self.frictions.append(JointFriction(jp.friction, s.gear_ratio))
             e = jp.hall.hall_edge_error
             errs = hall_rng.uniform(-e, e, 6 * s.pole_pairs).tolist()
             self.halls.append(HallSensor(s.pole_pairs, s.gear_ratio, errs))
             self.current_sensors.append(CurrentSensor(jp.current_sensor))
-        self._ratio = [jp.spec.gear_ratio for jp in p.joints]
-        self._torque_gain = [jp.spec.gear_ratio * jp.motor.efficiency * jp.spec.k_t for jp in p.joints]  # (M3)
+        self._build_tick_constants()
         self._apply_friction_to_model()
+        # Hall sector cache per joint (as HallSensor.code keeps it): the valid code for q in [lo, hi)
+        self._hall_code = [0] * N_JOINTS
+        self._hall_lo = [0.0] * N_JOINTS
+        self._hall_hi = [0.0] * N_JOINTS
 
         # faults (off by default); they persist across reset()
         self._glitch_rate_hz = [0.0] * N_JOINTS
@@ -134,7 +144,29 @@ class ArmPlant:
         self._drift_start_tick = [0] * N_JOINTS
         self._faults_on = False
         self._tau_ext_nonzero = False
+        self._glitch_on = False
+        self._hall_stuck_on = False
+        self._drift_on = False
         self.reset(keyframe)
+
+    def _build_tick_constants(self) -> None:
+        """Per-joint constants of the hot loops in :meth:`step` and :meth:`sensor_frames`, taken from
+        the per-joint models (the same floats, so the loops reproduce the models bit for bit)."""
+        self._step_consts = []
+        for jp, mot, fr in zip(self.params.joints, self._motors, self.frictions):
+            r = jp.spec.gear_ratio
+            self._step_consts.append((
+                r, mot.bus_voltage_v, mot.k_t, mot.resistance_ohm, mot.current_limit_a, mot._decay,
+                mot._avg_gain,                                            # (M1), exact over the tick
+                mot.ripple_fraction, 6.0 * mot.pole_pairs, mot.dt,        # (M2)
+                r * jp.motor.efficiency * jp.spec.k_t,                    # (M3)
+                fr._inv_vs, fr.bias_nm, fr.bias_nm + fr._gap_pos, fr.bias_nm - fr._gap_neg,
+                fr._gap_pos, fr._gap_neg))                                # (F1), JointFriction.applied
+        # sensor frames are interned by (ADC code, Hall code): one SensorFrame object per distinct
+        # reading, shared by the joints with the same ADC scale (at most 8 * 2^adc_bits of them)
+        tables: dict[float, dict] = {}
+        self._sensor_consts = [(cs.offset_a, cs.noise_a, cs.lsb_a, cs.max_code, tables.setdefault(cs.lsb_a, {}))
+                               for cs in self.current_sensors]
 
     # -- model set-up ---------------------------------------------------------------------------
     def _configure_model(self, path) -> None:
@@ -206,8 +238,8 @@ class ArmPlant:
         d.qfrc_applied[:] = 0.0
         d.xfrc_applied[:] = 0.0
         mujoco.mj_forward(m, d)
-        for mot in self.motors:
-            mot.reset(0.0)
+        self._i = [0.0] * N_JOINTS       # winding current at the start of the tick [A], (M1)
+        self._i_avg = [0.0] * N_JOINTS   # its mean over the last tick [A]
         self.tick = 0
         self._noise_rng = np.random.default_rng(self._noise_seq)
         self._fault_rng = np.random.default_rng(self._fault_seq)
@@ -220,94 +252,185 @@ class ArmPlant:
         self._tau_motor = [0.0] * N_JOINTS
         self._tau_applied_friction = [0.0] * N_JOINTS
         self._tau_ext = [0.0] * N_JOINTS
-        self._new_tick_randomness()
+        self._noise_row = self._noise_block[0]
+        self._draw_glitches()
+        self._update_frame_flags()
 
-    def _new_tick_randomness(self) -> None:
-        """Per-tick random draws for the tick that starts now (independent of reads)."""
-        k = self.tick % _NOISE_BLOCK
-        if k == 0 and self.tick:
-            self._noise_block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS)).tolist()
-        self._noise_row = self._noise_block[k]
-        if any(self._glitch_rate_hz):
+    def _draw_glitches(self) -> None:
+        """Hall glitch draws for the tick that starts now (drawn whether or not frames are read).
+        The sensor noise row is taken in :meth:`step` (one block of ticks is drawn at once)."""
+        if self._glitch_on:
             u = self._fault_rng.random(2 * N_JOINTS).tolist()
             self._glitch_xor = [(1 << int(3.0 * u[N_JOINTS + j])) if u[j] < rate * TICK_S else 0
                                 for j, rate in enumerate(self._glitch_rate_hz)]
         elif any(self._glitch_xor):
             self._glitch_xor = [0] * N_JOINTS
+        self._update_frame_flags()
+
+    def _update_frame_flags(self) -> None:
+        """Plain frames (no Hall fault this tick, no current drift) take the fast path."""
+        self._plain_frames = not (self._hall_stuck_on or self._drift_on or any(self._glitch_xor))
 
     # -- the hardware's view -----------------------------------------------------------------------
     def sensor_frames(self) -> list[SensorFrame]:
-        """Hall code and current reading of each joint at the start of the current tick."""
+        """Hall code and current reading of each joint at the start of the current tick.
+
+        Each joint: :meth:`HallSensor.code` (its sector cache kept here) and
+        :meth:`CurrentSensor.read` (C1), inlined; equal readings share one SensorFrame object."""
         if self._frames_tick == self.tick:
             return self._frames
-        q = self.data.qpos.tolist()
-        tick = self.tick
-        codes = [hall.code(qj) ^ g for hall, qj, g in zip(self.halls, q, self._glitch_xor)]
-        currents = [cs.read(mot.i, e, (tick - t0) * TICK_S)
-                    for cs, mot, e, t0 in zip(self.current_sensors, self.motors, self._noise_row,
-                                              self._drift_start_tick)]
-        frames = list(map(_make_frame, zip(codes, currents)))
+        if not self._plain_frames:
+            return self._fault_frames()
+        q = self._qpos.tolist()
+        los, his, codes = self._hall_lo, self._hall_hi, self._hall_code
+        frames = []
+        j = 0
+        for qj, i, e, (offset, sigma, lsb, max_code, table) in zip(q, self._i, self._noise_row,
+                                                                   self._sensor_consts):
+            if los[j] <= qj < his[j]:   # still in the sector of the last read (the usual case)
+                c = codes[j]
+            else:
+                c, los[j], his[j] = self.halls[j].sector_bounds(qj)
+                codes[j] = c
+            y = ((i if i >= 0.0 else -i) + offset + sigma * e) / lsb   # (C1), in ADC codes
+            if 0.0 <= y <= max_code:
+                n = (y + _ROUND_HALF_EVEN) - _ROUND_HALF_EVEN      # == round(y), as a float
+            else:
+                round(y)   # NaN / inf raise as in CurrentSensor.read
+                n = 0 if y < 0.0 else max_code
+            key = n * 8.0 + c
+            fr = table.get(key)
+            if fr is None:
+                fr = table[key] = SensorFrame(c, n * lsb)
+            frames.append(fr)
+            j += 1
         self._frames = frames
         self._frames_tick = self.tick
         return frames
 
+    def _fault_frames(self) -> list[SensorFrame]:
+        """:meth:`sensor_frames` while a Hall fault or a current drift is active."""
+        q = self._qpos.tolist()
+        tick = self.tick
+        frames = []
+        for j, (qj, i, e, g) in enumerate(zip(q, self._i, self._noise_row, self._glitch_xor)):
+            hall = self.halls[j]
+            if self._hall_lo[j] <= qj < self._hall_hi[j]:
+                c = self._hall_code[j]
+            else:
+                c, self._hall_lo[j], self._hall_hi[j] = hall.sector_bounds(qj)
+                self._hall_code[j] = c
+            if hall.stuck_mask:
+                c = (c & ~hall.stuck_mask) | (hall.stuck_value & hall.stuck_mask)
+            current = self.current_sensors[j].read(i, e, (tick - self._drift_start_tick[j]) * TICK_S)
+            frames.append(SensorFrame(c ^ g, current))
+        self._frames = frames
+        self._frames_tick = tick
+        return frames
+
     # -- one tick ----------------------------------------------------------------------------------
     def step(self, duty: Sequence[float]) -> None:
-        """Advance one 1 ms tick with 7 PWM duties in [-1, 1] (values beyond are clipped)."""
+        """Advance one 1 ms tick with 7 PWM duties in [-1, 1] (values beyond are clipped).
+
+        Per joint, inlined: :meth:`BldcMotor.advance` (M1) (its rare current-limit branch is
+        called), :meth:`BldcMotor.ripple_factor` (M2), the joint torque (M3) and
+        :meth:`JointFriction.applied` (F1); then faults and one ``mj_step``."""
         if len(duty) != N_JOINTS:
             raise PlantError(f"step: need {N_JOINTS} duties, got {len(duty)}")
-        d = self.data
-        q = d.qpos.tolist()
-        qd = d.qvel.tolist()
+        q = self._qpos.tolist()
+        qd = self._qvel.tolist()
+        i_now = self._i
+        i_avg_now = self._i_avg
         tau_motor = self._tau_motor
         tau_fric = self._tau_applied_friction
         qfrc = [0.0] * N_JOINTS
-        for j in range(N_JOINTS):
-            u = duty[j]
-            if not -2.0 < u < 2.0:  # NaN fails too
-                if u != u:
-                    raise PlantError(f"step: duty of {JOINTS[j]} is NaN")
-                u = 1.0 if u > 0 else -1.0
-            r = self._ratio[j]
-            w_m = r * qd[j]
-            mot = self.motors[j]
-            i_avg = mot.advance(u, w_m)
-            tm = self._torque_gain[j] * i_avg * mot.ripple_factor(r * q[j], w_m)   # (M3), (M2)
-            tf = self.frictions[j].applied(qd[j])
+        sin = math.sin
+        j = 0
+        for u, qj, vj, (r, v_bus, k_t, res, lim, decay, avg_gain, a, k, dt, gain, inv_vs, bias, slide_pos,
+                        slide_neg, gap_pos, gap_neg) in zip(duty, q, qd, self._step_consts):
+            if u > 1.0:
+                u = 1.0
+            elif u < -1.0:
+                u = -1.0
+            elif u != u:
+                raise PlantError(f"step: duty of {JOINTS[j]} is NaN")
+            w_m = r * vj
+            # (M1) over the tick, exact (BldcMotor.advance)
+            i_inf = (u * v_bus - k_t * w_m) / res
+            if -lim <= i_inf <= lim:
+                dev = i_now[j] - i_inf
+                i_now[j] = i_inf + dev * decay
+                i_avg_now[j] = i_avg = i_inf + dev * avg_gain
+            else:   # the stage's current limit may cut in: the model's own branch
+                mot = self._motors[j]
+                mot.i = i_now[j]
+                i_avg = mot.advance(u, w_m)
+                i_now[j] = mot.i
+                i_avg_now[j] = i_avg
+            # (M3) with the mean ripple factor of (M2) (BldcMotor.ripple_factor)
+            if a == 0.0:
+                tm = gain * i_avg
+            else:
+                x0 = k * (r * qj)
+                dx = k * w_m * dt
+                if -1e-9 < dx < 1e-9:
+                    tm = gain * i_avg * (1.0 + a * math.cos(x0))
+                else:
+                    tm = gain * i_avg * (1.0 + a * (sin(x0 + dx) - sin(x0)) / dx)
+            # (F1): bias + Stribeck part for qfrc_applied (JointFriction.applied)
+            x = vj * inv_vs
+            if x > 6.0:
+                tf = slide_pos
+            elif x < -6.0:
+                tf = slide_neg
+            elif vj > 0.0:
+                tf = bias + gap_pos * (1.0 - math.exp(-x * x))
+            elif vj < 0.0:
+                tf = bias - gap_neg * (1.0 - math.exp(-x * x))
+            else:
+                tf = bias
             tau_motor[j] = tm
             tau_fric[j] = tf
             qfrc[j] = tm + tf
+            j += 1
         if self._faults_on:
             self._apply_fault_forces(q, qd, qfrc)
         elif self._tau_ext_nonzero:
             self._tau_ext = [0.0] * N_JOINTS
             self._tau_ext_nonzero = False
-        d.qfrc_applied[:] = qfrc
-        mujoco.mj_step(self.model, d)
+        self._qfrc_applied[:] = qfrc
+        mujoco.mj_step(self.model, self.data)
         self._qd_prev = qd
-        self.tick += 1
-        self._new_tick_randomness()
+        # the tick that starts now: its sensor noise row and Hall glitches (independent of reads)
+        self.tick = tick = self.tick + 1
+        k = tick % _NOISE_BLOCK
+        if k == 0:
+            self._noise_block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS)).tolist()
+        self._noise_row = self._noise_block[k]
+        if self._glitch_on or not self._plain_frames:
+            self._draw_glitches()
 
     # -- ground truth ------------------------------------------------------------------------------
     def truth(self) -> GroundTruth:
         """Ground truth at the start of the current tick (see :class:`GroundTruth`)."""
         d = self.data
-        qd = d.qvel.tolist()
-        if self.tick:
+        qd = self._qvel.tolist()
+        tick = self.tick
+        if tick:
             if self._friction_rows_in_dof_order and d.nf == N_JOINTS:
                 # MuJoCo orders constraint rows equality, friction, limits, contacts; one
                 # frictionloss row per dof, in dof order, with Jacobian +1
-                constraint = d.efc_force[d.ne:d.ne + N_JOINTS].tolist()
+                ne = d.ne
+                constraint = d.efc_force[ne:ne + N_JOINTS].tolist()
             else:
                 constraint = self._friction_constraint_forces()
             fric = [c + tf - b * v for c, tf, b, v in zip(constraint, self._tau_applied_friction, self._damping, qd)]
         else:
             fric = [0.0] * N_JOINTS
         return GroundTruth(
-            self.tick, self.tick * TICK_S, d.qpos.tolist(), qd,
+            tick, tick * TICK_S, self._qpos.tolist(), qd,
             [(a - b) / TICK_S for a, b in zip(qd, self._qd_prev)],
-            [mot.i for mot in self.motors], [mot.i_avg for mot in self.motors],
-            list(self._tau_motor), fric, list(self._tau_ext))
+            self._i[:], self._i_avg[:], self._tau_motor[:], fric, self._tau_ext[:])
 
     def _friction_constraint_forces(self) -> list[float]:
         """Generalised forces of the frictionloss rows only (limits or contacts are active too)."""
@@ -337,6 +460,7 @@ class ArmPlant:
         if not (math.isfinite(rate_hz) and 0.0 <= rate_hz <= 1.0 / TICK_S):
             raise ConfigError(f"hall glitch rate: must be in [0, 1000] Hz, got {rate_hz!r}")
         self._glitch_rate_hz[j] = float(rate_hz)
+        self._glitch_on = any(self._glitch_rate_hz)   # draws start with the next tick
 
     def set_hall_stuck(self, joint, line: int | str | None, value: int = 0) -> None:
         """Stuck Hall line ``line`` (0/1/2 or 'A'/'B'/'C') at ``value`` 0/1; ``None`` clears."""
@@ -346,6 +470,8 @@ class ArmPlant:
                 raise ConfigError(f"hall stuck line: {line!r} is not one of {LINE_NAMES}")
             line = LINE_NAMES.index(line)
         self.halls[j].set_stuck(line, value)
+        self._hall_stuck_on = any(h.stuck_mask for h in self.halls)
+        self._update_frame_flags()
         self._frames_tick = -1
 
     def set_current_drift(self, joint, drift_a_per_s: float) -> None:
@@ -355,6 +481,8 @@ class ArmPlant:
             raise ConfigError(f"current drift: must be finite, got {drift_a_per_s!r}")
         self.current_sensors[j].drift_a_per_s = float(drift_a_per_s)
         self._drift_start_tick[j] = self.tick
+        self._drift_on = any(cs.drift_a_per_s for cs in self.current_sensors)
+        self._update_frame_flags()
         self._frames_tick = -1
 
     def set_external_torque(self, link, torque_nm: float) -> None:
@@ -389,6 +517,8 @@ class ArmPlant:
             self._ext_torque_nm[j] = 0.0
         self.data.xfrc_applied[:] = 0.0
         self._glitch_xor = [0] * N_JOINTS
+        self._glitch_on = self._hall_stuck_on = self._drift_on = False
+        self._update_frame_flags()
         self._frames_tick = -1
         self._update_fault_flags()
 

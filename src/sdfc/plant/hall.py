@@ -53,19 +53,23 @@ class HallSensor:
             return n + 1
         return n
 
+    def sector_bounds(self, q: float) -> tuple[int, float, float]:
+        """(valid code, lo, hi) of the sector at joint angle q [rad]: the code holds for q in
+        [lo, hi) [rad] (edge errors applied, no fault). Callers cache it (:meth:`code`, ArmPlant)."""
+        n = self.sector_index(q)
+        res = self.resolution_rad
+        errs = self.edge_errors
+        m = n % self.edges_per_rev
+        return (SECTOR_CODES[n % 6], (n - 0.5 + errs[m]) * res,
+                (n + 0.5 + errs[(m + 1) % self.edges_per_rev]) * res)
+
     def code(self, q: float) -> int:
         """Hall code 0..7 at joint angle q [rad] (stuck-line fault applied)."""
         if self._lo <= q < self._hi:   # still in the sector of the last call (the usual case)
             c = self._code
         else:
-            n = self.sector_index(q)
-            c = self._code = SECTOR_CODES[n % 6]
-            # bounds of sector n in q, edge errors applied
-            res = self.resolution_rad
-            errs = self.edge_errors
-            m = n % self.edges_per_rev
-            self._lo = (n - 0.5 + errs[m]) * res
-            self._hi = (n + 0.5 + errs[(m + 1) % self.edges_per_rev]) * res
+            c, self._lo, self._hi = self.sector_bounds(q)
+            self._code = c
         if self.stuck_mask:
             c = (c & ~self.stuck_mask) | (self.stuck_value & self.stuck_mask)
         return c
