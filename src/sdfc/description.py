@@ -206,10 +206,13 @@ class SdfcGains:
     # k_s * sgn(qd_d) * exp(-|qd_d| / v_s) for the breakaway excess at low commanded speed
     k_s: float = 0.0   # [A]
     v_s: float = 0.05  # [rad/s]
+    # extension: friction direction asymmetry a_f [-]; the friction terms are scaled by
+    # (1 + a_f * sgn(qd_d)) (0: the paper's direction-averaged gains)
+    a_f: float = 0.0
 
 
 GAIN_NAMES = ("k_g", "k_v", "k_v0", "k_a", "k_a0")  # Table 6's columns
-EXTENSION_GAIN_NAMES = ("k_s", "v_s")
+EXTENSION_GAIN_NAMES = ("k_s", "v_s", "a_f")
 
 
 def load_table6(path=None) -> dict[str, dict[str, float]]:
@@ -247,6 +250,8 @@ def load_sdfc_gains(path) -> dict[str, SdfcGains]:
         for k in EXTENSION_GAIN_NAMES:  # optional columns
             if isinstance(data.get("gains", {}).get(j), dict) and k in data["gains"][j]:
                 vals[k] = _num(data, path, f"gains.{j}.{k}", positive=(k == "v_s"))
+        if not -0.5 <= vals.get("a_f", 0.0) <= 0.5:
+            raise DescriptionError(path, f"gains.{j}.a_f", f"must be within [-0.5, 0.5], got {vals['a_f']}")
         out[j] = SdfcGains(**vals)
     return out
 

@@ -19,8 +19,10 @@ simulator's ground truth.
     the gravity term k_g G_k (at constant speed the inertia term is zero): the servo's share
     plus the friction guess the SDFC already supplies.
 (c) Inertia, eq. (15), i_inertia = (k_a0 + k_a M_k) qdd: k_a0 at the joint's lowest-inertia
-    posture, then k_a at its highest-inertia posture, each by minimising the mean |I_servo| over
-    the acceleration and deceleration intervals of a move (golden-section search).
+    posture, then k_a at its highest-inertia posture, each by reducing the servo current in the
+    acceleration and deceleration intervals of a move: the two intervals' mean servo currents
+    differ by the missing inertia gain times the difference of their accelerations (the
+    paper's "numerical approximation", done as a fixed-point iteration of a few moves).
 
 Gains are in SI (see sdfc.description.SdfcGains); the result is written in Table 6's layout.
 """
@@ -42,7 +44,7 @@ FRICTION_SPEEDS_DEG_S = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 STRIBECK_V_S = 0.02  # [rad/s] fading speed of the breakaway term (about 1 deg/s at the joint)
 
 
-def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains) -> Session:
+def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, extra: dict | None = None) -> Session:
     """A Session with ``gains`` for every joint and ``joint_gains`` for ``joint``, powered up at
     home (where the drivers calibrate their current sensors at rest, as on the real arm) and
     then moved to ``pose`` and settled."""
@@ -50,6 +52,7 @@ def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains) -
     for j in JOINTS:
         g = joint_gains if j == joint else gains[j]
         over[j] = asdict(g)
+    over[joint].update(extra or {})
     s = Session(compensator="sdfc", seed=seed, keyframe="home", firmware_overrides=over)
     s.run_for(0.1)
     s.move(list(pose), 0.5, None)
@@ -73,7 +76,7 @@ SWEEP_RAMP = tj.RampTimes(0.2, 0.2)  # short ramps: the sweeps are about their c
 
 
 def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float = 6.0,
-                 speed_deg_s: float = 6.0, margin_deg: float = 12.0, passes: int = 1) -> tuple[float, dict]:
+                 speed_deg_s: float = 6.0, margin_deg: float = 12.0, passes: int = 1, asym_fit=None) -> tuple[float, dict]:
     """(a) k_g, in ``passes`` rounds (each starts from the last round's k_g, so the low-gain
     servo's sag under a wrong guess shrinks); the sweep stays ``margin_deg`` inside the work
     range, because maximum-gravity postures lie on its edge and a sagging joint resting on its
@@ -83,13 +86,14 @@ def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float 
     k_g = gains[joint].k_g
     for p in range(passes):
         g[joint] = replace(gains[joint], k_g=k_g)
-        k_g, data[f"pass{p + 1}"] = _gravity_pass(joint, g, pose, seed, sweep_deg, speed_deg_s, margin_deg)
+        k_g, data[f"pass{p + 1}"] = _gravity_pass(joint, g, pose, seed, sweep_deg, speed_deg_s, margin_deg,
+                                                  asym_fit)
         if data[f"pass{p + 1}"].get("note"):
             break
     return k_g, data
 
 
-def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg) -> tuple[float, dict]:
+def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, asym_fit=None) -> tuple[float, dict]:
     """(a) k_g [A per G_k count] from slow sweeps through ``pose`` in both directions."""
     j = JOINTS.index(joint)
     g0 = gains[joint]
@@ -114,10 +118,19 @@ def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg) 
         sel = (dyn[:, 0] >= mid0) & (dyn[:, 0] < k1)
         g_ks.append(float(np.mean(dyn[sel, 1 + 7 + j])))
     i_g = float(np.mean(currents))
+    asym = 0.0
+    if asym_fit is not None:
+        # friction is not symmetric (harmonic drives rarely are): the two sweep directions then
+        # differ by more than twice the friction, and their mean keeps (F+ - F-)/2 at the sweep
+        # speed; the friction fits of both directions (eq. 14 runs) give that and it is removed
+        (c_pos, s_pos), (c_neg, s_neg) = asym_fit
+        v = math.radians(speed_deg_s)
+        asym = 0.5 * ((c_pos - c_neg) + (s_pos - s_neg) * v)
+        i_g -= asym
     G_k = float(np.mean(g_ks))
     if abs(G_k) < 1.0:
         return 0.0, {"i_g_a": i_g, "G_k": G_k, "note": "no gravity torque on this joint"}
-    return i_g / G_k, {"i_g_a": i_g, "G_k": G_k, "sweep_currents_a": currents}
+    return i_g / G_k, {"i_g_a": i_g, "G_k": G_k, "sweep_currents_a": currents, "asymmetry_a": asym}
 
 
 def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float = 80.0,
@@ -188,7 +201,8 @@ def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: f
     start[j] = min(max(pose[j], lo_r + span + 0.05), hi_r - span - 0.05)
     v_peak = math.radians(60.0)
     g0 = replace(gains[joint], k_v0=0.0, k_s=0.0, k_v=ramp_a_per_s * accel_s / v_peak)
-    s = _session(gains, start, seed, joint, g0)
+    # the final-approach stage off: it would creep the joint at rest and fake a breakaway
+    s = _session(gains, start, seed, joint, g0, {"final_approach_enabled": False})
     s.run_for(1.0)
     breaks = []
     for sign in (+1, -1):
@@ -214,66 +228,56 @@ def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: f
     return max(0.0, i_break - gains[joint].k_v0), {"i_break_a": breaks}
 
 
-def _servo_cost(joint: str, gains: dict, pose, joint_gains: SdfcGains, seed: int,
-                distance_deg: float) -> float:
-    """Mean |I_servo| [A] over the accel and decel intervals of one move of ``joint`` from ``pose``."""
+def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, seed: int,
+                      distance_deg: float, lag_ticks: int = 100) -> tuple[float, float]:
+    """One move of ``joint`` from ``pose``: (missing inertia gain [A*s^2/rad], mean |I_servo| [A]).
+
+    The servo current supplies what eq. (15) misses: + (k_true - k) qdd in the acceleration
+    interval and the opposite in the deceleration interval, on top of slowly varying friction
+    and gravity residuals that are the same in both. The difference of the two intervals' mean
+    servo currents over the difference of their mean commanded accelerations removes those and
+    leaves the missing gain (each window runs ``lag_ticks`` past its end: the low-gain loop
+    answers late)."""
     j = JOINTS.index(joint)
-    ranges = description.load_work_ranges()
-    lo_r, hi_r = ranges[joint]
-    start = list(pose)
+    lo_r, hi_r = description.load_work_ranges()[joint]
     target = list(pose)
     if pose[j] + math.radians(distance_deg) <= hi_r:
         target[j] = pose[j] + math.radians(distance_deg)
     else:
         target[j] = pose[j] - math.radians(distance_deg)
-    s = _session(gains, start, seed, joint, joint_gains)
-    s.run_for(0.5)
+    s = _session(gains, pose, seed, joint, joint_gains)
+    s.run_for(0.3)
     ev = s.move(target, 1.0, joint)
     s.run_for(0.3)
-    i_servo = np.abs(s.log.driver(j, "i_servo_a"))
+    i_servo = s.log.driver(j, "i_servo_a")
+    qdd = s.log.setpoint(j, 2)
     ticks = s.log.ticks("driver_state")
-    a0, a1, d0, d1 = np.searchsorted(ticks, [ev["start"], ev["accel_end"], ev["decel_start"], ev["end"] + 200])
-    return float(np.mean(np.concatenate([i_servo[a0:a1], i_servo[d0:d1]])))
-
-
-def _golden(f, lo: float, hi: float, iters: int) -> tuple[float, list]:
-    phi = (math.sqrt(5) - 1) / 2
-    a, b = lo, hi
-    c, d = b - phi * (b - a), a + phi * (b - a)
-    fc, fd = f(c), f(d)
-    trace = [(c, fc), (d, fd)]
-    for _ in range(iters):
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - phi * (b - a)
-            fc = f(c)
-            trace.append((c, fc))
-        else:
-            a, c, fc = c, d, fd
-            d = a + phi * (b - a)
-            fd = f(d)
-            trace.append((d, fd))
-    return (c if fc < fd else d), trace
+    a0, a1, d0, d1 = np.searchsorted(ticks, [ev["start"], ev["accel_end"] + lag_ticks,
+                                             ev["decel_start"], ev["end"] + lag_ticks])
+    acc_i, dec_i = float(np.mean(i_servo[a0:a1])), float(np.mean(i_servo[d0:d1]))
+    acc_a, dec_a = float(np.mean(qdd[a0:a1])), float(np.mean(qdd[d0:d1]))
+    cost = float(np.mean(np.abs(np.concatenate([i_servo[a0:a1], i_servo[d0:d1]]))))
+    return (acc_i - dec_i) / (acc_a - dec_a), cost
 
 
 def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_high: float,
-                 seed: int = 0, iters: int = 6, distance_deg: float = 60.0) -> tuple[tuple[float, float], dict]:
-    """(c) k_a0 at the low-inertia pose, then k_a at the high-inertia pose (eq. 15)."""
+                 seed: int = 0, iters: int = 3, distance_deg: float = 60.0) -> tuple[tuple[float, float], dict]:
+    """(c) k_a0 at the low-inertia pose, then k_a at the high-inertia pose (eq. 15), each by
+    reducing the servo current in the acceleration and deceleration intervals: ``iters`` moves,
+    each correcting the gain by the inertia the servo current still supplies."""
     g = gains[joint]
-    scale = max(abs(g.k_a0) * 4.0, 0.05)
-    k_a0, trace0 = _golden(lambda x: _servo_cost(joint, gains, pose_low, replace(g, k_a0=x, k_a=0.0), seed,
-                                                 distance_deg), 0.0, scale, iters)
-    k_a = 0.0
-    trace1 = []
+    k_a0, k_a = g.k_a0, g.k_a
+    trace0, trace1 = [], []
+    for _ in range(iters):  # low inertia: the constant part (k_a M_low kept as it is)
+        dk, cost = _inertia_residual(joint, gains, pose_low, replace(g, k_a0=k_a0, k_a=k_a), seed, distance_deg)
+        trace0.append((k_a0, cost))
+        k_a0 = max(0.0, k_a0 + dk)
     if M_high - M_low >= 5.0:
-        total_hi = k_a0 + g.k_a * M_high
-        span = max(abs(total_hi) * 3.0, 0.05)
-
-        def cost_hi(x):
-            return _servo_cost(joint, gains, pose_high, replace(g, k_a0=k_a0, k_a=(x - k_a0) / M_high), seed,
-                               distance_deg)
-        total, trace1 = _golden(cost_hi, k_a0, k_a0 + span, iters)
-        k_a = (total - k_a0) / M_high
+        for _ in range(iters):  # high inertia: the dynamic part
+            dk, cost = _inertia_residual(joint, gains, pose_high, replace(g, k_a0=k_a0, k_a=k_a), seed,
+                                         distance_deg)
+            trace1.append((k_a0 + k_a * M_high, cost))
+            k_a = max(0.0, k_a + dk / M_high)
     return (k_a0, k_a), {"trace_k_a0": trace0, "trace_k_a_total": trace1, "M_low": M_low, "M_high": M_high}
 
 
@@ -360,12 +364,26 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
                 msg += f", k_a0 = {k_a0:.4g} A*s^2/rad, k_a = {k_a:.4g} A*s^2/rad/count"
             progress(msg)
     # a last gravity pass with every other term tuned: the friction feedforward now moves the
-    # sweeps cleanly, and on the light joints gravity is a small part of the current
+    # sweeps cleanly, and the friction fits of both directions correct the sweeps' asymmetry
     for joint in joints:
         if P[joint][1] > 0:
-            k_g, data[joint]["final_gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed)
+            fr = data[joint][f"round{rounds}"]["friction"]
+            asym = (fr["fit_pos"], fr["fit_neg"]) if "note" not in fr else None
+            k_g, data[joint]["final_gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed,
+                                                             asym_fit=asym)
             gains[joint] = replace(gains[joint], k_g=k_g)
             progress(f"tune final gravity pass {joint}: k_g = {k_g:.5g} A/count")
+    # extension: the friction asymmetry the two directions' fits show (the paper averages them)
+    for joint in joints:
+        fr = data[joint][f"round{rounds}"]["friction"]
+        if "note" in fr:
+            continue
+        v_m = math.radians(30.0)  # mid speed of the runs
+        f_pos = fr["fit_pos"][0] + fr["fit_pos"][1] * v_m
+        f_neg = fr["fit_neg"][0] + fr["fit_neg"][1] * v_m
+        a_f = float(np.clip((f_pos - f_neg) / (f_pos + f_neg), -0.5, 0.5)) if f_pos + f_neg > 0 else 0.0
+        gains[joint] = replace(gains[joint], a_f=a_f)
+        progress(f"tune friction asymmetry {joint}: a_f = {a_f:+.4f}")
     return gains, data
 
 

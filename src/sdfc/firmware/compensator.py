@@ -19,7 +19,7 @@ def sgn(x: float) -> float:
 
 def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
                    M_k: int, G_k: int, qd_d: float, qdd_d: float,
-                   k_s: float = 0.0, v_s: float = 0.05, v_meas: float = 0.0) -> float:
+                   k_s: float = 0.0, v_s: float = 0.05, v_meas: float = 0.0, a_f: float = 0.0) -> float:
     """I_sdfc [A] of eq. (12), plus our optional Stribeck term (k_s = 0: eq. (12) exactly).
 
     The Stribeck term ``k_s * sgn(qd_d) * exp(-(v_meas / v_s)^2)`` ([A]; v_s [rad/s]; v_meas the
@@ -28,6 +28,8 @@ def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
     eq. (10) "cannot accurately calculate the static friction for motor starting", which costs a
     delay at every start. Its sign follows the command (hybrid approach (c)); only its fading
     uses the measured speed, which the Hall edges give well exactly where it matters (at rest).
+    ``a_f`` (extension, 0 = the paper's direction-averaged gains) scales the friction terms by
+    ``1 + a_f * sgn(qd_d)``: harmonic drives rarely rub alike both ways.
     """
     # eq. (12): tau_d = (k_a0 + k_a*M_k)*qdd_d + k_v0*sgn(qd_d) + k_v*qd_d + k_g*G_k
     if qd_d > 0.0:
@@ -38,8 +40,10 @@ def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
         v = -qd_d
     else:
         return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k
-    i = (k_a0 + k_a * M_k) * qdd_d + k_v0 * s + k_v * qd_d + k_g * G_k
+    f = k_v0 * s + k_v * qd_d
     if k_s != 0.0:
         x = v_meas / v_s
-        i += k_s * s * math.exp(-x * x)
-    return i
+        f += k_s * s * math.exp(-x * x)
+    if a_f != 0.0:
+        f *= 1.0 + a_f * s
+    return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k

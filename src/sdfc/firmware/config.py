@@ -109,6 +109,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("k_s", _F, "A", 0.0, 10.0, "sdfc",
               "Stribeck extension of eq. (12): breakaway excess k_s*sgn(qd_d)*exp(-|qd_d|/v_s) (0: the paper's eq. 12)"),
     FieldSpec("v_s", _F, "rad/s", 1e-4, 10.0, "sdfc", "Stribeck extension: decay speed v_s of the breakaway excess"),
+    FieldSpec("a_f", _F, "-", -0.5, 0.5, "sdfc",
+              "friction asymmetry extension: friction terms x (1 + a_f*sgn(qd_d)) (0: direction-averaged, the paper)"),
 )
 
 SPEC: dict[str, FieldSpec] = {f.name: f for f in SCHEMA}
@@ -183,6 +185,7 @@ class FirmwareConfig:
     k_g: float
     k_s: float
     v_s: float
+    a_f: float
 
     @property
     def resolution_rad(self) -> float:
@@ -308,7 +311,7 @@ def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None
     values.update(driver[joint])
     gains = (description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6())[joint]
     values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g,
-                  k_s=gains.k_s, v_s=gains.v_s)
+                  k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f)
     values.update(overrides or {})
     names = {f.name for f in fields(FirmwareConfig)} - {"joint"}
     missing = sorted(names - values.keys())

@@ -175,7 +175,7 @@ class JointFirmware:
         self._sign_h = cfg.current_sign_hysteresis_a
         self._last_sign = 1.0
         self._observer_emf = cfg.back_emf_estimate == "observer"
-        self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s)
+        self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s, cfg.a_f)
         self._creep = cfg.final_approach_creep_rad_s
 
     # --- commands from outside the interrupt ---------------------------------------------------
@@ -365,8 +365,8 @@ class JointFirmware:
         if i_ff_a is not None:
             i_sdfc = i_ff_a
         elif cfg.sdfc_enabled:
-            k_a0, k_a, k_v0, k_v, k_g, k_s, v_s = self._gains
-            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, self.M_k, self.G_k, qd_d, qdd_d, k_s, v_s, v_edge)
+            k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
+            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, self.M_k, self.G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f)
         else:
             i_sdfc = 0.0
 
@@ -383,13 +383,13 @@ class JointFirmware:
             was = fa.state
             creep_ff = 0.0
             if cfg.sdfc_enabled:  # the friction the SDFC knows (eq. 12 + its Stribeck extension)
-                k_a0, k_a, k_v0, k_v, k_g, k_s, v_s = self._gains
+                k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
                 x = v_edge / v_s
                 # creep speed: the position gain on the remaining error, between the creep
                 # speed and 10x it, so a far-off joint comes back quickly and the last counts slowly
                 v_c = self._kp_pos * abs(err_counts) * self._res
                 v_c = self._creep if v_c < self._creep else (10.0 * self._creep if v_c > 10.0 * self._creep else v_c)
-                creep_ff = k_v0 + k_s * math.exp(-x * x) + k_v * v_c
+                creep_ff = (k_v0 + k_s * math.exp(-x * x) + k_v * v_c) * (1.0 + a_f * (1 if err_counts > 0 else -1))
             ve = v_edge if v_edge >= 0.0 else -v_edge
             interval = int(self._res / (ve * dt)) if ve > 0.0 else 0
             fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval)
