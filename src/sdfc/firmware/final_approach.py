@@ -22,7 +22,8 @@ and the joint is off its target count:
   friction holds the joint, the SDFC's k_g * G_k holds gravity. An error of a count restarts the
   approach; an overshoot flips its direction.
 * Any motion of the setpoint or an error beyond the window returns to TRACK; the caller then
-  seeds the velocity PI's integrator with the stage's last current (bumpless).
+  restarts the velocity PI from zero (the stage's current was friction feedforward, which the
+  SDFC supplies itself once the setpoint moves).
 """
 from __future__ import annotations
 

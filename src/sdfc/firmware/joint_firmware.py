@@ -394,8 +394,11 @@ class JointFirmware:
             interval = int(self._res / (ve * dt)) if ve > 0.0 else 0
             fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval)
             if fa_state == TRACK and was != TRACK:
-                self.velocity_pi.reset(fa.current_a)  # bumpless back to the cascade
-                self.servo_lpf.y = fa.current_a
+                # back to the cascade with a clean integrator: the stage's current is creep
+                # friction feedforward (plus its ramp), which the SDFC supplies itself once the
+                # setpoint moves; seeding the integrator with it would push the joint twice
+                self.velocity_pi.reset(0.0)
+                self.servo_lpf.y = 0.0
         v_ref = self._kp_pos * (q_d - q_hall)
         lim = self._pos_lim
         v_ref = lim if v_ref > lim else (-lim if v_ref < -lim else v_ref)
