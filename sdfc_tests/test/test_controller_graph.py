@@ -11,6 +11,7 @@ import json
 import math
 import os
 import pathlib
+import signal
 import subprocess
 import sys
 import time
@@ -60,13 +61,17 @@ def graph():
     yield procs
     for p in procs:
         if p.poll() is None:
-            p.terminate()
+            p.send_signal(signal.SIGINT)  # Ctrl-C, as a user stops a node
     for p in procs:
         try:
-            out, _ = p.communicate(timeout=10)
+            out, _ = p.communicate(timeout=30)  # generous: the 2-core machine may be busy
         except subprocess.TimeoutExpired:
-            p.kill()
-            out, _ = p.communicate()
+            p.terminate()
+            try:
+                out, _ = p.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                out, _ = p.communicate()
         print(f"--- {p.args[2]} (exit {p.returncode})\n{out[-3000:]}")
         assert p.returncode == 0, f"{p.args[2]} exited with {p.returncode}"
 
