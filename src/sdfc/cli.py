@@ -169,6 +169,19 @@ def _cmd_demo(args) -> int:
         r, log = _run_experiment(name, comp, args, out)
         reports.append(r)
         logs.append(log)
+    # evaluation only: the tuned k_g against the simulator's true gravity current (Table 6's
+    # gains cannot be checked so on hardware); a "tune" report for the targets table
+    import json
+
+    from sdfc import description, tuning
+
+    gains = description.load_sdfc_gains(args.gains or experiments.default_gains_path())
+    check = tuning.gravity_truth_check(gains, seed=args.seed)
+    tune_report = {"experiment": "tune", "compensator": "sdfc", "mode": "inprocess", "seed": args.seed,
+                   "sim_seconds": 0.0, "wall_seconds": 0.0, "joints": check}
+    (out / "tune-check.json").write_text(json.dumps(tune_report, indent=2))
+    reports.append(tune_report)
+    logs.append(None)
     md = _write_report(out, reports, logs)
     print(md)
     print(f"demo written to {out}/ (report.md, report.json, PNG figures, one bag per run)")
