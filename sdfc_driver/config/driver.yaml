@@ -59,6 +59,7 @@
       overcurrent_ticks: 50
       current_offset_calibration_ticks: 20
       current_offset_max_a: 0.15
+      dynamics_extrapolation_enabled: false
       final_approach_enabled: true
       final_approach_window_counts: 80   # 15 deg on J1-J4 (0.1875 deg/count); J5-J7 below
       final_approach_settle_ticks: 150

@@ -108,3 +108,26 @@ def test_current_offset_calibration_is_rejected_when_the_joint_moves_or_reads_to
     for code in (1, 3, 3, 3, 3):            # an edge during calibration: the joint moved
         fw.tick(code, 0.02, 0.0, 0.0, 0.0)
     assert fw.current_offset_a == 0.0 and fw.offset_calibration_rejected
+
+
+def test_dynamics_extrapolation_continues_the_last_slope_only_while_moving():
+    cfg = {"current_offset_calibration_ticks": 0, "sdfc_enabled": True}
+    plain = homed("J2", **cfg)
+    extra = homed("J2", **cfg, dynamics_extrapolation_enabled=True)
+    for fw in (plain, extra):
+        fw.set_dynamics(100, -40)
+        for _ in range(20):
+            fw.tick(code_of_count(0), 0.0, 0.0, 0.5, 0.0)
+        fw.set_dynamics(100, -50)                      # G_k fell 10 counts in 20 ticks
+        for _ in range(10):
+            out = fw.tick(code_of_count(0), 0.0, 0.0, 0.5, 0.0)
+    k_g = plain.cfg.k_g
+    assert out.i_sdfc_a - plain.last.i_sdfc_a == pytest.approx(k_g * -5.0)   # 10 ticks on: G_k -55
+    resting = homed("J2", **cfg, dynamics_extrapolation_enabled=True)
+    resting.set_dynamics(0, -40)
+    for _ in range(20):
+        resting.tick(code_of_count(0), 0.0, 0.0, 0.0, 0.0)
+    resting.set_dynamics(0, -50)
+    for _ in range(10):
+        rest_out = resting.tick(code_of_count(0), 0.0, 0.0, 0.0, 0.0)
+    assert rest_out.i_sdfc_a == pytest.approx(k_g * -50)                     # at rest: no extrapolation

@@ -91,6 +91,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
               "after home(): ticks of zero duty averaging the current reading as the sensor offset (0: off)"),
     FieldSpec("current_offset_max_a", _F, "A", 0.0, 1.0, "driver",
               "largest plausible sensor offset; a larger calibration reading (or a joint that moved) is rejected"),
+    FieldSpec("dynamics_extrapolation_enabled", _B, "", None, None, "driver",
+              "extension: continue M_k, G_k along their last slope between the 20 ms updates while moving"),
     FieldSpec("overcurrent_ticks", _I, "ticks", 1, 1000000, "driver", "consecutive ticks above the limit that latch the over-current fault"),
     FieldSpec("final_approach_enabled", _B, "", None, None, "driver", "final-approach / hold stage at the end of a move"),
     FieldSpec("final_approach_window_counts", _I, "Hall counts", 1, 1000, "driver", "enter the final approach when the Hall error is within this many counts"),
@@ -168,6 +170,7 @@ class FirmwareConfig:
     dynamics_stale_ticks: int
     overcurrent_limit_a: float
     overcurrent_ticks: int
+    dynamics_extrapolation_enabled: bool
     current_offset_calibration_ticks: int
     current_offset_max_a: float
     final_approach_enabled: bool

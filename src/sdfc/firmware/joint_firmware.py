@@ -103,6 +103,7 @@ class JointFirmware:
         self.watchdog = CommandWatchdog(cfg.watchdog_ticks)
         self.overcurrent = OvercurrentMonitor(cfg.overcurrent_limit_a, cfg.overcurrent_ticks)
         self.homed = False
+        self._dM = self._dG = 0.0
         self._cal_left = 0
         self.current_offset_a = 0.0
         self.offset_calibration_rejected = False
@@ -177,6 +178,7 @@ class JointFirmware:
         self._observer_emf = cfg.back_emf_estimate == "observer"
         self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s, cfg.a_f)
         self._creep = cfg.final_approach_creep_rad_s
+        self._extrapolate = cfg.dynamics_extrapolation_enabled
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
@@ -198,8 +200,16 @@ class JointFirmware:
 
     def set_dynamics(self, M_k: int, G_k: int) -> None:
         """Normalised M_k, G_k (integers, clipped to [-100, 100]) from the kinematics node (section 4.1)."""
-        self.M_k = max(-100, min(100, int(round(M_k))))
-        self.G_k = max(-100, min(100, int(round(G_k))))
+        M_k = max(-100, min(100, int(round(M_k))))
+        G_k = max(-100, min(100, int(round(G_k))))
+        gap = self.dynamics_age_ticks
+        if self.dynamics_updates and 0 < gap <= 2 * self.cfg.dynamics_stale_ticks:
+            # slopes per tick for the optional extrapolation between 50 Hz updates
+            self._dM = (M_k - self.M_k) / gap
+            self._dG = (G_k - self.G_k) / gap
+        else:
+            self._dM = self._dG = 0.0
+        self.M_k, self.G_k = M_k, G_k
         self.dynamics_age_ticks = 0
         self.dynamics_updates += 1
 
@@ -366,7 +376,16 @@ class JointFirmware:
             i_sdfc = i_ff_a
         elif cfg.sdfc_enabled:
             k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
-            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, self.M_k, self.G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f)
+            M_k, G_k = self.M_k, self.G_k
+            if self._extrapolate and qd_d != 0.0:
+                # extension: M_k, G_k are 20 ms apart and one tick late; while the joint is
+                # commanded to move, continue their last slope (bounded to the normalised range)
+                age = self.dynamics_age_ticks
+                M_k += self._dM * age
+                G_k += self._dG * age
+                M_k = 100.0 if M_k > 100.0 else (-100.0 if M_k < -100.0 else M_k)
+                G_k = 100.0 if G_k > 100.0 else (-100.0 if G_k < -100.0 else G_k)
+            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, M_k, G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f)
         else:
             i_sdfc = 0.0
 
