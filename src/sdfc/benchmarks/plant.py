@@ -1,19 +1,23 @@
 """Cost of the 7-joint plant alone, in-process: simulated seconds per wall second.
 
-    python -m sdfc.benchmarks.plant [--seconds 10] [--seed 1] [--keyframe P2]
+    python -m sdfc.benchmarks.plant [--seconds 10] [--seed 1] [--keyframe P2] [--repeat 1]
     sdfc bench plant -- --seconds 10
 
 Prints, for the same recorded duties (a crude PD tracking slow sinusoids around the keyframe, so
 joints move, reverse, stick and slide), the cost of:
 mj_step alone on the plant's model, ``step`` only, ``sensor_frames + step`` (what a lock-step
-loop needs), and ``sensor_frames + step + truth`` (what the harness does when it records every
-tick). Wall time comes from time.perf_counter; the plant itself never reads a clock.
+loop needs), the same with collision detection on every tick (``skip_idle_collision = False``:
+what the contact guard saves), and ``sensor_frames + step + truth`` (what the harness does when
+it records every tick). With ``--repeat N`` every variant runs N times, interleaved, and the
+median is printed (the machine is shared: single runs are noisy). Wall time comes from
+time.perf_counter; the plant itself never reads a clock.
 """
 from __future__ import annotations
 
 import argparse
 import math
 import platform
+import statistics
 import time
 
 import mujoco
@@ -48,51 +52,73 @@ def _rate(seconds_sim: float, wall: float) -> str:
     return f"{seconds_sim / wall:8.1f} sim s / wall s  ({wall / seconds_sim * 1e3:7.2f} us per tick)"
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="sdfc bench plant", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per variant (default 10)")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--keyframe", default="P2")
-    args = ap.parse_args(argv)
-    n = int(round(args.seconds * 1000))
-    params = PlantParams.load()
-    print(f"plant benchmark: {n} ticks per variant, keyframe {args.keyframe}, seed {args.seed}, "
-          f"python {platform.python_version()}, mujoco {mujoco.__version__}")
+def _timed(plant, duties, frames: bool, truth: bool) -> float:
+    """Wall time [s] of one replay of ``duties`` from reset."""
+    plant.reset()
+    step, read, true = plant.step, plant.sensor_frames, plant.truth
+    t0 = time.perf_counter()
+    if truth:
+        for u in duties:
+            read()
+            step(u)
+            true()
+    elif frames:
+        for u in duties:
+            read()
+            step(u)
+    else:
+        for u in duties:
+            step(u)
+    return time.perf_counter() - t0
 
-    plant = ArmPlant(params, seed=args.seed, keyframe=args.keyframe)
-    duties = _record_duties(plant, n)   # then replayed: the same trajectory in every variant
+
+def _mj_step_alone(plant, n: int) -> float:
     plant.reset()
     m, d = plant.model, plant.data
     d.qfrc_applied[:] = d.qfrc_bias   # held up by a constant gravity torque, no contacts
     t0 = time.perf_counter()
     for _ in range(n):
         mujoco.mj_step(m, d)
-    print(f"  mj_step alone (reference)      {_rate(args.seconds, time.perf_counter() - t0)}")
+    return time.perf_counter() - t0
 
-    plant.reset()
-    step = plant.step
-    t0 = time.perf_counter()
-    for u in duties:
-        step(u)
-    print(f"  step                           {_rate(args.seconds, time.perf_counter() - t0)}")
 
-    plant.reset()
-    frames = plant.sensor_frames
-    t0 = time.perf_counter()
-    for u in duties:
-        frames()
-        step(u)
-    print(f"  sensor_frames + step           {_rate(args.seconds, time.perf_counter() - t0)}")
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="sdfc bench plant", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per variant (default 10)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--keyframe", default="P2")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per variant, median printed (default 1)")
+    args = ap.parse_args(argv)
+    n = int(round(args.seconds * 1000))
+    params = PlantParams.load()
+    print(f"plant benchmark: {n} ticks per variant, keyframe {args.keyframe}, seed {args.seed}, "
+          f"python {platform.python_version()}, mujoco {mujoco.__version__}"
+          + (f", median of {args.repeat} runs" if args.repeat > 1 else ""))
 
-    plant.reset()
-    truth = plant.truth
-    t0 = time.perf_counter()
-    for u in duties:
-        frames()
-        step(u)
-        truth()
-    print(f"  sensor_frames + step + truth   {_rate(args.seconds, time.perf_counter() - t0)}")
+    plant = ArmPlant(params, seed=args.seed, keyframe=args.keyframe)
+    duties = _record_duties(plant, n)   # then replayed: the same trajectory in every variant
+
+    def collision_every_tick() -> float:
+        plant.skip_idle_collision = False
+        try:
+            return _timed(plant, duties, True, False)
+        finally:
+            plant.skip_idle_collision = True
+
+    variants = [
+        ("mj_step alone (reference)", lambda: _mj_step_alone(plant, n)),
+        ("step", lambda: _timed(plant, duties, False, False)),
+        ("sensor_frames + step", lambda: _timed(plant, duties, True, False)),
+        ("  collision every tick", collision_every_tick),
+        ("sensor_frames + step + truth", lambda: _timed(plant, duties, True, True)),
+    ]
+    walls: dict[str, list[float]] = {name: [] for name, _ in variants}
+    for _ in range(max(1, args.repeat)):
+        for name, run in variants:
+            walls[name].append(run())
+    for name, _ in variants:
+        print(f"  {name:30s} {_rate(args.seconds, statistics.median(walls[name]))}")
     print("target (issue 3): >= 100 sim s / wall s for the plant alone")
     return 0
 

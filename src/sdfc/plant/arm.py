@@ -20,11 +20,22 @@ Hall code (:mod:`sdfc.plant.hall`) and current magnitude reading (:mod:`sdfc.pla
 Determinism: every random quantity comes from numpy Generators seeded from ``seed`` through
 ``SeedSequence.spawn`` (Hall edge errors, sensor noise, fault randomness: independent streams);
 noise for tick k is drawn whether or not the frames are read. No wall clock anywhere.
+
+Speed (the plant runs 1000 ticks per simulated second): the per-joint models are the reference
+(one module each, tested on their own); :meth:`ArmPlant.step` and :meth:`ArmPlant.sensor_frames`
+run their equations inlined in one loop over the joints, with the models' own constants, in
+the same floating-point operation order, so the results are bit-identical to calling the
+models (src/tests/test_plant_golden.py pins every output bit of a fixed run; test_plant_fast.py
+compares the loops with the models). Collision detection is skipped while no contact is
+possible (:mod:`sdfc.plant.contact_guard`), again without changing a bit.
 """
 from __future__ import annotations
 
+import copy
 import math
+import struct
 from dataclasses import dataclass
+from math import dist
 from typing import NamedTuple, Sequence
 
 import mujoco
@@ -32,6 +43,7 @@ import numpy as np
 
 from sdfc.description import JOINTS, scene_path
 from sdfc.errors import ConfigError, PlantError
+from sdfc.plant.contact_guard import ContactGuard
 from sdfc.plant.current_sensor import CurrentSensor
 from sdfc.plant.friction import JointFriction
 from sdfc.plant.hall import LINE_NAMES, HallSensor
@@ -40,7 +52,9 @@ from sdfc.plant.params import TICK_S, PlantParams
 
 N_JOINTS = len(JOINTS)
 _NOISE_BLOCK = 1024  # ticks of sensor noise drawn at once
-_ROUND_HALF_EVEN = 6755399441055744.0  # 1.5 * 2^52: (y + it) - it == round(y) for |y| < 2^51
+_DSBL_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+_GUARD_RECHECK_TICKS = 20   # near a possible contact: collide this many ticks before bounding again
+_JOINT_DOUBLES = struct.Struct(f"{N_JOINTS}d")   # one float64 per joint, native: MjData's layout
 
 
 class SensorFrame(NamedTuple):
@@ -48,9 +62,6 @@ class SensorFrame(NamedTuple):
 
     hall_code: int
     current_a: float
-
-
-_make_frame = SensorFrame._make
 
 
 @dataclass(slots=True)
@@ -87,7 +98,12 @@ class Obstacle:
 
 
 class ArmPlant:
-    """The 7-joint plant, one :meth:`step` per 1 ms tick. See module docstring."""
+    """The 7-joint plant, one :meth:`step` per 1 ms tick. See module docstring.
+
+    ``model`` / ``data`` are MuJoCo's, owned by the plant: read them freely; change the physics
+    through :class:`PlantParams` (a new plant), not by writing to ``model`` afterwards, because
+    the plant also steps a copy of the finished model (collision detection off, see
+    :attr:`skip_idle_collision`). Faults go through the ``set_*`` methods."""
 
     def __init__(self, params: PlantParams | None = None, seed: int = 0, keyframe: str | Sequence[float] = "home"):
         """params: default :meth:`PlantParams.load` (sdfc_sim/config/sim.yaml); seed: int >= 0;
@@ -105,9 +121,9 @@ class ArmPlant:
             raise ConfigError(f"model_path: cannot load MJCF {path}: {exc}") from exc
         self._configure_model(path)
         self.data = mujoco.MjData(self.model)
-        # views into MjData's fixed buffers, bound once (the properties build a new array per access)
-        self._qpos = memoryview(self.data.qpos)
-        self._qvel = memoryview(self.data.qvel)
+        # MjData's fixed buffers, bound once (each attribute access builds a new numpy view)
+        self._qpos = self.data.qpos
+        self._qvel = self.data.qvel
         self._qfrc_applied = self.data.qfrc_applied
 
         seq = np.random.SeedSequence(self.seed)
@@ -132,10 +148,15 @@ class ArmPlant:
             self.current_sensors.append(CurrentSensor(jp.current_sensor))
         self._build_tick_constants()
         self._apply_friction_to_model()
-        # Hall sector cache per joint (as HallSensor.code keeps it): the valid code for q in [lo, hi)
-        self._hall_code = [0] * N_JOINTS
-        self._hall_lo = [0.0] * N_JOINTS
-        self._hall_hi = [0.0] * N_JOINTS
+        # contact guard: a copy of the finished model with collision detection off, stepped while
+        # no contact is possible (contact_guard.py); so the model must not change after this point
+        self._model_nocontact = copy.copy(self.model)
+        self._model_nocontact.opt.disableflags |= _DSBL_CONTACT
+        self._guard = ContactGuard(self.model)
+        self._skip_idle_collision = True
+        # Hall sector cache per joint, as HallSensor.code keeps it: (lo, hi, code), the valid code
+        # for q in [lo, hi) [rad]; it lives here (one cache, updated on every frame read)
+        self._hall_cache = [(0.0, 0.0, 0)] * N_JOINTS
 
         # faults (off by default); they persist across reset()
         self._glitch_rate_hz = [0.0] * N_JOINTS
@@ -144,29 +165,53 @@ class ArmPlant:
         self._drift_start_tick = [0] * N_JOINTS
         self._faults_on = False
         self._tau_ext_nonzero = False
-        self._glitch_on = False
+        self._glitch_on = False        # some glitch rate > 0
         self._hall_stuck_on = False
         self._drift_on = False
         self.reset(keyframe)
 
+    @property
+    def motors(self) -> list[BldcMotor]:
+        """The per-joint motor models, their ``i`` / ``i_avg`` [A] set to the plant's current state
+        (a read-only view: the plant keeps the state itself, see :meth:`step`)."""
+        for mot, i, i_avg in zip(self._motors, self._i, self._i_avg):
+            mot.i, mot.i_avg = i, i_avg
+        return self._motors
+
+    @property
+    def skip_idle_collision(self) -> bool:
+        """True (default): MuJoCo's collision detection is skipped on ticks where no contact is
+        possible (:mod:`sdfc.plant.contact_guard`); False: it runs on every tick. Same results."""
+        return self._skip_idle_collision
+
+    @skip_idle_collision.setter
+    def skip_idle_collision(self, on: bool) -> None:
+        self._skip_idle_collision = bool(on)
+        self._guard_radius = 0.0
+        self._guard_wait = 0
+
     def _build_tick_constants(self) -> None:
-        """Per-joint constants of the hot loops in :meth:`step` and :meth:`sensor_frames`, taken from
-        the per-joint models (the same floats, so the loops reproduce the models bit for bit)."""
+        """Per-joint constants of the loops in :meth:`step` and :meth:`sensor_frames`, taken from the
+        per-joint models (the same floats, so the loops reproduce the models bit for bit)."""
         self._step_consts = []
         for jp, mot, fr in zip(self.params.joints, self._motors, self.frictions):
             r = jp.spec.gear_ratio
+            lim = mot.current_limit_a
             self._step_consts.append((
-                r, mot.bus_voltage_v, mot.k_t, mot.resistance_ohm, mot.current_limit_a, mot._decay,
-                mot._avg_gain,                                            # (M1), exact over the tick
-                mot.ripple_fraction, 6.0 * mot.pole_pairs, mot.dt,        # (M2)
+                r, mot.bus_voltage_v, mot.k_t, mot.resistance_ohm, -lim, lim, mot._decay,
+                mot._avg_gain,                                            # (M1), BldcMotor.advance
+                mot.ripple_fraction, 6.0 * mot.pole_pairs, mot.dt,        # (M2), BldcMotor.ripple_factor
                 r * jp.motor.efficiency * jp.spec.k_t,                    # (M3)
                 fr._inv_vs, fr.bias_nm, fr.bias_nm + fr._gap_pos, fr.bias_nm - fr._gap_neg,
                 fr._gap_pos, fr._gap_neg))                                # (F1), JointFriction.applied
-        # sensor frames are interned by (ADC code, Hall code): one SensorFrame object per distinct
-        # reading, shared by the joints with the same ADC scale (at most 8 * 2^adc_bits of them)
-        tables: dict[float, dict] = {}
-        self._sensor_consts = [(cs.offset_a, cs.noise_a, cs.lsb_a, cs.max_code, tables.setdefault(cs.lsb_a, {}))
+        # (C1), CurrentSensor.read; frames are interned: table[hall_code][adc_code] is the one
+        # SensorFrame of that reading, shared by the joints with the same ADC (8 * 2^adc_bits slots)
+        tables: dict[tuple, list] = {}
+        self._sensor_consts = [(cs.offset_a, cs.lsb_a, cs.max_code,
+                                tables.setdefault((cs.lsb_a, cs.max_code),
+                                                  [[None] * (cs.max_code + 1) for _ in range(8)]))
                                for cs in self.current_sensors]
+        self._noise_sigma = np.array([cs.noise_a for cs in self.current_sensors])
 
     # -- model set-up ---------------------------------------------------------------------------
     def _configure_model(self, path) -> None:
@@ -238,12 +283,16 @@ class ArmPlant:
         d.qfrc_applied[:] = 0.0
         d.xfrc_applied[:] = 0.0
         mujoco.mj_forward(m, d)
+        self._q_geom = d.qpos.tolist()   # the configuration d.geom_xpos was computed at
+        self._guard_q = self._q_geom     # centre and radius [rad] of the contact-free ball
+        self._guard_radius = 0.0
+        self._guard_wait = 0
         self._i = [0.0] * N_JOINTS       # winding current at the start of the tick [A], (M1)
         self._i_avg = [0.0] * N_JOINTS   # its mean over the last tick [A]
         self.tick = 0
         self._noise_rng = np.random.default_rng(self._noise_seq)
         self._fault_rng = np.random.default_rng(self._fault_seq)
-        self._noise_block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS)).tolist()
+        self._draw_noise_block()
         self._glitch_xor = [0] * N_JOINTS
         self._drift_start_tick = [0] * N_JOINTS
         self._frames_tick = -1
@@ -252,13 +301,17 @@ class ArmPlant:
         self._tau_motor = [0.0] * N_JOINTS
         self._tau_applied_friction = [0.0] * N_JOINTS
         self._tau_ext = [0.0] * N_JOINTS
-        self._noise_row = self._noise_block[0]
         self._draw_glitches()
-        self._update_frame_flags()
+
+    def _draw_noise_block(self) -> None:
+        """Standard-normal sensor noise for the next _NOISE_BLOCK ticks (row = tick % block), and
+        the same scaled by each sensor's sigma (numpy's float64 product is the scalar one)."""
+        block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS))
+        self._noise_block = block.tolist()
+        self._noise_scaled = (block * self._noise_sigma).tolist()
 
     def _draw_glitches(self) -> None:
-        """Hall glitch draws for the tick that starts now (drawn whether or not frames are read).
-        The sensor noise row is taken in :meth:`step` (one block of ticks is drawn at once)."""
+        """Hall glitch draws for the tick that starts now (drawn whether or not frames are read)."""
         if self._glitch_on:
             u = self._fault_rng.random(2 * N_JOINTS).tolist()
             self._glitch_xor = [(1 << int(3.0 * u[N_JOINTS + j])) if u[j] < rate * TICK_S else 0
@@ -268,58 +321,51 @@ class ArmPlant:
         self._update_frame_flags()
 
     def _update_frame_flags(self) -> None:
-        """Plain frames (no Hall fault this tick, no current drift) take the fast path."""
-        self._plain_frames = not (self._hall_stuck_on or self._drift_on or any(self._glitch_xor))
+        glitching = any(self._glitch_xor)
+        self._glitch_pending = self._glitch_on or glitching   # _draw_glitches at the next tick
+        self._plain_frames = not (self._hall_stuck_on or self._drift_on or glitching)   # fast frames
 
     # -- the hardware's view -----------------------------------------------------------------------
     def sensor_frames(self) -> list[SensorFrame]:
         """Hall code and current reading of each joint at the start of the current tick.
 
-        Each joint: :meth:`HallSensor.code` (its sector cache kept here) and
-        :meth:`CurrentSensor.read` (C1), inlined; equal readings share one SensorFrame object."""
-        if self._frames_tick == self.tick:
+        Per joint, inlined: :meth:`HallSensor.code` (with its sector cache) and
+        :meth:`CurrentSensor.read` (C1); equal readings share one SensorFrame object."""
+        tick = self.tick
+        if self._frames_tick == tick:
             return self._frames
         if not self._plain_frames:
             return self._fault_frames()
-        q = self._qpos.tolist()
-        los, his, codes = self._hall_lo, self._hall_hi, self._hall_code
-        frames = []
-        j = 0
-        for qj, i, e, (offset, sigma, lsb, max_code, table) in zip(q, self._i, self._noise_row,
-                                                                   self._sensor_consts):
-            if los[j] <= qj < his[j]:   # still in the sector of the last read (the usual case)
-                c = codes[j]
-            else:
-                c, los[j], his[j] = self.halls[j].sector_bounds(qj)
-                codes[j] = c
-            y = ((i if i >= 0.0 else -i) + offset + sigma * e) / lsb   # (C1), in ADC codes
-            if 0.0 <= y <= max_code:
-                n = (y + _ROUND_HALF_EVEN) - _ROUND_HALF_EVEN      # == round(y), as a float
-            else:
-                round(y)   # NaN / inf raise as in CurrentSensor.read
-                n = 0 if y < 0.0 else max_code
-            key = n * 8.0 + c
-            fr = table.get(key)
-            if fr is None:
-                fr = table[key] = SensorFrame(c, n * lsb)
-            frames.append(fr)
-            j += 1
+        hall = self._hall_cache
+        frames = [None] * N_JOINTS
+        for j, (qj, i, noise, (lo, hi, c), (offset, lsb, max_code, table)) in enumerate(zip(
+                self._qpos.tolist(), self._i, self._noise_scaled[tick % _NOISE_BLOCK], hall,
+                self._sensor_consts)):
+            if not lo <= qj < hi:   # left the sector of the last read
+                lo, hi, c = hall[j] = self.halls[j].sector_bounds(qj)
+            n = round(((i if i >= 0.0 else -i) + offset + noise) / lsb)   # (C1): the ADC code
+            if n < 0:
+                n = 0
+            elif n > max_code:
+                n = max_code
+            frame = table[c][n]
+            if frame is None:
+                frame = table[c][n] = SensorFrame(c, n * lsb)
+            frames[j] = frame
         self._frames = frames
-        self._frames_tick = self.tick
+        self._frames_tick = tick
         return frames
 
     def _fault_frames(self) -> list[SensorFrame]:
-        """:meth:`sensor_frames` while a Hall fault or a current drift is active."""
-        q = self._qpos.tolist()
+        """:meth:`sensor_frames` while a Hall fault or a current drift is active (the models' calls)."""
         tick = self.tick
         frames = []
-        for j, (qj, i, e, g) in enumerate(zip(q, self._i, self._noise_row, self._glitch_xor)):
+        for j, (qj, i, e, g) in enumerate(zip(self._qpos.tolist(), self._i, self._noise_block[tick % _NOISE_BLOCK],
+                                              self._glitch_xor)):
             hall = self.halls[j]
-            if self._hall_lo[j] <= qj < self._hall_hi[j]:
-                c = self._hall_code[j]
-            else:
-                c, self._hall_lo[j], self._hall_hi[j] = hall.sector_bounds(qj)
-                self._hall_code[j] = c
+            lo, hi, c = self._hall_cache[j]
+            if not lo <= qj < hi:
+                lo, hi, c = self._hall_cache[j] = hall.sector_bounds(qj)
             if hall.stuck_mask:
                 c = (c & ~hall.stuck_mask) | (hall.stuck_value & hall.stuck_mask)
             current = self.current_sensors[j].read(i, e, (tick - self._drift_start_tick[j]) * TICK_S)
@@ -332,9 +378,9 @@ class ArmPlant:
     def step(self, duty: Sequence[float]) -> None:
         """Advance one 1 ms tick with 7 PWM duties in [-1, 1] (values beyond are clipped).
 
-        Per joint, inlined: :meth:`BldcMotor.advance` (M1) (its rare current-limit branch is
-        called), :meth:`BldcMotor.ripple_factor` (M2), the joint torque (M3) and
-        :meth:`JointFriction.applied` (F1); then faults and one ``mj_step``."""
+        Per joint, inlined: :meth:`BldcMotor.advance` (M1) (its current-limit branch is called),
+        :meth:`BldcMotor.ripple_factor` (M2), the joint torque (M3) and :meth:`JointFriction.applied`
+        (F1); then faults and one ``mj_step``."""
         if len(duty) != N_JOINTS:
             raise PlantError(f"step: need {N_JOINTS} duties, got {len(duty)}")
         q = self._qpos.tolist()
@@ -345,28 +391,26 @@ class ArmPlant:
         tau_fric = self._tau_applied_friction
         qfrc = [0.0] * N_JOINTS
         sin = math.sin
-        j = 0
-        for u, qj, vj, (r, v_bus, k_t, res, lim, decay, avg_gain, a, k, dt, gain, inv_vs, bias, slide_pos,
-                        slide_neg, gap_pos, gap_neg) in zip(duty, q, qd, self._step_consts):
+        for j, (u, qj, vj, (r, v_bus, k_t, res, neg_lim, lim, decay, avg_gain, a, k, dt, gain, inv_vs, bias,
+                            slide_pos, slide_neg, gap_pos, gap_neg)) in enumerate(zip(duty, q, qd, self._step_consts)):
             if u > 1.0:
                 u = 1.0
             elif u < -1.0:
                 u = -1.0
-            elif u != u:
-                raise PlantError(f"step: duty of {JOINTS[j]} is NaN")
             w_m = r * vj
             # (M1) over the tick, exact (BldcMotor.advance)
             i_inf = (u * v_bus - k_t * w_m) / res
-            if -lim <= i_inf <= lim:
+            if neg_lim <= i_inf <= lim:
                 dev = i_now[j] - i_inf
                 i_now[j] = i_inf + dev * decay
                 i_avg_now[j] = i_avg = i_inf + dev * avg_gain
-            else:   # the stage's current limit may cut in: the model's own branch
+            else:   # the stage's current limit may cut in (or NaN): the model's own branch
+                if u != u:
+                    raise PlantError(f"step: duty of {JOINTS[j]} is NaN")
                 mot = self._motors[j]
                 mot.i = i_now[j]
-                i_avg = mot.advance(u, w_m)
+                i_avg_now[j] = i_avg = mot.advance(u, w_m)
                 i_now[j] = mot.i
-                i_avg_now[j] = i_avg
             # (M3) with the mean ripple factor of (M2) (BldcMotor.ripple_factor)
             if a == 0.0:
                 tm = gain * i_avg
@@ -392,23 +436,39 @@ class ArmPlant:
             tau_motor[j] = tm
             tau_fric[j] = tf
             qfrc[j] = tm + tf
-            j += 1
         if self._faults_on:
             self._apply_fault_forces(q, qd, qfrc)
         elif self._tau_ext_nonzero:
             self._tau_ext = [0.0] * N_JOINTS
             self._tau_ext_nonzero = False
-        self._qfrc_applied[:] = qfrc
-        mujoco.mj_step(self.model, self.data)
+        _JOINT_DOUBLES.pack_into(self._qfrc_applied, 0, *qfrc)
+        if dist(q, self._guard_q) < self._guard_radius or self._contact_free(q):
+            mujoco.mj_step(self._model_nocontact, self.data)   # no contact possible at q: same step
+        else:
+            mujoco.mj_step(self.model, self.data)
+        self._q_geom = q
         self._qd_prev = qd
-        # the tick that starts now: its sensor noise row and Hall glitches (independent of reads)
+        # the tick that starts now: its sensor noise and Hall glitches (independent of reads)
         self.tick = tick = self.tick + 1
-        k = tick % _NOISE_BLOCK
-        if k == 0:
-            self._noise_block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS)).tolist()
-        self._noise_row = self._noise_block[k]
-        if self._glitch_on or not self._plain_frames:
+        if not tick % _NOISE_BLOCK:
+            self._draw_noise_block()
+        if self._glitch_pending:
             self._draw_glitches()
+
+    def _contact_free(self, q: list[float]) -> bool:
+        """Outside the last contact-free ball: bound again around the last stepped configuration."""
+        if self._guard_wait:
+            self._guard_wait -= 1
+            return False
+        if not self._skip_idle_collision:
+            return False
+        self._guard_q = self._q_geom
+        self._guard_radius = self._guard.free_radius(self.data)   # geom_xpos belongs to _q_geom
+        if dist(q, self._guard_q) < self._guard_radius:
+            return True
+        self._guard_radius = 0.0
+        self._guard_wait = _GUARD_RECHECK_TICKS
+        return False
 
     # -- ground truth ------------------------------------------------------------------------------
     def truth(self) -> GroundTruth:
@@ -420,8 +480,7 @@ class ArmPlant:
             if self._friction_rows_in_dof_order and d.nf == N_JOINTS:
                 # MuJoCo orders constraint rows equality, friction, limits, contacts; one
                 # frictionloss row per dof, in dof order, with Jacobian +1
-                ne = d.ne
-                constraint = d.efc_force[ne:ne + N_JOINTS].tolist()
+                constraint = _JOINT_DOUBLES.unpack_from(d.efc_force, 8 * d.ne)
             else:
                 constraint = self._friction_constraint_forces()
             fric = [c + tf - b * v for c, tf, b, v in zip(constraint, self._tau_applied_friction, self._damping, qd)]
@@ -461,6 +520,7 @@ class ArmPlant:
             raise ConfigError(f"hall glitch rate: must be in [0, 1000] Hz, got {rate_hz!r}")
         self._glitch_rate_hz[j] = float(rate_hz)
         self._glitch_on = any(self._glitch_rate_hz)   # draws start with the next tick
+        self._update_frame_flags()
 
     def set_hall_stuck(self, joint, line: int | str | None, value: int = 0) -> None:
         """Stuck Hall line ``line`` (0/1/2 or 'A'/'B'/'C') at ``value`` 0/1; ``None`` clears."""

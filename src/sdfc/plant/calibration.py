@@ -10,6 +10,7 @@ deceleration, both directions, from home) by inverse dynamics, beside the rated 
 """
 from __future__ import annotations
 
+import copy
 import math
 
 import mujoco
@@ -36,7 +37,7 @@ def trapezoid(t: float, dist: float, v: float, t_acc: float, t_dec: float) -> tu
 def paper_move_peak_current(params: PlantParams, j: int, plant: ArmPlant | None = None) -> float:
     """Peak |motor current| [A] the paper's move needs on joint j (inverse dynamics + friction F1)."""
     plant = plant or ArmPlant(params, seed=0)
-    m = plant.model
+    m = copy.copy(plant.model)    # a copy: the plant's own model is never changed
     m.dof_frictionloss[:] = 0.0   # friction comes from (F1) below; armature stays
     m.dof_damping[:] = 0.0
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT | mujoco.mjtDisableBit.mjDSBL_CONTACT

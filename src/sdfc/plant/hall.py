@@ -53,22 +53,22 @@ class HallSensor:
             return n + 1
         return n
 
-    def sector_bounds(self, q: float) -> tuple[int, float, float]:
-        """(valid code, lo, hi) of the sector at joint angle q [rad]: the code holds for q in
-        [lo, hi) [rad] (edge errors applied, no fault). Callers cache it (:meth:`code`, ArmPlant)."""
+    def sector_bounds(self, q: float) -> tuple[float, float, int]:
+        """(lo, hi, code) of the sector at joint angle q [rad]: the valid code (no fault) holds for
+        q in [lo, hi) [rad], edge errors applied. Callers cache it (:meth:`code`, ArmPlant)."""
         n = self.sector_index(q)
         res = self.resolution_rad
         errs = self.edge_errors
         m = n % self.edges_per_rev
-        return (SECTOR_CODES[n % 6], (n - 0.5 + errs[m]) * res,
-                (n + 0.5 + errs[(m + 1) % self.edges_per_rev]) * res)
+        return ((n - 0.5 + errs[m]) * res, (n + 0.5 + errs[(m + 1) % self.edges_per_rev]) * res,
+                SECTOR_CODES[n % 6])
 
     def code(self, q: float) -> int:
         """Hall code 0..7 at joint angle q [rad] (stuck-line fault applied)."""
         if self._lo <= q < self._hi:   # still in the sector of the last call (the usual case)
             c = self._code
         else:
-            c, self._lo, self._hi = self.sector_bounds(q)
+            self._lo, self._hi, c = self.sector_bounds(q)
             self._code = c
         if self.stuck_mask:
             c = (c & ~self.stuck_mask) | (self.stuck_value & self.stuck_mask)
