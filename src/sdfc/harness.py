@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 from sdfc import bus
+from sdfc.description import JOINTS
 from sdfc.runlog import RunLog
 
 SetpointFn = Callable[[int], tuple[Sequence[float], Sequence[float], Sequence[float]]]
@@ -31,18 +32,12 @@ class Kinematics:
 
         self._model = model
         self.chain = chain
-        self.P_M = [normalisers[j][0] for j in bus_joint_names()]
-        self.P_G = [normalisers[j][1] for j in bus_joint_names()]
+        self.P_M = [normalisers[j][0] for j in JOINTS]
+        self.P_G = [normalisers[j][1] for j in JOINTS]
 
     def __call__(self, q: Sequence[float]) -> tuple[list[int], list[int]]:
         M, G = self._model.mk_gk(self.chain, q)
         return self._model.normalise(M, self.P_M), self._model.normalise(G, self.P_G)
-
-
-def bus_joint_names() -> tuple[str, ...]:
-    from sdfc.description import JOINTS
-
-    return JOINTS
 
 
 class Harness:
