@@ -47,7 +47,7 @@
       sdfc_enabled: true
       back_emf_feedforward_enabled: true
       back_emf_estimate: velocity
-      current_sign_method: hybrid   # voltage: the paper; model: winding physics; hybrid: physics, else the command sign
+      current_sign_method: hybrid   # voltage: the paper; model: winding physics; hybrid: physics or the locked observer, else the command sign
       current_sign_hysteresis_a: 0.1
       current_observer_tau_s: 0.02
       current_observer_anchor_tau_s: 0.05

@@ -77,7 +77,7 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("sdfc_enabled", _B, "", None, None, "driver", "add the SDFC current of eq. (12) to the servo current"),
     FieldSpec("back_emf_feedforward_enabled", _B, "", None, None, "driver", "add R*I + k_e*w_motor_est to the current loop's voltage"),
     FieldSpec("back_emf_estimate", _S, "", None, None, "driver", "back-EMF of the voltage feedforward: velocity (k_e*N*qd_filtered) | observer (winding observer's E_hat)", BACK_EMF_ESTIMATES),
-    FieldSpec("current_sign_method", _S, "", None, None, "driver", "sign of the single current sensor's magnitude: voltage (paper) | model", CURRENT_SIGN_METHODS),
+    FieldSpec("current_sign_method", _S, "", None, None, "driver", "sign of the single current sensor's magnitude: voltage (paper) | model (winding observer) | hybrid (observer where decisive or locked, else the command)", CURRENT_SIGN_METHODS),
     FieldSpec("current_sign_hysteresis_a", _F, "A", 0.0, 10.0, "driver", "model sign method: below this |i_pred| the sign comes from the command or is kept; the back-EMF observer learns above twice this"),
     FieldSpec("current_observer_tau_s", _F, "s", 1e-4, 10.0, "driver", "winding observer: time constant of learning the back-EMF from the current"),
     FieldSpec("current_observer_anchor_tau_s", _F, "s", 1e-3, 100.0, "driver", "winding observer: time constant of the pull towards the Hall edge back-EMF"),

@@ -75,7 +75,7 @@ class WindingObserver:
     """
 
     __slots__ = ("r", "k_e", "dt", "a", "g", "g_anchor", "hysteresis", "i_est", "i_pred", "e_hat", "e_lo",
-                 "e_hi", "e_edge", "v_applied", "sign", "decisive", "lock", "lock_ticks")
+                 "e_hi", "e_edge", "v_applied", "sign", "decisive", "predicted", "lock", "lock_ticks")
 
     LOCK_TICKS = 5
 
@@ -104,6 +104,7 @@ class WindingObserver:
         self.v_applied = 0.0
         self.sign = 1.0
         self.decisive = False
+        self.predicted = False
         self.lock = 0
 
     def predict(self, v_applied_v: float, e_lo_v: float, e_hi_v: float, e_edge_v: float,
@@ -148,6 +149,7 @@ class WindingObserver:
         h = self.hysteresis
         m = current_abs_a
         self.decisive = False
+        self.predicted = False
         if m > 2.0 * h:
             rm = self.r * m
             d_plus = self._outside(self.v_applied - rm)
@@ -167,11 +169,39 @@ class WindingObserver:
         i_pred = self.i_pred
         if self.lock >= self.lock_ticks and (i_pred > h or i_pred < -h):
             self.sign = 1.0 if i_pred > 0.0 else -1.0
+            self.predicted = True
         elif self.v_applied > 0.0:
             self.sign = 1.0
         elif self.v_applied < 0.0:
             self.sign = -1.0
         return self.sign
+
+    def hybrid_sign(self, current_abs_a: float, i_command_a: float) -> float:
+        """The hybrid method's sign (+1.0 / -1.0): :meth:`model_sign` where the winding physics is
+        decisive or a locked observer predicts; else the sign of the current command (kept while
+        |command| <= hysteresis), not the voltage's.
+
+        Where neither rule holds (small |i| near a zero crossing) the current loop keeps the
+        current near its command, so the command's sign is the better guess and an error is
+        bounded by the small |i|. The locked prediction must come first: when the current drifts
+        through zero at speed with the command near zero (J2 lowering under gravity), the
+        command's stale sign makes the current loop a positive feedback (the reading's sign is
+        wrong, so the loop raises the voltage the current already follows), and the current ran
+        away to several amperes before physics became decisive.
+        """
+        last = self.sign
+        sign = self.model_sign(current_abs_a, i_command_a)
+        if self.decisive or self.predicted:
+            return sign
+        h = self.hysteresis
+        if i_command_a > h:
+            sign = 1.0
+        elif i_command_a < -h:
+            sign = -1.0
+        else:
+            sign = last
+        self.sign = sign
+        return sign
 
     def correct(self, v_applied_v: float, i_signed_a: float) -> None:
         """Take the signed sample as the state and learn E from it, when it is trustworthy.

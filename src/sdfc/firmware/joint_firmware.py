@@ -7,7 +7,7 @@ voltage [V]):
 2. Setpoint (q_d, qd_d, qdd_d) or, when missing, the last one extrapolated (q_d += qd_d*dt);
    after ``watchdog_ticks`` missing ticks: hold the Hall position of that moment, qd_d = qdd_d = 0.
 3. Velocity feedback LPF with the adaptive cut-off of eq. (2), f_c = k_T * |qd_d|.
-4. Current: magnitude from the sensor, sign by ``current_sign_method`` (voltage | model,
+4. Current: magnitude from the sensor, sign by ``current_sign_method`` (voltage | model | hybrid,
    see current_sign.py), then the current-feedback LPF.
 5. Protections: Hall fault, over-current -> latched fault (duty 0 until :meth:`reset`).
 6. SDFC current, eq. (12), with qd_d, qdd_d from the command stream and M_k, G_k from
@@ -171,10 +171,8 @@ class JointFirmware:
         self._r = cfg.motor_resistance_ohm
         self._k_e_gear = cfg.k_e_v_s_per_rad * cfg.gear_ratio  # V per joint rad/s
         self._gear = cfg.gear_ratio
-        self._model_sign = cfg.current_sign_method in ("model", "hybrid")
+        self._model_sign = cfg.current_sign_method == "model"
         self._hybrid_sign = cfg.current_sign_method == "hybrid"
-        self._sign_h = cfg.current_sign_hysteresis_a
-        self._last_sign = 1.0
         self._observer_emf = cfg.back_emf_estimate == "observer"
         self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s, cfg.a_f)
         self._creep = cfg.final_approach_creep_rad_s
@@ -337,20 +335,10 @@ class JointFirmware:
         w_lo, w_hi = self.edge_velocity.speed_interval_rad_s()
         k_e_gear = self._k_e_gear
         winding.predict(self._v_applied, k_e_gear * w_lo, k_e_gear * w_hi, k_e_gear * v_edge, qdd_d * self._gear)
-        if self._model_sign:
+        if self._hybrid_sign:
+            sign = winding.hybrid_sign(current_a, self._i_total)
+        elif self._model_sign:
             sign = winding.model_sign(current_a, self._i_total)
-            if self._hybrid_sign and not winding.decisive:
-                # hybrid: where the winding physics is not decisive (small |i|, near a zero
-                # crossing) the current loop keeps the current near its command, so the
-                # command's sign is the better guess; an error there is bounded by the small |i|
-                i_c = self._i_total
-                if i_c > self._sign_h:
-                    sign = 1.0
-                elif i_c < -self._sign_h:
-                    sign = -1.0
-                else:
-                    sign = self._last_sign
-            self._last_sign = sign
         else:
             sign = self.voltage_sign.update(self._v_applied)
         i_meas = sign * current_a
