@@ -59,13 +59,14 @@ def test_multi_axis_short_run_keeps_every_joint_within_the_targets():
         assert out[j]["max_abs_deg"] < 0.5, j                       # target: all errors < 0.5 deg
 
 
-def test_efficiency_of_j1_and_the_servo_share_of_j1_and_j2():
+def test_efficiency_and_servo_share_of_j1_and_j2():
     session = experiments.Session(seed=0)
     out = experiments.run_efficiency(session, joints=("J1", "J2"))
-    for period in ("I", "II", "III"):
-        assert out["J1"]["E_percent"][period] < 10.0, period        # eq. (16), every period
-    assert out["J1"]["servo_current_a"] < 0.2 and out["J2"]["servo_current_a"] < 0.3
-    assert out["J2"]["E_percent"]["II"] < 39.68                     # the paper's J2 zero-crossing figure
+    for joint in ("J1", "J2"):
+        for period in ("I", "II", "III"):
+            # eq. (16), every period; J2 period II is the paper's zero-crossing figure (39.7 %)
+            assert out[joint]["E_percent"][period] < 10.0, (joint, period)
+        assert out[joint]["servo_current_a"] < 0.2, joint
 
 
 def test_tuned_gravity_gain_of_j2_is_within_5_percent_of_the_plant_truth():
