@@ -3,8 +3,11 @@
 ArmPlant.step / sensor_frames run the models' equations inlined (src/sdfc/plant/arm.py); these
 tests hold them against the models themselves (motor.py, friction.py, hall.py,
 current_sensor.py), bit for bit, and check the contact guard (contact_guard.py) that skips
-MuJoCo's collision detection: its bound is a true bound, and skipping changes nothing.
-test_plant_golden.py pins the absolute output of a fixed run.
+MuJoCo's collision detection: its bound is a true bound, and skipping changes nothing. Each
+test runs on both hot paths (``kernel``: the compiled one of sdfc/plant/kernel.py, skipped with
+the reason only where it cannot be built, and the Python reference).
+test_plant_golden.py pins the absolute output of a fixed run; test_plant_kernel.py compares the
+two paths directly.
 """
 import math
 import random
@@ -16,6 +19,7 @@ import pytest
 
 from sdfc.plant import ArmPlant, PlantParams
 from sdfc.plant import arm as arm_module
+from sdfc.plant import kernel as plant_kernel
 from sdfc.plant.arm import SensorFrame
 from sdfc.plant.contact_guard import ContactGuard
 from sdfc.plant.current_sensor import CurrentSensor
@@ -27,6 +31,26 @@ from sdfc.plant.params import TICK_S
 
 def bits(x: float) -> bytes:
     return struct.pack("<d", x)
+
+
+@pytest.fixture(params=["python", "compiled"])
+def kernel(request):
+    """The plant's hot path under test."""
+    if request.param == "compiled":
+        try:
+            plant_kernel.load()
+        except plant_kernel.KernelUnavailable as exc:
+            pytest.skip(f"compiled plant kernel unavailable here: {exc}")
+    return request.param
+
+
+def assert_ran(plant, kernel):
+    """The compiled kernel did the ticks and frame reads (it hands back only rare cases)."""
+    if kernel == "compiled":
+        counts = plant._kernel.counts()
+        assert counts["step"] > 0 and counts["step_python"] == 0 and counts["frames_python"] == 0, counts
+    else:
+        assert plant.kernel == "python"
 
 
 def duties(n, seed):
@@ -52,12 +76,12 @@ def unit_noise(seed):
 
 
 @pytest.mark.parametrize("variant", ["base", "no_ripple_no_limit"])
-def test_step_and_frames_are_the_per_joint_models_bit_for_bit(variant):
+def test_step_and_frames_are_the_per_joint_models_bit_for_bit(variant, kernel):
     p = PlantParams.load()
     if variant != "base":
         p = p.with_all_joints(ripple_fraction=0.0, current_limit_enabled=False)
     seed = 11
-    plant = ArmPlant(p, seed=seed, keyframe="P2")
+    plant = ArmPlant(p, seed=seed, keyframe="P2", kernel=kernel)
     motors, frictions, sensors = [], [], []
     for jp in p.joints:
         s, m = jp.spec, jp.motor
@@ -91,10 +115,11 @@ def test_step_and_frames_are_the_per_joint_models_bit_for_bit(variant):
             assert bits(float(plant.data.qfrc_applied[j])) == bits(tm + tf)
             limited += abs(mot.i) == mot.current_limit_a
     assert variant != "base" or limited > 100   # the current-limit branch was exercised
+    assert_ran(plant, kernel)
 
 
-def test_sensor_frames_are_new_lists_of_shared_immutable_frames():
-    plant = ArmPlant(PlantParams.load(), seed=2)
+def test_sensor_frames_are_new_lists_of_shared_immutable_frames(kernel):
+    plant = ArmPlant(PlantParams.load(), seed=2, kernel=kernel)
     first = plant.sensor_frames()
     snapshot = [tuple(f) for f in first]
     assert plant.sensor_frames() is first          # same tick: the same list
@@ -108,6 +133,7 @@ def test_sensor_frames_are_new_lists_of_shared_immutable_frames():
             assert readings.setdefault(tuple(f), f) is f   # equal readings: one shared object
     assert [tuple(f) for f in first] == snapshot   # earlier lists are not touched by later ticks
     assert len(readings) > 50
+    assert_ran(plant, kernel)
 
 
 def test_hall_sector_bounds_bracket_q_and_give_the_code():
@@ -162,10 +188,10 @@ def test_contact_guard_radius_bounds_every_collidable_pair():
     assert free > 200   # not vacuous: most random postures are well clear of the floor
 
 
-def test_skipping_collision_detection_changes_no_bit_through_floor_contact(monkeypatch):
+def test_skipping_collision_detection_changes_no_bit_through_floor_contact(monkeypatch, kernel):
     """P3 (arm horizontal), J4 and J6 driven down into the floor, then lifted off again."""
     p = PlantParams.load()
-    fast, full = ArmPlant(p, seed=4, keyframe="P3"), ArmPlant(p, seed=4, keyframe="P3")
+    fast, full = ArmPlant(p, seed=4, keyframe="P3", kernel=kernel), ArmPlant(p, seed=4, keyframe="P3", kernel=kernel)
     full.skip_idle_collision = False
     models = []
     real_step = mujoco.mj_step
@@ -192,8 +218,15 @@ def test_skipping_collision_detection_changes_no_bit_through_floor_contact(monke
             assert [bits(x) for x in getattr(ta, field)] == [bits(x) for x in getattr(tb, field)], field
         contact_ticks += full.data.ncon > 0
         assert fast.data.ncon == full.data.ncon
-    skipped_fast = sum(models[0::2])
-    assert sum(models[1::2]) == 0                  # the full plant always ran collision detection
+    if kernel == "compiled":   # it calls mj_step itself; it counts the steps per model
+        assert not models
+        assert_ran(fast, kernel)
+        assert_ran(full, kernel)
+        skipped_fast = fast._kernel.counts()["mj_step_nocontact"]
+        assert full._kernel.counts()["mj_step_nocontact"] == 0   # the full plant always ran collision detection
+    else:
+        skipped_fast = sum(models[0::2])
+        assert sum(models[1::2]) == 0                  # the full plant always ran collision detection
     assert contact_ticks > 300                     # there was floor contact ...
     assert 300 < skipped_fast <= 1800 - contact_ticks   # ... and the guard skipped only free ticks
     assert not fast.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT   # public model untouched

@@ -28,6 +28,10 @@ The plant parameters are the literal below (the sim.yaml values at recording tim
 still depends on the description's MJCF and Table 2 (sdfc_description), on MuJoCo (4.0.0) and
 numpy (2.5.5: the noise streams) and on the CPU's floating point (x86-64).
 
+Both hot paths must give these digests: the compiled kernel and the pure-Python reference
+(sdfc/plant/kernel.py); the compiled case is skipped, with the reason, only where the kernel
+cannot be built (no C compiler).
+
 Regenerating (``PYTHONPATH=src python src/tests/test_plant_golden.py`` prints the digests to
 paste into GOLDEN) is legitimate ONLY when the model is meant to change: a deliberate change of
 the plant's equations or random draws agreed with the lead, a change of the MJCF or Table 2,
@@ -41,9 +45,11 @@ import random
 import struct
 
 import numpy as np
+import pytest
 
 from sdfc.description import load_motors
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
+from sdfc.plant import kernel as plant_kernel
 
 # per joint: motor_coulomb, motor_viscous, gear_breakaway, gear_coulomb, stribeck v_s, gear_viscous, asymmetry,
 # current_offset, current_noise
@@ -198,10 +204,10 @@ def _fault_events():
     return {0: start, 700: change, 1000: clear}
 
 
-def golden_trace() -> dict[str, str]:
-    """Run the scenario; digest per segment."""
+def golden_trace(kernel: str = "python") -> dict[str, str]:
+    """Run the scenario on the given hot path (ArmPlant's ``kernel``); digest per segment."""
     out = {}
-    plant = ArmPlant(golden_params(), seed=20261213, keyframe="P2")
+    plant = ArmPlant(golden_params(), seed=20261213, keyframe="P2", kernel=kernel)
     duties = duty_sequence(6500, 7)
     for s in range(5):
         vals: list = []
@@ -219,16 +225,26 @@ def golden_trace() -> dict[str, str]:
     vals = []
     p = golden_params().with_all_joints(ripple_fraction=0.0)
     p = p.with_joint("J1", motor=dataclasses.replace(p.joints[0].motor, current_limit_enabled=False))
-    variant = ArmPlant(p, seed=3, keyframe=[0.3, -0.4, 0.2, 0.5, -0.3, 0.2, 1.0])
+    variant = ArmPlant(p, seed=3, keyframe=[0.3, -0.4, 0.2, 0.5, -0.3, 0.2, 1.0], kernel=kernel)
     _drive(variant, duty_sequence(500, 10), vals)
     out["variant"] = _digest(vals)
+    if kernel == "compiled":   # the compiled path really ran (it hands fault ticks to Python)
+        for pl in (plant, variant):
+            counts = pl._kernel.counts()
+            assert counts["step"] > 3 * counts["step_python"] and counts["frames"] > 3 * counts["frames_python"]
     return out
 
 
-def test_plant_output_is_bit_identical_to_the_golden_trace():
-    got = golden_trace()
+@pytest.mark.parametrize("kernel", ["python", "compiled"])
+def test_plant_output_is_bit_identical_to_the_golden_trace(kernel):
+    if kernel == "compiled":
+        try:
+            plant_kernel.load()
+        except plant_kernel.KernelUnavailable as exc:
+            pytest.skip(f"compiled plant kernel unavailable here: {exc}")
+    got = golden_trace(kernel)
     changed = [name for name in GOLDEN if got[name] != GOLDEN[name]]
-    assert not changed, (f"plant output differs from the golden trace in segments {changed} "
+    assert not changed, (f"plant output ({kernel} kernel) differs from the golden trace in segments {changed} "
                          "(see this file's docstring before regenerating)")
 
 

@@ -27,7 +27,14 @@ run their equations inlined in one loop over the joints, with the models' own co
 the same floating-point operation order, so the results are bit-identical to calling the
 models (src/tests/test_plant_golden.py pins every output bit of a fixed run; test_plant_fast.py
 compares the loops with the models). Collision detection is skipped while no contact is
-possible (:mod:`sdfc.plant.contact_guard`), again without changing a bit.
+possible (:mod:`sdfc.plant.contact_guard`), again without changing a bit. Those loops are also
+compiled (:mod:`sdfc.plant.kernel`, a C extension that runs them and ``mj_step`` without the
+interpreter, bit-identical; ``kernel=`` / $SDFC_PLANT_KERNEL chooses, :attr:`ArmPlant.kernel`
+tells): ``sensor_frames() + step()`` about 7 us per tick compiled (~140 simulated s per wall
+s; ``mj_step`` itself ~5.3 us), about 16 us with the Python loops below, which stay the
+reference and run whatever the kernel hands back (fault forces, Hall faults and drift, unusual
+duty types, values Python would raise on). The Python code below touches the state only through
+the plant's attributes, which the kernel updates the same way (see kernel.py).
 """
 from __future__ import annotations
 
@@ -105,9 +112,12 @@ class ArmPlant:
     the plant also steps a copy of the finished model (collision detection off, see
     :attr:`skip_idle_collision`). Faults go through the ``set_*`` methods."""
 
-    def __init__(self, params: PlantParams | None = None, seed: int = 0, keyframe: str | Sequence[float] = "home"):
+    def __init__(self, params: PlantParams | None = None, seed: int = 0, keyframe: str | Sequence[float] = "home",
+                 kernel: str | None = None):
         """params: default :meth:`PlantParams.load` (sdfc_sim/config/sim.yaml); seed: int >= 0;
-        keyframe: scene.xml keyframe name (home, P1..P4) or 7 joint angles [rad]."""
+        keyframe: scene.xml keyframe name (home, P1..P4) or 7 joint angles [rad]; kernel: hot path,
+        "compiled", "python" or "auto" (default: $SDFC_PLANT_KERNEL, else "auto": compiled when it
+        can be built, else Python with one warning; :mod:`sdfc.plant.kernel`). Same results."""
         self.params = params if params is not None else PlantParams.load()
         self.params.validate()
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -169,6 +179,17 @@ class ArmPlant:
         self._hall_stuck_on = False
         self._drift_on = False
         self.reset(keyframe)
+        # the compiled hot path (kernel.py), bound to this plant's constants and state; None: Python
+        from sdfc.plant import kernel as plant_kernel   # here: `python -m sdfc.plant.kernel` runs it as main
+        self._kernel = plant_kernel.attach(self, kernel)
+        self._kernel_step = self._kernel.step if self._kernel is not None else None
+        self._kernel_frames = self._kernel.sensor_frames if self._kernel is not None else None
+
+    @property
+    def kernel(self) -> str:
+        """Which hot path runs :meth:`step` and :meth:`sensor_frames`: "compiled" (the C kernel of
+        :mod:`sdfc.plant.kernel`) or "python" (the reference loops below). Same results."""
+        return "python" if self._kernel is None else "compiled"
 
     @property
     def motors(self) -> list[BldcMotor]:
@@ -305,10 +326,10 @@ class ArmPlant:
 
     def _draw_noise_block(self) -> None:
         """Standard-normal sensor noise for the next _NOISE_BLOCK ticks (row = tick % block), and
-        the same scaled by each sensor's sigma (numpy's float64 product is the scalar one)."""
-        block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS))
-        self._noise_block = block.tolist()
-        self._noise_scaled = (block * self._noise_sigma).tolist()
+        the same scaled by each sensor's sigma (numpy's float64 product is the scalar one): C-ordered
+        float64 arrays (the compiled kernel reads the scaled rows in place; Python reads a row's list)."""
+        self._noise_block = block = self._noise_rng.standard_normal((_NOISE_BLOCK, N_JOINTS))
+        self._noise_scaled = block * self._noise_sigma
 
     def _draw_glitches(self) -> None:
         """Hall glitch draws for the tick that starts now (drawn whether or not frames are read)."""
@@ -330,7 +351,12 @@ class ArmPlant:
         """Hall code and current reading of each joint at the start of the current tick.
 
         Per joint, inlined: :meth:`HallSensor.code` (with its sector cache) and
-        :meth:`CurrentSensor.read` (C1); equal readings share one SensorFrame object."""
+        :meth:`CurrentSensor.read` (C1); equal readings share one SensorFrame object. The compiled
+        kernel runs this plain path when it is loaded (None from it: the code below runs)."""
+        if self._kernel_frames is not None:
+            frames = self._kernel_frames()
+            if frames is not None:
+                return frames
         tick = self.tick
         if self._frames_tick == tick:
             return self._frames
@@ -339,7 +365,7 @@ class ArmPlant:
         hall = self._hall_cache
         frames = [None] * N_JOINTS
         for j, (qj, i, noise, (lo, hi, c), (offset, lsb, max_code, table)) in enumerate(zip(
-                self._qpos.tolist(), self._i, self._noise_scaled[tick % _NOISE_BLOCK], hall,
+                self._qpos.tolist(), self._i, self._noise_scaled[tick % _NOISE_BLOCK].tolist(), hall,
                 self._sensor_consts)):
             if not lo <= qj < hi:   # left the sector of the last read
                 lo, hi, c = hall[j] = self.halls[j].sector_bounds(qj)
@@ -360,8 +386,8 @@ class ArmPlant:
         """:meth:`sensor_frames` while a Hall fault or a current drift is active (the models' calls)."""
         tick = self.tick
         frames = []
-        for j, (qj, i, e, g) in enumerate(zip(self._qpos.tolist(), self._i, self._noise_block[tick % _NOISE_BLOCK],
-                                              self._glitch_xor)):
+        noise = self._noise_block[tick % _NOISE_BLOCK].tolist()
+        for j, (qj, i, e, g) in enumerate(zip(self._qpos.tolist(), self._i, noise, self._glitch_xor)):
             hall = self.halls[j]
             lo, hi, c = self._hall_cache[j]
             if not lo <= qj < hi:
@@ -380,7 +406,10 @@ class ArmPlant:
 
         Per joint, inlined: :meth:`BldcMotor.advance` (M1) (its current-limit branch is called),
         :meth:`BldcMotor.ripple_factor` (M2), the joint torque (M3) and :meth:`JointFriction.applied`
-        (F1); then faults and one ``mj_step``."""
+        (F1); then faults and one ``mj_step``. The compiled kernel runs the whole tick when it is
+        loaded (False from it: nothing was touched, the code below runs the tick)."""
+        if self._kernel_step is not None and self._kernel_step(duty):
+            return
         if len(duty) != N_JOINTS:
             raise PlantError(f"step: need {N_JOINTS} duties, got {len(duty)}")
         q = self._qpos.tolist()

@@ -1,0 +1,302 @@
+"""The compiled hot path of :class:`sdfc.plant.arm.ArmPlant`: build, cache, load, choose.
+
+Why: the plant runs 1000 ticks per simulated second, and issue 3 asks for >= 100 simulated
+seconds per wall second for ``sensor_frames() + step(duty)``, i.e. <= 10 us per tick, of which
+``mj_step`` alone takes ~5.5 us on this arm. The per-joint Python loops of ``step`` and
+``sensor_frames`` cost ~10 us more; ``_kernel.c`` (a CPython extension module, our own code,
+~850 lines) runs exactly those loops and calls ``mj_step`` itself through libmujoco, without
+the Python binding's call overhead.
+
+What is compiled (``_kernel.c``), per tick:
+
+* ``step``: duty clip, (M1) exact current update including the stage's current-limit branch,
+  (M2) ripple factor, (M3) joint torque, (F1) friction for ``qfrc_applied``, the contact guard's
+  choice of model (inside the contact-free ball: the model with collision detection off) and
+  ``mj_step``; then the tick count and the calls of the plant's own ``_draw_noise_block`` /
+  ``_draw_glitches`` at the tick boundary, as the Python step does.
+* ``sensor_frames`` (no Hall fault, no current drift): Hall sector cache lookup and, on a sector
+  change, ``HallSensor.sector_bounds``; the ADC code of (C1), rounded half to even like
+  Python's ``round()``, clipped; the interned ``SensorFrame`` of that reading.
+
+What stays in Python (``arm.py``, the reference): ``truth``, ``reset``, fault injection, ticks
+with fault forces active (obstacle, external torque) and frame reads with Hall faults or
+current drift, ``ContactGuard.free_radius`` (called back when q leaves the contact-free ball),
+and every case where Python would raise or could branch differently on a NaN or inf (the kernel
+then hands the whole tick or read back, untouched, and the Python code runs it: same result,
+same exception). The state lives where the Python path keeps it (the plant's attributes), so
+either path can run any tick; the kernel refers to its plant weakly (no reference cycle). To
+stay off the allocator it refills the state's floats and lists in place when nothing but the
+plant holds them (reference count 1, so no one can see the change); anything handed out
+(``truth()`` lists, ``motors``, the guard's centre) is never written again.
+
+Duty types: a list or tuple of floats, ints or numpy.float64, or a 1-D float64 buffer (a numpy
+vector) run compiled; anything else (e.g. numpy.float32 values) runs the Python step, where
+numpy's promotion rules apply as they always did (float32 duties are partly computed in
+float32). With numpy.float64 duties the Python path's state and truth lists hold numpy floats;
+the compiled path stores Python floats of the same values. Units are arm.py's, SI throughout
+(rad, rad/s, A, V, N*m, s); costs here are wall time per 1 ms tick.
+
+Why bit-identical: the same doubles (the constants are read from ``ArmPlant._step_consts`` /
+``_sensor_consts`` / the ``HallSensor`` objects), the same operations in the same order (C's
+left-to-right evaluation of the same expressions), IEEE double arithmetic compiled with
+``-O2 -ffp-contract=off -fno-fast-math`` and no ``-march`` (so no fused multiply-add, no
+reassociation, no reciprocal tricks), and libm's ``sin`` / ``cos`` / ``exp`` / ``log``, the
+functions Python's ``math`` module calls (same process, same library). The contact guard's
+``math.dist(q, q_ref) < radius`` is decided by a plain sum of squares when that is at least
+1e-13 (relative) away from the radius, and by ``math.dist`` itself otherwise.
+src/tests/test_plant_golden.py and test_plant_fast.py run against both kernels;
+test_plant_kernel.py compares the two tick by tick.
+
+Choosing: ``ArmPlant(..., kernel=...)`` or the environment variable ``SDFC_PLANT_KERNEL``:
+``auto`` (default: compiled when it can be built and loaded, else the Python path with one
+warning giving the reason), ``compiled`` (an error when unavailable), ``python``.
+``ArmPlant.kernel`` tells which one runs; ``sdfc bench plant`` prints it.
+
+Building: ``python -m sdfc.plant.kernel build`` (tools/setup.sh runs it), or lazily on the
+first plant that wants it. Needs a C compiler (``$CC``, default gcc), the Python headers and
+the mujoco wheel's headers + libmujoco (it ships both). The shared object is cached under
+``src/sdfc/plant/_compiled/`` (not committed; ``$SDFC_PLANT_KERNEL_DIR`` overrides, and an
+unwritable package directory falls back to ``$XDG_CACHE_HOME/sdfc/plant-kernel``), named by a
+hash of the source, the flags, the Python version and ABI and the MuJoCo version and location,
+so a changed source or upgraded dependency builds a new one. ``python -m sdfc.plant.kernel
+info`` shows what would be used and why.
+
+Limitation: a MuJoCo engine error (``mju_error``) inside the compiled ``mj_step`` would end the
+process the way MuJoCo's default handler does, where the Python binding raises
+``mujoco.FatalError``; none is reachable with the plant's models (arena overflow is a warning).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import warnings
+from pathlib import Path
+
+import mujoco
+
+from sdfc.errors import ConfigError
+
+SOURCE = Path(__file__).with_name("_kernel.c")
+MODULE = "sdfc.plant._ckernel"
+ENV_CHOICE = "SDFC_PLANT_KERNEL"
+ENV_DIR = "SDFC_PLANT_KERNEL_DIR"
+CHOICES = ("auto", "compiled", "python")
+# bit-exactness depends on these: no FMA contraction, no fast-math, no -march (see module docstring)
+CFLAGS = ("-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-strict-aliasing", "-fPIC", "-shared", "-Wall")
+
+
+class KernelUnavailable(RuntimeError):
+    """The compiled kernel cannot be built or loaded here (the message says why)."""
+
+
+_module = None            # the loaded extension module
+_failure: str | None = None   # why it could not be loaded (remembered: one attempt per process)
+_warned = False
+
+
+def _compiler() -> list[str]:
+    return shlex.split(os.environ.get("CC") or "gcc")
+
+
+def _mujoco_dir() -> Path:
+    return Path(mujoco.__file__).resolve().parent
+
+
+def _mujoco_library() -> Path:
+    """libmujoco as the wheel ships it (libmujoco.so.<version>), the one the bindings load."""
+    d = _mujoco_dir()
+    exact = d / f"libmujoco.so.{mujoco.__version__}"
+    if exact.is_file():
+        return exact
+    found = sorted(d.glob("libmujoco.so*"))
+    if not found:
+        raise KernelUnavailable(f"no libmujoco.so* in {d}")
+    return found[0]
+
+
+def cache_key() -> str:
+    """Hash of everything the shared object depends on (source, flags, Python ABI, MuJoCo)."""
+    h = hashlib.sha256()
+    for part in (SOURCE.read_bytes(), "\0".join(CFLAGS).encode(), " ".join(_compiler()).encode(),
+                 sys.version.encode(), str(sysconfig.get_config_var("EXT_SUFFIX")).encode(),
+                 mujoco.__version__.encode(), str(_mujoco_dir()).encode()):
+        h.update(part)
+        h.update(b"\0")
+    return h.hexdigest()[:20]
+
+
+def _file_name() -> str:
+    return f"_ckernel-{cache_key()}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+
+
+def cache_dirs() -> list[Path]:
+    """Where the shared object is looked for, first writable one built into."""
+    if os.environ.get(ENV_DIR):
+        return [Path(os.environ[ENV_DIR])]
+    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return [Path(__file__).with_name("_compiled"), Path(xdg) / "sdfc" / "plant-kernel"]
+
+
+def find() -> Path | None:
+    """The cached shared object for the current source and dependencies, if built."""
+    name = _file_name()
+    for d in cache_dirs():
+        if (d / name).is_file():
+            return d / name
+    return None
+
+
+def build(force: bool = False, verbose: bool = False) -> Path:
+    """Compile ``_kernel.c`` into the cache (unless already there); return the shared object."""
+    if not force and (path := find()) is not None:
+        return path
+    cc = _compiler()
+    if not cc or shutil.which(cc[0]) is None:
+        raise KernelUnavailable(f"no C compiler: {cc[0] if cc else '$CC'!r} not found (install gcc)")
+    py_include = Path(sysconfig.get_paths()["include"])
+    if not (py_include / "Python.h").is_file():
+        raise KernelUnavailable(f"no Python headers: {py_include / 'Python.h'} missing")
+    mj_include = _mujoco_dir() / "include"
+    if not (mj_include / "mujoco" / "mujoco.h").is_file():
+        raise KernelUnavailable(f"no MuJoCo headers: {mj_include / 'mujoco' / 'mujoco.h'} missing")
+    lib = _mujoco_library()
+    name = _file_name()
+    errors = []
+    for d in cache_dirs():
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            tmp = d / f".{name}.{os.getpid()}.tmp"
+            tmp.touch()
+        except OSError as exc:
+            errors.append(f"{d}: {exc}")
+            continue
+        cmd = [*cc, *CFLAGS, f"-I{py_include}", f"-I{mj_include}", str(SOURCE), "-o", str(tmp),
+               f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}", "-lm"]
+        if verbose:
+            print(" ".join(shlex.quote(c) for c in cmd))
+        try:
+            run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            tmp.unlink(missing_ok=True)
+            raise KernelUnavailable(f"compiler failed to run: {exc}") from exc
+        if run.returncode != 0:
+            tmp.unlink(missing_ok=True)
+            raise KernelUnavailable(f"compilation failed ({' '.join(cmd[:1])} exit {run.returncode}):\n"
+                                    f"{run.stderr.strip()[-2000:]}")
+        if verbose and run.stderr.strip():
+            print(run.stderr.strip())
+        os.replace(tmp, d / name)   # atomic: concurrent builders each install a complete file
+        for old in d.glob("_ckernel-*"):   # builds of earlier sources / dependencies
+            if old.name != name:
+                old.unlink(missing_ok=True)
+        return d / name
+    raise KernelUnavailable("no writable cache directory: " + "; ".join(errors))
+
+
+def load():
+    """The extension module, built if needed; raises :class:`KernelUnavailable` with the reason.
+    One attempt per process: a failure is remembered."""
+    global _module, _failure
+    if _module is not None:
+        return _module
+    if _failure is not None:
+        raise KernelUnavailable(_failure)
+    try:
+        path = build()
+        loader = importlib.machinery.ExtensionFileLoader(MODULE, str(path))
+        spec = importlib.util.spec_from_file_location(MODULE, str(path), loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+        linked = module.mujoco_version()[0]
+        if linked != mujoco.mj_version():
+            raise KernelUnavailable(f"{path} is linked to MuJoCo {linked}, the bindings are {mujoco.mj_version()}")
+    except KernelUnavailable as exc:
+        _failure = str(exc)
+        raise
+    except (ImportError, OSError) as exc:
+        _failure = f"cannot load the compiled kernel: {exc}"
+        raise KernelUnavailable(_failure) from exc
+    _module = module
+    return module
+
+
+def choice(kernel: str | None = None) -> str:
+    """The requested kernel: the argument, else $SDFC_PLANT_KERNEL, else "auto"."""
+    value = kernel if kernel is not None else (os.environ.get(ENV_CHOICE) or "auto")
+    if value not in CHOICES:
+        where = "kernel" if kernel is not None else ENV_CHOICE
+        raise ConfigError(f"{where}: must be one of {CHOICES}, got {value!r}")
+    return value
+
+
+def attach(plant, kernel: str | None = None):
+    """The compiled kernel bound to ``plant`` (an ArmPlant whose constants and state are set up),
+    or None for the Python path (see :func:`choice`; "auto" warns once per process when the
+    compiled kernel is unavailable)."""
+    global _warned
+    want = choice(kernel)
+    if want == "python":
+        return None
+    try:
+        module = load()
+    except KernelUnavailable as exc:
+        if want == "compiled":
+            raise ConfigError(f"kernel: 'compiled' requested but unavailable: {exc}") from exc
+        if not _warned:
+            _warned = True
+            warnings.warn(f"sdfc.plant: compiled plant kernel unavailable, using the pure-Python path "
+                          f"(same results, about 2x slower): {exc}  (set {ENV_CHOICE}=python to choose it "
+                          "explicitly)", RuntimeWarning, stacklevel=3)
+        return None
+    from sdfc.plant.arm import SensorFrame
+
+    halls = [(h._inv_res, h.resolution_rad, h.edges_per_rev, tuple(h.edge_errors), h.sector_bounds)
+             for h in plant.halls]
+    return module.Kernel(plant, plant.model, plant._model_nocontact, plant.data, plant._step_consts,
+                         [m._tau for m in plant._motors], plant._sensor_consts, halls, SensorFrame)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m sdfc.plant.kernel", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("build", help="compile the kernel into the cache (if not there yet)")
+    b.add_argument("--force", action="store_true", help="compile even if cached")
+    b.add_argument("--quiet", action="store_true")
+    sub.add_parser("info", help="which kernel a plant would use, and why")
+    args = ap.parse_args(argv)
+    if args.cmd == "build":
+        try:
+            path = build(force=args.force, verbose=not args.quiet)
+            load()
+        except KernelUnavailable as exc:
+            print(f"sdfc plant kernel: not built: {exc}", file=sys.stderr)
+            return 1
+        if not args.quiet:
+            print(f"sdfc plant kernel: {path}")
+        return 0
+    want = choice()
+    print(f"{ENV_CHOICE}={os.environ.get(ENV_CHOICE, '')!r} -> {want}; cache key {cache_key()}; "
+          f"cache dirs {[str(d) for d in cache_dirs()]}")
+    if want == "python":
+        print("kernel: python (requested)")
+        return 0
+    try:
+        load()
+        print(f"kernel: compiled ({find()})")
+    except KernelUnavailable as exc:
+        print(f"kernel: python ({'error: ' if want == 'compiled' else ''}compiled unavailable: {exc})")
+        return 1 if want == "compiled" else 0
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
