@@ -1,7 +1,7 @@
 """Cost of the 7-joint plant alone, in-process: simulated seconds per wall second.
 
-    python -m sdfc.benchmarks.plant [--seconds 10] [--seed 1] [--keyframe P2] [--repeat 1]
-    sdfc bench plant -- --seconds 10
+    python -m sdfc.benchmarks.plant [--seconds 10] [--seed 1] [--keyframe P2] [--repeat 1] [--kernel K]
+    sdfc bench plant -- --seconds 10 --repeat 3
 
 Prints, for the same recorded duties (a crude PD tracking slow sinusoids around the keyframe, so
 joints move, reverse, stick and slide), the cost of:
@@ -11,6 +11,10 @@ what the contact guard saves), and ``sensor_frames + step + truth`` (what the ha
 it records every tick). With ``--repeat N`` every variant runs N times, interleaved, and the
 median is printed (the machine is shared: single runs are noisy). Wall time comes from
 time.perf_counter; the plant itself never reads a clock.
+
+The second line says which hot path ran (``--kernel compiled|python|auto``, default
+$SDFC_PLANT_KERNEL or auto: see sdfc/plant/kernel.py) and, for the compiled one, how many ticks
+and frame reads it handed back to the Python code (none on this trajectory: no faults).
 """
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ import time
 
 import mujoco
 
+from sdfc.plant import kernel as plant_kernel
 from sdfc.plant.arm import ArmPlant
 from sdfc.plant.params import PlantParams
 
@@ -89,14 +94,21 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--keyframe", default="P2")
     ap.add_argument("--repeat", type=int, default=1, help="runs per variant, median printed (default 1)")
+    ap.add_argument("--kernel", choices=plant_kernel.CHOICES, default=None,
+                    help="plant hot path (default: $SDFC_PLANT_KERNEL, else auto)")
     args = ap.parse_args(argv)
     n = int(round(args.seconds * 1000))
     params = PlantParams.load()
+    plant = ArmPlant(params, seed=args.seed, keyframe=args.keyframe, kernel=args.kernel)
+    if plant.kernel == "compiled":
+        kernel = f"compiled ({getattr(plant_kernel.find(), 'name', '?')})"
+    else:
+        kernel = "python" + (" (requested)" if plant_kernel.choice(args.kernel) == "python" else
+                             " (compiled unavailable, see the warning)")
     print(f"plant benchmark: {n} ticks per variant, keyframe {args.keyframe}, seed {args.seed}, "
           f"python {platform.python_version()}, mujoco {mujoco.__version__}"
           + (f", median of {args.repeat} runs" if args.repeat > 1 else ""))
-
-    plant = ArmPlant(params, seed=args.seed, keyframe=args.keyframe)
+    print(f"plant kernel: {kernel}")
     duties = _record_duties(plant, n)   # then replayed: the same trajectory in every variant
 
     def collision_every_tick() -> float:
@@ -119,6 +131,10 @@ def main(argv=None) -> int:
             walls[name].append(run())
     for name, _ in variants:
         print(f"  {name:30s} {_rate(args.seconds, statistics.median(walls[name]))}")
+    if plant.kernel == "compiled":
+        c = plant._kernel.counts()
+        print(f"  compiled kernel, all runs: {c['step']} ticks, {c['step_python']} handed to Python; "
+              f"{c['frames']} frame reads, {c['frames_python']} handed to Python")
     print("target (issue 3): >= 100 sim s / wall s for the plant alone")
     return 0
 
