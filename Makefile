@@ -17,4 +17,4 @@ bench: setup
 	@source env.sh && sdfc bench $(ARGS)
 
 clean:
-	rm -rf build install log .venv env.sh
+	rm -rf build install log .venv env.sh src/sdfc/plant/_compiled

@@ -371,27 +371,19 @@ static inline int put(PyObject *list, int j, PyObject *obj) {
     return 1;
 }
 
-/* list[j] = v (a float). Allocation-free when the old item is a float that only this list holds
- * (reference count 1): it is overwritten in place, which no one can observe (no one else refers
- * to it); otherwise a new float replaces it. With obj: list[j] = obj (the limit object the
- * Python path stores as the current while chopping). 0 on error. */
+/* list[j] = v (a new float). With obj: list[j] = obj (the limit object the Python path stores
+ * as the current while chopping). 0 on error. (Python floats are immutable: the kernel never
+ * overwrites one in place, even where no one else could see it; that would save ~0.5 us a tick.) */
 static inline int set_float(PyObject *list, int j, double v, PyObject *obj) {
-    PyObject *old = PyList_GET_ITEM(list, j);
     if (obj != NULL) {
         Py_INCREF(obj);
         return put(list, j, obj);
     }
-#ifndef Py_GIL_DISABLED
-    if (PyFloat_CheckExact(old) && Py_REFCNT(old) == 1) {
-        ((PyFloatObject *)old)->ob_fval = v;
-        return 1;
-    }
-#endif
     return put(list, j, PyFloat_FromDouble(v));
 }
 
-/* plant.<name> = a list of the 7 values: the current list refilled in place when only the plant
- * holds it (see set_float), else a new list (e.g. _guard_q aliases _q_geom after a guard update).
+/* plant.<name> = a list of the 7 values: the current list refilled (with new floats) when only
+ * the plant holds it, else a new list (e.g. _guard_q aliases _q_geom after a guard update).
  * fresh: a list already made for a Python call this tick (stored as it is). 0 on error. */
 static int store_list(PyObject *dict, PyObject *name, const double *v, PyObject *fresh) {
     if (fresh == NULL) {

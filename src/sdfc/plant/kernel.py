@@ -24,9 +24,9 @@ current drift, ``ContactGuard.free_radius`` (called back when q leaves the conta
 and every case where Python would raise or could branch differently on a NaN or inf (the kernel
 then hands the whole tick or read back, untouched, and the Python code runs it: same result,
 same exception). The state lives where the Python path keeps it (the plant's attributes), so
-either path can run any tick; the kernel refers to its plant weakly (no reference cycle). To
-stay off the allocator it refills the state's floats and lists in place when nothing but the
-plant holds them (reference count 1, so no one can see the change); anything handed out
+either path can run any tick; the kernel refers to its plant weakly (no reference cycle). It
+refills the state's lists (with new float objects; floats are never overwritten) when nothing
+but the plant holds them (reference count 1, so no one can see the change); anything handed out
 (``truth()`` lists, ``motors``, the guard's centre) is never written again.
 
 Duty types: a list or tuple of floats, ints or numpy.float64, or a 1-D float64 buffer (a numpy
