@@ -7,6 +7,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from sdfc.errors import SdfcError
+
 
 def _cmd_tables(args) -> int:
     """Print Table 5 as the model computes it from the URDF (eq. 7, 8) beside the printed one."""
@@ -279,8 +281,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run one subcommand; an SdfcError (bad parameter, file or option: the message says which)
+    is printed as one line and exits with 2, like argparse's own usage errors."""
     args = build_parser().parse_args(argv)
-    return args.fn(args)
+    try:
+        return args.fn(args)
+    except SdfcError as exc:
+        print(f"sdfc {args.cmd}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
