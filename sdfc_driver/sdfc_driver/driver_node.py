@@ -8,6 +8,8 @@ This node only translates: bus messages (sdfc.bus layouts) -> sdfc.firmware.lock
 -> a backend (sdfc.firmware.drivers.LocalDrivers for ``sim``, sdfc.spi.boards.BoardDrivers for
 ``emulated`` / ``spi``) -> /sdfc/bus/duty, /sdfc/bus/driver_state; ROS parameters <->
 sdfc.firmware.config (one schema: config.SCHEMA); a 1 Hz timer -> /diagnostics; ~/reset_fault.
+With ``current_feedforward: true`` (backend ``sim``) it also takes /sdfc/bus/current_feedforward
+(model_feedforward_node) and adds those currents in place of the SDFC.
 See the package README for the parameters and the tick rule.
 """
 from __future__ import annotations
@@ -19,7 +21,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -97,10 +99,19 @@ class DriverNode(Node):
                 values[spec.name] = p.value
             self.configs[description.JOINTS.index(j)] = fw_config.load(
                 j, overrides=values, gains_path=self._gains_path, driver_path=self._driver_path)
+        self.current_feedforward = g("current_feedforward").value
+        if self.current_feedforward and self.backend_name != "sim":
+            raise ConfigError(f"current_feedforward: true needs backend 'sim' (backend {self.backend_name!r}: "
+                              f"the SPI codec v1 has no feedforward current field)")
         self.backend = self._make_backend()
+        self._zero_feedforward = {j: 0.0 for j in self.backend.joint_indices}
         self.gate = TickGate(wait_for_dynamics=g("wait_for_dynamics").value,
                              wait_for_setpoints=g("wait_for_setpoints").value,
-                             period_ticks=bus.KINEMATICS_PERIOD_TICKS)
+                             period_ticks=bus.KINEMATICS_PERIOD_TICKS,
+                             feedforward=self.current_feedforward,
+                             wait_for_feedforward=g("wait_for_feedforward").value,
+                             feedforward_hold_ticks=g("feedforward_hold_ticks").value)
+        self._ff_missing_reported = 0
         self._q0 = self._initial_positions()
         self._pending_dynamics = None
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -118,12 +129,15 @@ class DriverNode(Node):
             self.create_subscription(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, self._on_sensor_frames, qos)
         self.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, self._on_setpoints, qos)
         self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics, qos)
+        if self.current_feedforward:
+            self.create_subscription(Float64MultiArray, bus.TOPIC_FEEDFORWARD, self._on_feedforward, qos)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self.create_timer(g("diagnostics_period_s").value, self._publish_diagnostics)
         self.ticks_done = 0
         self.bad_messages = 0
         self.last_tick = -1
-        self.get_logger().info(f"driving {', '.join(self.joint_names)} with backend '{self.backend_name}'")
+        self.get_logger().info(f"driving {', '.join(self.joint_names)} with backend '{self.backend_name}'" +
+                               (f", current feedforward from {bus.TOPIC_FEEDFORWARD}" if self.current_feedforward else ""))
 
     # --- parameters ------------------------------------------------------------------------------
     def _declare_node_parameters(self) -> None:
@@ -153,6 +167,17 @@ class DriverNode(Node):
             type=B))
         self.declare_parameter("wait_for_setpoints", True, ParameterDescriptor(
             description="lock-step: tick k waits for setpoints(k); false: run on the sensor frame alone", type=B))
+        self.declare_parameter("current_feedforward", False, ro(
+            "true: take an external current feedforward per tick from " + bus.TOPIC_FEEDFORWARD +
+            " ([tick, (joint_index, i_ff_a) x n], model_feedforward_node) and add it in place of the SDFC "
+            "(backend sim only)", B))
+        self.declare_parameter("wait_for_feedforward", True, ParameterDescriptor(
+            description="with current_feedforward, lock-step: tick k waits for feedforward(k); false: use the "
+                        "newest, held up to feedforward_hold_ticks, then 0 A", type=B))
+        self.declare_parameter("feedforward_hold_ticks", 10, ParameterDescriptor(
+            description="with current_feedforward and wait_for_feedforward false: ticks an older feedforward "
+                        "is held before the drivers fall back to 0 A (counted in /diagnostics) [ticks]", type=I,
+            integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
         self.declare_parameter("diagnostics_period_s", 1.0, ro(
             "period of /diagnostics [s]", D, floating_point_range=[FloatingPointRange(from_value=0.05, to_value=60.0)]))
         self.declare_parameter("queue_depth", 100, ro(
@@ -196,6 +221,10 @@ class DriverNode(Node):
                 self.gate.wait_for_dynamics = p.value
             elif p.name == "wait_for_setpoints":
                 self.gate.wait_for_setpoints = p.value
+            elif p.name == "wait_for_feedforward":
+                self.gate.wait_for_feedforward = p.value
+            elif p.name == "feedforward_hold_ticks":
+                self.gate.feedforward_hold_ticks = p.value
         for j, ch in self._joint_changes(params).items():
             cfg = self.configs[j].with_changes(**ch)
             self.backend.configure(j, cfg)
@@ -268,6 +297,18 @@ class DriverNode(Node):
         self.gate.add_dynamics(tick, (M_k, G_k))
         self._drain()
 
+    def _on_feedforward(self, msg: Float64MultiArray) -> None:
+        try:
+            tick, currents = bus.unpack_feedforward(msg.data)
+            missing = [description.JOINTS[j] for j in self.backend.joint_indices if j not in currents]
+            if missing:
+                raise FrameError(f"feedforward for tick {tick} has no current for {', '.join(missing)}")
+        except FrameError as exc:
+            self._bad(exc)
+            return
+        self.gate.add_feedforward(tick, currents)
+        self._drain()
+
     def _take_dynamics(self, tick):
         dyn, self._pending_dynamics = self._pending_dynamics, None
         return dyn
@@ -277,17 +318,24 @@ class DriverNode(Node):
         self.get_logger().warn(f"dropped a bus message: {exc}", throttle_duration_sec=1.0)
 
     def _drain(self) -> None:
-        for k, sensor, setpoints, dynamics in self.gate.ready():
-            self._run_tick(k, sensor, setpoints, dynamics)
+        for k, sensor, setpoints, dynamics, feedforward in self.gate.ready():
+            if self.current_feedforward and feedforward is None:
+                feedforward = self._zero_feedforward  # no fresh or held feedforward: 0 A, never a stale one
+                self.get_logger().warn(f"tick {k}: no current feedforward within feedforward_hold_ticks: 0 A "
+                                       f"({self.gate.feedforward_missing} ticks so far)", throttle_duration_sec=1.0)
+            self._run_tick(k, sensor, setpoints, dynamics, feedforward)
 
-    def _run_tick(self, k, sensor, setpoints, dynamics) -> None:
+    def _run_tick(self, k, sensor, setpoints, dynamics, feedforward=None) -> None:
         halls, currents = sensor if sensor is not None else (None, None)
         if not self.backend.homed:
             try:
                 self.backend.home(self._q0, halls)
             except SdfcError as exc:
                 self.get_logger().error(f"homing at tick {k} failed: {exc}", throttle_duration_sec=1.0)
-        duties, states = self.backend.step(k, halls, currents, setpoints, dynamics)
+        if feedforward is None:
+            duties, states = self.backend.step(k, halls, currents, setpoints, dynamics)
+        else:
+            duties, states = self.backend.step(k, halls, currents, setpoints, dynamics, feedforward)
         if duties is not None:
             msg = Float64MultiArray(layout=self._duty_layout,
                                     data=bus.pack_duty(k, [s.joint_index for s in states], duties))
@@ -309,6 +357,8 @@ class DriverNode(Node):
     def _publish_diagnostics(self) -> None:
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
+        ff_missing_now = self.gate.feedforward_missing - self._ff_missing_reported
+        self._ff_missing_reported = self.gate.feedforward_missing
         for name in self.joint_names:
             j = description.JOINTS.index(name)
             status, fault, counters = self.backend.diagnostics(j)
@@ -318,11 +368,17 @@ class DriverNode(Node):
             elif status & _WARN_BITS:
                 st.level = DiagnosticStatus.WARN
                 st.message = ", ".join(b.name for b in Status if b & status and b & _WARN_BITS)
+            elif ff_missing_now:
+                st.level = DiagnosticStatus.WARN
+                st.message = f"current feedforward missing on {ff_missing_now} ticks since the last report: 0 A used"
             else:
                 st.level, st.message = DiagnosticStatus.OK, "ok"
             values = {"backend": self.backend_name, "last_tick": self.last_tick, "ticks_done": self.ticks_done,
                       "status_bits": f"0x{status:04X}", "fault": fault, "bad_messages": self.bad_messages,
                       "duplicate_messages": self.gate.duplicates, **counters}
+            if self.current_feedforward:
+                values.update(feedforward_held_ticks=self.gate.feedforward_held,
+                              feedforward_missing_ticks=self.gate.feedforward_missing)
             st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
             arr.status.append(st)
         self.pub_diag.publish(arr)
@@ -351,8 +407,8 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ConfigError, TransportError, DescriptionError) as exc:
-        print(f"driver_node: {exc}", file=sys.stderr)
+    except (ConfigError, TransportError, DescriptionError, ParameterException) as exc:
+        print(f"driver_node: {exc}", file=sys.stderr)   # e.g. a bad value or type of a parameter
         rc = 1
     finally:
         if node is not None:

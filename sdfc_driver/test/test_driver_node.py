@@ -254,3 +254,47 @@ def test_params_file_overrides_reach_the_firmware(tmp_path):
         node.destroy_node()
     finally:
         rclpy.shutdown(context=c)
+
+
+def test_current_feedforward_of_tick_k_reaches_the_firmware_as_i_ff_a(ctx):
+    g = Graph(ctx, "drv_ff", joints=["J1", "J2"], current_feedforward=True, diagnostics_period_s=0.2,
+              **{"J1.current_offset_calibration_ticks": 0, "J2.current_offset_calibration_ticks": 0})
+    try:
+        assert g.driver.backend.firmware[1].cfg.sdfc_enabled   # the feedforward replaces even an enabled SDFC
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        pub_ff = g.helper.create_publisher(Float64MultiArray, bus.TOPIC_FEEDFORWARD, qos)
+        assert g.wait(lambda: pub_ff.get_subscription_count() > 0)
+
+        def ff(k, currents):
+            pub_ff.publish(Float64MultiArray(data=bus.pack_feedforward(k, list(currents), list(currents.values()))))
+        g.sensor(0)
+        g.setpoints(0)
+        g.spin_for(0.3)
+        assert g.duty == []                       # lock-step: tick 0 waits for feedforward(0)
+        ff(0, {0: 0.25, 1: -0.5, 4: 9.0})         # a bus message for the arm: each driver takes its joints
+        assert g.wait(lambda: len(g.duty) == 1)
+        g.dynamics(0)
+        ff(1, {0: 0.25})                          # J2 missing: refused, counted, tick 1 still waits
+        ff(1, {0: float("nan"), 1: 0.0})          # non-finite: refused
+        g.sensor(1)
+        g.setpoints(1)
+        g.spin_for(0.3)
+        assert len(g.duty) == 1 and g.driver.bad_messages == 2
+        ff(1, {0: 0.125, 1: 0.0})
+        assert g.wait(lambda: len(g.duty) == 2 and len(g.state) == 2)
+        states = [{s.joint_index: s.i_sdfc_a for s in st} for _, st in g.state]
+        assert states == [{0: 0.25, 1: -0.5}, {0: 0.125, 1: 0.0}]   # exactly, in place of eq. (12)
+        assert g.wait(lambda: g.diag and "feedforward_missing_ticks" in
+                      {kv.key for kv in g.diag[-1].status[0].values}, 2.0)
+    finally:
+        g.close()
+
+
+def test_current_feedforward_is_refused_with_board_backends():
+    out = subprocess.run([_driver_exe(), "--ros-args", "-p", "joint:=J1", "-p", "backend:=emulated",
+                          "-p", "current_feedforward:=true"], capture_output=True, text=True, timeout=30,
+                         env=os.environ.copy())
+    assert out.returncode == 1 and "current_feedforward: true needs backend 'sim'" in out.stderr
+    out = subprocess.run([_driver_exe(), "--ros-args", "-p", "joint:=J1", "-p", "feedforward_hold_ticks:=-1"],
+                         capture_output=True, text=True, timeout=30, env=os.environ.copy())
+    assert out.returncode == 1 and "feedforward_hold_ticks" in out.stderr and "Traceback" not in out.stderr

@@ -61,11 +61,12 @@ KIND_OF_TOPIC = {
     bus.TOPIC_DYNAMICS: "dynamics",
     bus.TOPIC_DRIVER_STATE: "driver_state",
     bus.TOPIC_GROUND_TRUTH: "ground_truth",
+    bus.TOPIC_FEEDFORWARD: "feedforward",
 }
 STREAM_OF_TOPIC = {topic: stream for stream, topic in runlog.TOPIC_OF.items()}
 _RECORD_WIDTH = {"sensor_frames": len(bus.SENSOR_FIELDS), "duty": len(bus.DUTY_FIELDS),
                  "setpoints": len(bus.SETPOINT_FIELDS), "driver_state": len(bus.DRIVER_STATE_FIELDS),
-                 "ground_truth": len(bus.TRUTH_FIELDS)}
+                 "ground_truth": len(bus.TRUTH_FIELDS), "feedforward": len(bus.FEEDFORWARD_FIELDS)}
 
 # what ROS 2 uses for a latched topic (rclpy: QoSProfile(depth=1, durability=TRANSIENT_LOCAL))
 QOS_LATCHED = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,

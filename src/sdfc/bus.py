@@ -10,6 +10,7 @@ to the first driver board, relayed over RS485, carries every joint's data for on
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -25,6 +26,7 @@ SETPOINT_FIELDS = ("q_d_rad", "qd_d_rad_s", "qdd_d_rad_s2")
 DRIVER_STATE_FIELDS = ("joint_index", "q_hall_rad", "qd_filtered_rad_s", "i_servo_a", "i_sdfc_a",
                        "i_total_a", "i_measured_a", "duty", "status")
 TRUTH_FIELDS = ("q_rad", "qd_rad_s", "i_motor_a", "tau_motor_joint_nm")
+FEEDFORWARD_FIELDS = ("joint_index", "i_ff_a")
 
 TOPIC_SENSOR_FRAMES = "/sdfc/bus/sensor_frames"
 TOPIC_DUTY = "/sdfc/bus/duty"
@@ -32,6 +34,7 @@ TOPIC_SETPOINTS = "/sdfc/bus/setpoints"
 TOPIC_DYNAMICS = "/sdfc/bus/dynamics"
 TOPIC_DRIVER_STATE = "/sdfc/bus/driver_state"
 TOPIC_GROUND_TRUTH = "/sdfc/sim/ground_truth"
+TOPIC_FEEDFORWARD = "/sdfc/bus/current_feedforward"   # optional: model_feedforward_node -> drivers
 
 KINEMATICS_PERIOD_TICKS = 20  # section 3.3: M_k, G_k every 20 ms
 
@@ -39,7 +42,8 @@ KINEMATICS_PERIOD_TICKS = 20  # section 3.3: M_k, G_k every 20 ms
 def layout_dims(kind: str, n_records: int) -> list[tuple[str, int, int]]:
     """(label, size, stride) triples for MultiArrayLayout.dim; data_offset is 1 (the tick)."""
     fields = {"sensor_frames": SENSOR_FIELDS, "duty": DUTY_FIELDS, "setpoints": SETPOINT_FIELDS,
-              "driver_state": DRIVER_STATE_FIELDS, "ground_truth": TRUTH_FIELDS}
+              "driver_state": DRIVER_STATE_FIELDS, "ground_truth": TRUTH_FIELDS,
+              "feedforward": FEEDFORWARD_FIELDS}
     if kind == "dynamics":
         return [("M_k,G_k,q", 3, 3 * N_JOINTS), ("joint", N_JOINTS, 1)]
     f = fields[kind]
@@ -115,6 +119,32 @@ def unpack_dynamics(data) -> tuple[int, list[int], list[int], list[float]]:
     tick, _ = _records(data[:1], 1, "dynamics")
     n = N_JOINTS
     return tick, [int(v) for v in data[1:1 + n]], [int(v) for v in data[1 + n:1 + 2 * n]], list(data[1 + 2 * n:])
+
+
+# --- current feedforward: model_feedforward_node -> drivers (optional, compensator "model") ------
+def pack_feedforward(tick: int, joint_indices: Sequence[int], currents_a: Sequence[float]) -> list[float]:
+    """``[tick, (joint_index, i_ff_a) x n]``: motor current [A] each joint's firmware adds in
+    place of the SDFC at tick ``tick`` (JointFirmware.tick(..., i_ff_a=...))."""
+    out = [float(tick)]
+    for j, i in zip(joint_indices, currents_a, strict=True):
+        out += (float(j), float(i))
+    return out
+
+
+def unpack_feedforward(data) -> tuple[int, dict[int, float]]:
+    """(tick, {joint_index: i_ff_a [A]}); a joint index out of range or a non-finite current is
+    a FrameError (a driver must never add a NaN to its current command)."""
+    tick, recs = _records(data, 2, "feedforward")
+    out = {}
+    for r in recs:
+        j = int(r[0])
+        if not 0 <= j < N_JOINTS or r[0] != j:
+            raise FrameError(f"feedforward: joint index {r[0]!r} out of range")
+        i = float(r[1])
+        if not math.isfinite(i):
+            raise FrameError(f"feedforward: current {i!r} A for joint index {j} is not finite")
+        out[j] = i
+    return tick, out
 
 
 # --- driver state: drivers -> joint_state / recorders --------------------------------------------

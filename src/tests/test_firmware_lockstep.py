@@ -22,21 +22,21 @@ def test_tick_needs_sensor_and_setpoints_of_the_same_tick():
     g.add_setpoints(1, "p1")
     assert ticks(g) == []
     g.add_setpoints(0, "p0")
-    assert g.ready() == [(0, "s0", "p0", None)]
+    assert g.ready() == [(0, "s0", "p0", None, None)]
 
 
 def test_ticks_run_in_order_with_their_payloads():
     g = TickGate()
     g.add_setpoints(0, "p0")
     g.add_sensor(0, "s0")
-    assert g.ready() == [(0, "s0", "p0", None)]
+    assert g.ready() == [(0, "s0", "p0", None, None)]
     g.add_sensor(1, "s1")
     g.add_setpoints(1, "p1")
     g.add_sensor(2, "s2")
     g.add_setpoints(2, "p2")
     assert g.ready() == []  # tick 1 needs dynamics(0), and tick 2 comes after it
     g.add_dynamics(0, "d0")
-    assert g.ready() == [(1, "s1", "p1", "d0"), (2, "s2", "p2", None)]
+    assert g.ready() == [(1, "s1", "p1", "d0", None), (2, "s2", "p2", None, None)]
     g.add_sensor(1, "late")  # older than the last tick run: dropped
     assert g.duplicates == 1 and g.ready() == []
 
@@ -55,18 +55,18 @@ def test_dynamics_wait_only_on_the_20_tick_grid():
     assert ticks(g) == []  # (21-1) % 20 == 0: waits for dynamics(20)
     g.add_dynamics(20, "d20")
     out = g.ready()
-    assert out == [(21, 21, 21, "d20")]
+    assert out == [(21, 21, 21, "d20", None)]
 
 
 def test_real_time_mode_uses_the_latest_dynamics_and_may_run_without_setpoints():
     g = TickGate(wait_for_dynamics=False, wait_for_setpoints=False)
     g.add_sensor(0, "s0")
     g.add_dynamics(3, "late")
-    assert g.ready() == [(0, "s0", None, None)]  # dynamics of a later tick are not applied early
+    assert g.ready() == [(0, "s0", None, None, None)]  # dynamics of a later tick are not applied early
     g.add_sensor(1, "s1")
     g.add_setpoints(1, "p1")
     g.add_sensor(5, "s5")
-    assert g.ready() == [(1, "s1", "p1", None), (5, "s5", None, "late")]
+    assert g.ready() == [(1, "s1", "p1", None, None), (5, "s5", None, "late", None)]
 
 
 def test_duplicates_are_dropped_and_counted():
@@ -107,3 +107,66 @@ def test_local_drivers_home_step_reset():
     assert all(s.status & 2 for s in states)
     assert d.reset_faults() == {1: 0, 5: 0}
     assert len(q0) == 7
+
+
+# --- the external current feedforward (compensator "model" on the graph) ---------------------------
+def test_feedforward_bus_layout_round_trip_and_refuses_nan():
+    from sdfc import bus
+    from sdfc.errors import FrameError
+
+    data = bus.pack_feedforward(12, [0, 3, 6], [0.25, -1.5, 0.0])
+    assert data == [12.0, 0.0, 0.25, 3.0, -1.5, 6.0, 0.0]
+    assert bus.unpack_feedforward(data) == (12, {0: 0.25, 3: -1.5, 6: 0.0})
+    assert bus.layout_dims("feedforward", 7)[1] == ("field:joint_index,i_ff_a", 2, 2)
+    with pytest.raises(FrameError, match="not finite"):
+        bus.unpack_feedforward([1.0, 2.0, float("nan")])
+    with pytest.raises(FrameError, match="out of range"):
+        bus.unpack_feedforward([1.0, 7.0, 0.1])
+
+
+def test_lock_step_waits_for_the_feedforward_of_the_same_tick():
+    g = TickGate(feedforward=True)
+    g.add_sensor(0, "s0")
+    g.add_setpoints(0, "p0")
+    g.add_feedforward(1, "f1")
+    assert g.ready() == []  # feedforward(0) missing
+    g.add_feedforward(0, "f0")
+    assert g.ready() == [(0, "s0", "p0", None, "f0")]
+    g.add_dynamics(0, "d0")
+    g.add_sensor(1, "s1")
+    g.add_setpoints(1, "p1")
+    assert g.ready() == [(1, "s1", "p1", "d0", "f1")]
+    g.add_feedforward(1, "again")  # a held tick's repeat: dropped
+    assert g.duplicates == 1
+    assert g.feedforward_held == g.feedforward_missing == 0
+
+
+def test_free_running_feedforward_is_held_a_few_ticks_then_none():
+    g = TickGate(wait_for_dynamics=False, feedforward=True, wait_for_feedforward=False, feedforward_hold_ticks=2)
+    g.add_sensor(0, "s0")
+    g.add_setpoints(0, "p0")
+    assert g.ready() == [(0, "s0", "p0", None, None)]      # nothing yet: none (the driver applies 0 A)
+    assert g.feedforward_missing == 1
+    g.add_feedforward(1, "f1")
+    for k in range(1, 6):
+        g.add_sensor(k, k)
+        g.add_setpoints(k, k)
+    assert [ff for *_, ff in g.ready()] == ["f1", "f1", "f1", None, None]   # ticks 2, 3 hold f1 (age <= 2)
+    assert g.feedforward_held == 2 and g.feedforward_missing == 3
+    g.add_feedforward(5, "late")    # for a tick already run: dropped
+    g.add_feedforward(6, "f6")
+    g.add_sensor(6, 6)
+    g.add_setpoints(6, 6)
+    assert g.ready() == [(6, 6, 6, None, "f6")]
+
+
+def test_local_drivers_apply_the_feedforward_in_place_of_the_sdfc():
+    cfgs = {0: config.load("J1", NO_CAL | {"sdfc_enabled": True}), 1: config.load("J2", NO_CAL)}
+    d = LocalDrivers(cfgs)
+    codes = [code_of_count(0)] * 7
+    d.home([0.0] * 7, codes)
+    sp = ([0.0] * 7, [0.1] * 7, [0.5] * 7)
+    duties, states = d.step(0, codes, [0.0] * 7, sp, ([10] * 7, [50] * 7), {0: 0.125, 1: -0.375})
+    assert [s.i_sdfc_a for s in states] == [0.125, -0.375]   # exactly the external currents, not eq. (12)
+    _, states = d.step(1, codes, [0.0] * 7, sp, None)
+    assert states[1].i_sdfc_a != -0.375                       # without it: the SDFC again

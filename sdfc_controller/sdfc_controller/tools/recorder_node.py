@@ -31,6 +31,7 @@ KNOWN_TYPES = {
     bus.TOPIC_DYNAMICS: bags.T_ARRAY,
     bus.TOPIC_DRIVER_STATE: bags.T_ARRAY,
     bus.TOPIC_GROUND_TRUTH: bags.T_ARRAY,
+    bus.TOPIC_FEEDFORWARD: bags.T_ARRAY,   # only on a graph with model_feedforward_node
     "/joint_states": "sensor_msgs/msg/JointState",
     bags.TOPIC_EVENTS: bags.T_STRING,
     bags.TOPIC_META: bags.T_STRING,

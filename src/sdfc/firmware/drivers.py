@@ -26,8 +26,10 @@ class LocalDrivers:
             fw.home(q0[j], hall_codes[j])
         self.homed = True
 
-    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics):
-        """One tick. ``setpoints`` = (q_d, qd_d, qdd_d) arm-wide lists or None; ``dynamics`` = (M_k, G_k) or None.
+    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics, feedforward=None):
+        """One tick. ``setpoints`` = (q_d, qd_d, qdd_d) arm-wide lists or None; ``dynamics`` = (M_k, G_k) or None;
+        ``feedforward`` = external current feedforward [A] by joint index (a dict or an arm-wide list) or
+        None: given, each firmware adds it in place of its SDFC (``JointFirmware.tick(..., i_ff_a=...)``).
 
         Returns (duties: list, states: list of bus.DriverState) in joint_indices order.
         """
@@ -38,10 +40,12 @@ class LocalDrivers:
         duties, states = [], []
         for j in self.joint_indices:
             fw = self.firmware[j]
+            i_ff = None if feedforward is None else feedforward[j]
             if setpoints is None:
-                o = fw.tick(hall_codes[j], currents_a[j], None, None, None)
+                o = fw.tick(hall_codes[j], currents_a[j], None, None, None, i_ff_a=i_ff)
             else:
-                o = fw.tick(hall_codes[j], currents_a[j], setpoints[0][j], setpoints[1][j], setpoints[2][j])
+                o = fw.tick(hall_codes[j], currents_a[j], setpoints[0][j], setpoints[1][j], setpoints[2][j],
+                            i_ff_a=i_ff)
             duties.append(o.duty)
             states.append(bus.DriverState(j, o.q_hall_rad, o.qd_filtered_rad_s, o.i_servo_a, o.i_sdfc_a,
                                           o.i_total_a, o.i_measured_a, o.duty, int(o.status)))
