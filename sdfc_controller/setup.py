@@ -17,7 +17,7 @@ setup(
     zip_safe=True,
     maintainer='sdfc developers',
     maintainer_email='sdfc@example.org',
-    description='Robot controller: trajectory generator, kinematics (M_k/G_k at 50 Hz), joint states, robot_description, tools',
+    description='Robot controller: trajectory generator, kinematics (M_k/G_k at 50 Hz), joint states, robot_description, model current feedforward, tools',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
@@ -25,6 +25,7 @@ setup(
             'trajectory_node = sdfc_controller.trajectory_node:main',
             'kinematics_node = sdfc_controller.kinematics_node:main',
             'joint_state_node = sdfc_controller.joint_state_node:main',
+            'model_feedforward_node = sdfc_controller.model_feedforward_node:main',
             'bag_recorder = sdfc_controller.tools.recorder_node:main',
             'bag_player = sdfc_controller.tools.player_node:main',
             'sdfc = sdfc.cli:main',  # the front door: ros2 run sdfc_controller sdfc tune / experiment ...

@@ -27,3 +27,10 @@ joint_state_node:
     kinematics_period_ticks: 20
     publish_robot_description: true
     urdf_path: ""
+model_feedforward_node:
+  ros__parameters:
+    use_sim_time: true
+    lockstep: true                 # feedforward(k) once setpoints(k) and driver_state(k-1) are in
+    initial_posture: home          # homing posture: the pose of tick 0 (no driver state before it)
+    queue_depth: 100
+    diagnostics_period_s: 1.0

@@ -10,10 +10,11 @@ PKG = pathlib.Path(__file__).resolve().parents[1]
 
 
 def schemas():
-    from sdfc_controller import joint_state_node, kinematics_node, trajectory_node
+    from sdfc_controller import joint_state_node, kinematics_node, model_feedforward_node, trajectory_node
 
     return {"trajectory_node": trajectory_node.PARAMETERS, "kinematics_node": kinematics_node.PARAMETERS,
-            "joint_state_node": joint_state_node.PARAMETERS}
+            "joint_state_node": joint_state_node.PARAMETERS,
+            "model_feedforward_node": model_feedforward_node.PARAMETERS}
 
 
 def test_params_file_has_every_parameter_with_its_default():

@@ -64,6 +64,35 @@ def test_per_joint_realtime_no_sdfc_command_lines():
     assert _args(by["bag_recorder"])["path"] == "/tmp/x.bag"
 
 
+def test_model_compensator_adds_the_feedforward_node_and_switches_the_drivers_to_it():
+    import argparse
+
+    for realtime in (False, True):
+        specs = bringup.graph_specs(bringup.GraphOptions(realtime=realtime, driver_layout="per-joint",
+                                                         sdfc_enabled=False, model_feedforward=True))
+        by = {s.name: s for s in specs}
+        ff = by["model_feedforward_node"]
+        assert pathlib.Path(ff.argv[0]).name == "model_feedforward_node" and ff.stage == 0
+        assert pathlib.Path(ff.argv[3]).parts[-3:-1] == ("sdfc_controller", "config")
+        assert _args(ff)["initial_posture"] == "home" and _args(ff).get("lockstep") == ("false" if realtime else None)
+        for j in JOINTS:
+            d = _args(by[f"driver_{j}"])
+            assert d["current_feedforward"] == "true" and d[f"{j}.sdfc_enabled"] == "false"
+            assert d.get("wait_for_feedforward") == ("false" if realtime else None)
+    plain = bringup.graph_specs(bringup.GraphOptions())
+    assert "model_feedforward_node" not in {s.name for s in plain}
+    assert "current_feedforward" not in _args(next(s for s in plain if s.name == "driver_bus"))
+    p = argparse.ArgumentParser()
+    bringup.add_arguments(p)
+    opts = bringup.options_from_args(p.parse_args(["--compensator", "model"]))
+    assert opts.model_feedforward and not opts.sdfc_enabled
+    opts = bringup.options_from_args(p.parse_args(["--no-sdfc"]))
+    assert not opts.model_feedforward and not opts.sdfc_enabled
+    with pytest.raises(bringup.BringupError, match="--no-sdfc contradicts --compensator model"):
+        bringup.options_from_args(p.parse_args(["--no-sdfc", "--compensator", "model"]))
+    assert "model_feedforward_node" in p.format_help()
+
+
 def test_unknown_layout_is_refused():
     with pytest.raises(bringup.BringupError, match="driver layout"):
         bringup.graph_specs(bringup.GraphOptions(driver_layout="star"))

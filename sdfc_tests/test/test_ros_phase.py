@@ -1,9 +1,11 @@
 """The phase experiment on the ROS graph (separate processes, lock-step) gives the in-process
 numbers: the same report.json figures and the same RunLog, bit for bit.
 
-The full Figure 12 run with the SDFC (J1 0 -> 90 deg at 60 deg/s) and a shortened one without it
-(30 deg, another plant seed: the compensator switch and the seed reach the nodes). Prints the
-ROS run's wall time and its real-time factor in lock-step.
+The full Figure 12 run with the SDFC (J1 0 -> 90 deg at 60 deg/s), a shortened one without it
+(30 deg, another plant seed: the compensator switch and the seed reach the nodes) and a shortened
+one with the full rigid-body model (30 deg, seed 1: model_feedforward_node's current feedforward
+reaches the drivers' firmware, one more hop per tick). Prints the ROS run's wall time and its
+real-time factor in lock-step.
 """
 import numpy as np
 import pytest
@@ -12,12 +14,13 @@ pytest.importorskip("rclpy")
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 from sdfc import experiments, rosrun  # noqa: E402
-from sdfc.runlog import STREAMS  # noqa: E402
+from sdfc.runlog import DRIVER_COL, STREAMS  # noqa: E402
 
 
 @pytest.mark.parametrize("compensator, seed, kwargs", [
     ("sdfc", 0, {}),
     ("none", 3, {"distance_deg": 30.0}),
+    ("model", 1, {"distance_deg": 30.0}),
 ])
 def test_ros_phase_equals_in_process(tmp_path, compensator, seed, kwargs):
     ros, ros_log = rosrun.run_ros("phase", compensator=compensator, seed=seed, log_dir=tmp_path / "logs", **kwargs)
@@ -36,8 +39,12 @@ def test_ros_phase_equals_in_process(tmp_path, compensator, seed, kwargs):
         assert a.shape == b.shape and a.size, stream
         assert np.array_equal(a, b), (stream, np.argwhere(a != b)[:3])
     assert ros_log.events == ref_log.events
+    if compensator == "model":   # the node's feedforward is what the firmware added (i_sdfc), not zeros
+        i_ff = ros_log.array("driver_state")[:, 1 + DRIVER_COL["i_sdfc_a"]::len(DRIVER_COL)]
+        assert i_ff.shape[1] == 7 and np.abs(i_ff).max() > 1e-3
 
 
-def test_model_compensator_is_refused_in_ros_mode(tmp_path):
-    with pytest.raises(rosrun.ConfigError, match="model"):
-        rosrun.run_ros("phase", compensator="model", log_dir=tmp_path)
+def test_unknown_compensator_is_refused_before_the_graph_starts(tmp_path):
+    with pytest.raises(rosrun.ConfigError, match="compensator 'mpc' is not one of sdfc, none, model"):
+        rosrun.run_ros("phase", compensator="mpc", log_dir=tmp_path)
+    assert not any(tmp_path.iterdir())   # no process was started

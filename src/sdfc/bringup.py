@@ -9,6 +9,10 @@ processes. The graph (docs/INTERFACES.md):
   kinematics_node     sdfc_controller  M_k, G_k every 20 ms
   trajectory_node     sdfc_controller  setpoints(k) per tick
   joint_state_node    sdfc_controller  /joint_states, /robot_description
+  model_feedforward_node
+                      sdfc_controller  optional (--compensator model): the rigid-body current
+                                       feedforward per tick, which the drivers add in place of
+                                       the SDFC (their current_feedforward: true)
   bag_recorder        sdfc_controller  optional (--record DIR)
 
 Each node gets its package's params file (install/<pkg>/share/<pkg>/config/*.yaml, else the
@@ -50,6 +54,7 @@ from sdfc.errors import BringupError
 
 SOURCE_ROOT = pathlib.Path(__file__).resolve().parents[2]
 LAYOUTS = ("bus", "per-joint")
+COMPENSATORS = ("sdfc", "none", "model")
 # stop rank: lower ranks are stopped first and waited for before the next rank is signalled
 RANK_SIM, RANK_NODES, RANK_RECORDER = 0, 1, 2
 IMPORTANT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|Error|error:|exception", re.IGNORECASE)
@@ -110,6 +115,8 @@ class GraphOptions:
 
     ``seed`` None keeps sim.yaml's; ``gains_path`` None gives the drivers' default (Table 6 in
     SI); ``sdfc_enabled`` False switches the SDFC off in every joint (compensator ``none``);
+    ``model_feedforward`` True adds model_feedforward_node and sets the drivers'
+    ``current_feedforward: true`` (compensator ``model``, with ``sdfc_enabled`` False);
     ``hold_at_tick`` (lock-step) makes the sim wait at that tick until the parameter is raised;
     ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``extra`` adds
     ``-p name:=value`` arguments per process name.
@@ -121,6 +128,7 @@ class GraphOptions:
     seed: int | None = None
     gains_path: str | None = None
     sdfc_enabled: bool = True
+    model_feedforward: bool = False
     record_dir: str | None = None
     storage: str = "mcap"
     max_ticks: int = 0
@@ -160,6 +168,11 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     specs.append(node("sdfc_controller", "kinematics_node", ctl_cfg, "kinematics_node", []))
     specs.append(node("sdfc_controller", "trajectory_node", ctl_cfg, "trajectory_node",
                       _p("initial_posture", opts.keyframe)))
+    if opts.model_feedforward:
+        ff_args = _p("initial_posture", opts.keyframe)
+        if opts.realtime:
+            ff_args += _p("lockstep", False)   # free-running: from the newest driver state
+        specs.append(node("sdfc_controller", "model_feedforward_node", ctl_cfg, "model_feedforward_node", ff_args))
     groups = [("driver_bus", list(JOINTS))] if opts.driver_layout == "bus" else [(f"driver_{j}", [j]) for j in JOINTS]
     for name, joints in groups:
         args = _p("joints", joints) if len(joints) > 1 else _p("joint", joints[0])
@@ -168,6 +181,10 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
             args += _p("sdfc_gains_file", str(opts.gains_path))
         if opts.realtime:
             args += _p("wait_for_dynamics", False)  # free-running: use the newest M_k, G_k
+        if opts.model_feedforward:
+            args += _p("current_feedforward", True)
+            if opts.realtime:
+                args += _p("wait_for_feedforward", False)  # free-running: hold the newest, then 0 A
         if not opts.sdfc_enabled:
             for j in joints:
                 args += _p(f"{j}.sdfc_enabled", False)
@@ -438,7 +455,12 @@ def add_arguments(p) -> None:
     p.add_argument("--seed", type=int, default=None, help="plant seed (default: sim.yaml's)")
     p.add_argument("--gains", default=None, help="SDFC gains YAML (default: the committed tuned gains, "
                    "else Table 6)")
-    p.add_argument("--no-sdfc", action="store_true", help="switch the SDFC off in every joint")
+    p.add_argument("--compensator", choices=COMPENSATORS, default=None,
+                   help="sdfc: the drivers' SDFC, eq. 12 (default); none: no compensator; model: the full "
+                        "rigid-body model (Pinocchio RNEA, no friction) from model_feedforward_node as the "
+                        "drivers' current feedforward in place of the SDFC")
+    p.add_argument("--no-sdfc", action="store_true", help="switch the SDFC off in every joint "
+                   "(the same as --compensator none)")
     p.add_argument("--max-ticks", type=int, default=0, help="lock-step: stop the graph after this many "
                    "ticks (0 = run until Ctrl-C)")
     p.add_argument("--log-dir", default=None, help="folder for the per-process logs "
@@ -449,8 +471,12 @@ def add_arguments(p) -> None:
 
 def options_from_args(args) -> GraphOptions:
     gains = args.gains if args.gains is not None else default_gains()
+    compensator = args.compensator or ("none" if args.no_sdfc else "sdfc")
+    if args.no_sdfc and compensator != "none":
+        raise BringupError(f"--no-sdfc contradicts --compensator {compensator}")
     return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
-                        seed=args.seed, gains_path=gains, sdfc_enabled=not args.no_sdfc,
+                        seed=args.seed, gains_path=gains, sdfc_enabled=compensator == "sdfc",
+                        model_feedforward=compensator == "model",
                         record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks)
 
 
@@ -465,7 +491,9 @@ def cmd_bringup(args) -> int:
     sup = Supervisor(specs, run_dir, env=child_environment(args.domain_id),
                      finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset())
     mode = "real time" if opts.realtime else "lock-step"
-    print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, keyframe {opts.keyframe}, "
+    comp = "model" if opts.model_feedforward else ("sdfc" if opts.sdfc_enabled else "none")
+    print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, compensator {comp}, "
+          f"keyframe {opts.keyframe}, "
           f"gains {opts.gains_path or 'Table 6'}; logs in {run_dir}/ (Ctrl-C stops all)", file=sys.stderr)
     return sup.run()
 

@@ -164,8 +164,6 @@ def _cmd_demo(args) -> int:
         tuning.main_tune(out_path=experiments.default_gains_path(), seed=args.seed)
     plan = [("phase", "sdfc"), ("phase", "none"), ("phase", "model"),
             ("efficiency", "sdfc"), ("single-axis", "sdfc"), ("multi-axis", "sdfc")]
-    if args.mode == "ros":  # the model compensator is in-process only
-        plan = [p for p in plan if p[1] != "model"]
     reports, logs = [], []
     for name, comp in plan:
         r, log = _run_experiment(name, comp, args, out)

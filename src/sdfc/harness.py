@@ -7,7 +7,9 @@ the same seed give the same numbers:
 1. the plant's sensor frames for tick k (Hall codes, current magnitudes);
 2. the setpoints of tick k (trajectory evaluated at t = k ms);
 3. every joint's firmware tick, with the M_k/G_k that the kinematics computed at tick k-1
-   when (k-1) is on the 20-tick grid (section 3.3), else the ones it already holds;
+   when (k-1) is on the 20-tick grid (section 3.3), else the ones it already holds, and with
+   ``feedforward_fn``'s currents when given (from the Hall positions before tick k and the
+   setpoints of tick k; on the graph: model_feedforward_node, from driver_state(k-1));
 4. the kinematics update from the sensed (Hall) pose of tick k when k is on the grid;
 5. the plant advances one tick with the drivers' PWM duties.
 

@@ -19,8 +19,10 @@ experiment functions as the in-process mode (:data:`sdfc.experiments.RUNNERS`) a
 
 Same tick order as the harness (docs/INTERFACES.md), same plant seed, firmware config and
 gains file, same homing (keyframe ``home``), so in lock-step the report's numbers equal the
-in-process ones. Not available in ROS mode: compensator ``model`` (the driver node has no
-current-feedforward input) and moves with a custom ramp.
+in-process ones. Compensator ``model`` adds model_feedforward_node (the in-process
+``RigidBodyFeedforward`` on the drivers' Hall positions of tick k-1 and the setpoints of tick k)
+and the drivers take its current feedforward (``current_feedforward: true``): one more hop per
+tick. Not available in ROS mode: moves with a custom ramp.
 """
 from __future__ import annotations
 
@@ -211,12 +213,19 @@ class RosGraph:
         self.supervisor.start(only={s.name for s in specs if s.stage == 0})
         n_drivers = sum(1 for s in specs if s.name.startswith("driver_"))
         n_bag = 1 if opts.record_dir else 0
+        n_ff = 1 if opts.model_feedforward else 0
         node = self.node
         heard = {"sensor_frames": 1, "ground_truth": 1, "driver_state": n_drivers, "dynamics": 1}
-        listened = {bus.TOPIC_SENSOR_FRAMES: n_drivers + 1 + n_bag, bus.TOPIC_DRIVER_STATE: 2 + n_bag,
+        listened = {bus.TOPIC_SENSOR_FRAMES: n_drivers + 1 + n_bag, bus.TOPIC_DRIVER_STATE: 2 + n_ff + n_bag,
                     bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag, bus.TOPIC_DUTY: 1, "/joint_states": 1}
+        published = {}
+        if n_ff:   # model_feedforward_node publishes, every driver (and a recorder) listens
+            listened[bus.TOPIC_FEEDFORWARD] = n_drivers + n_bag
+            listened[bus.TOPIC_SETPOINTS] = n_drivers + 2 + n_bag   # + this node and the model node
+            published[bus.TOPIC_FEEDFORWARD] = 1
         self._wait(lambda: all(node.subs[s].get_publisher_count() >= n for s, n in heard.items())
                    and all(node.count_subscribers(t) >= n for t, n in listened.items())
+                   and all(node.count_publishers(t) >= n for t, n in published.items())
                    and node.clients_["sim_node"].service_is_ready(),
                    90.0, "the nodes to come up (" + ", ".join(s.name for s in specs if s.stage == 0) + ")")
         time.sleep(0.5)   # let the other side of each match settle
@@ -455,15 +464,15 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     """
     if name not in experiments.RUNNERS:
         raise ValueError(f"experiment must be one of {experiments.EXPERIMENTS}, got {name!r}")
-    if compensator not in ("sdfc", "none"):
-        raise ConfigError(f"compensator {compensator!r} is not available in ROS mode (sdfc or none): "
-                          f"the driver node has no current-feedforward input for 'model'")
+    if compensator not in experiments.COMPENSATORS:
+        raise ConfigError(f"compensator {compensator!r} is not one of {', '.join(experiments.COMPENSATORS)}")
     t0 = time.perf_counter()
     gains = str(gains_path) if gains_path else bringup.default_gains()
     limits = tj.JointLimits.from_description()
     opts = bringup.GraphOptions(
         driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains,
-        sdfc_enabled=compensator == "sdfc", record_dir=str(record_dir) if record_dir else None, storage=storage,
+        sdfc_enabled=compensator == "sdfc", model_feedforward=compensator == "model",
+        record_dir=str(record_dir) if record_dir else None, storage=storage,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
                                    "max_acceleration_rad_s2": list(limits.qdd_max)}})
     run_dir = pathlib.Path(log_dir) if log_dir else bringup.default_run_dir(f"ros-{name}-{compensator}")

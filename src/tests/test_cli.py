@@ -7,7 +7,7 @@ from sdfc import cli
 @pytest.mark.parametrize("argv,needle", [
     (["experiment", "phase", "--seed", "-1"], "seed: must be a non-negative integer"),
     (["experiment", "phase", "--gains", "/no/such/gains.yaml"], "/no/such/gains.yaml"),
-    (["experiment", "phase", "--mode", "ros", "--compensator", "model"], "not available in ROS mode"),
+    (["experiment", "phase", "--mode", "ros", "--compensator", "mpc"], "compensator 'mpc' is not one of"),
 ])
 def test_bad_input_is_one_error_line_and_exit_2(argv, needle, tmp_path, capsys):
     rc = cli.main(argv + ["--no-bag", "--out", str(tmp_path / "run")])
