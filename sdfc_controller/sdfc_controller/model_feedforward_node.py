@@ -2,7 +2,7 @@
 
 Per tick k it computes the full rigid-body current feedforward
 ``I_ff = RNEA(q_hall, qd_d, qdd_d) / (k_t * r)`` per joint [A] with the same core code as the
-in-process run (:class:`sdfc.experiments.RigidBodyFeedforward`: Pinocchio with the URDF's
+in-process run (:class:`sdfc.rigid_body_feedforward.RigidBodyFeedforward`: Pinocchio with the URDF's
 parameters, no friction, no rotor inertia) from the same inputs in the same tick order as
 :class:`sdfc.harness.Harness`, and publishes ``/sdfc/bus/current_feedforward`` =
 ``[tick, (joint_index, i_ff_a) x 7]`` for tick k; drivers started with
@@ -67,7 +67,7 @@ class ModelFeedforwardNode(Node):
         if posture not in postures:
             raise ConfigError(f"parameter initial_posture: unknown posture {posture!r} "
                               f"(known: {', '.join(postures)})")
-        from sdfc.experiments import RigidBodyFeedforward  # the in-process `model` compensator: the same code
+        from sdfc.rigid_body_feedforward import RigidBodyFeedforward  # the in-process `model` compensator: the same code
 
         motors = description.load_motors()
         self._joints = description.JOINTS

@@ -17,7 +17,7 @@ N = len(description.JOINTS)
 
 
 def reference():
-    from sdfc.experiments import RigidBodyFeedforward
+    from sdfc.rigid_body_feedforward import RigidBodyFeedforward
 
     return RigidBodyFeedforward(description.load_motors())
 

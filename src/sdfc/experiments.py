@@ -26,7 +26,9 @@ from dataclasses import dataclass, field
 from sdfc import bus, description, metrics
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
+from sdfc.errors import ConfigError
 from sdfc.harness import Harness, Kinematics
+from sdfc.rigid_body_feedforward import RigidBodyFeedforward
 from sdfc.runlog import RunLog
 
 COMPENSATORS = ("sdfc", "none", "model")
@@ -39,29 +41,6 @@ MEASURE_S = 0.2    # steady-state window [s]
 def default_gains_path() -> pathlib.Path:
     """The committed tuned SDFC gains (SI, Table 6's layout), written by ``sdfc tune``."""
     return description.config_path("sdfc_gains_tuned.yaml")
-
-
-class RigidBodyFeedforward:
-    """The ``model`` compensator: I_ff = RNEA(q_hall, qd_d, qdd_d) / (k_t * r) per joint [A].
-
-    Pinocchio with the URDF's parameters (the same point of view as the SDFC: commands for
-    velocity and acceleration, Hall positions for the pose), no friction, no rotor inertia.
-    """
-
-    def __init__(self, motors):
-        import numpy as np
-        import pinocchio as pin
-
-        self._pin = pin
-        self._np = np
-        self.model = pin.buildModelFromUrdf(str(description.urdf_path()))
-        self.data = self.model.createData()
-        self.scale = [1.0 / (motors[j].k_t * motors[j].gear_ratio) for j in JOINTS]
-
-    def __call__(self, tick, q_hall, q_d, qd_d, qdd_d):
-        np = self._np
-        tau = self._pin.rnea(self.model, self.data, np.asarray(q_hall), np.asarray(qd_d), np.asarray(qdd_d))
-        return [float(t) * s for t, s in zip(tau, self.scale)]
 
 
 @dataclass
@@ -83,7 +62,7 @@ class Session:
         from sdfc import urdf
 
         if self.compensator not in COMPENSATORS:
-            raise ValueError(f"compensator must be one of {COMPENSATORS}, got {self.compensator!r}")
+            raise ConfigError(f"compensator: must be one of {', '.join(COMPENSATORS)}, got {self.compensator!r}")
         gains = self.gains_path
         if gains is None and default_gains_path().is_file():
             gains = default_gains_path()
@@ -246,7 +225,7 @@ RUNNERS = {"phase": run_phase, "single-axis": run_single_axis, "multi-axis": run
 def run(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, **kwargs) -> tuple[dict, RunLog]:
     """Run one experiment in-process; returns (report dict in report.json's schema, RunLog)."""
     if name not in RUNNERS:
-        raise ValueError(f"experiment must be one of {EXPERIMENTS}, got {name!r}")
+        raise ConfigError(f"experiment: must be one of {', '.join(EXPERIMENTS)}, got {name!r}")
     t0 = time.perf_counter()
     session = Session(compensator=compensator, seed=seed, gains_path=gains_path)
     joints = RUNNERS[name](session, **kwargs)

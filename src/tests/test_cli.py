@@ -6,6 +6,7 @@ from sdfc import cli
 
 @pytest.mark.parametrize("argv,needle", [
     (["experiment", "phase", "--seed", "-1"], "seed: must be a non-negative integer"),
+    (["experiment", "phase", "--compensator", "mpc"], "compensator: must be one of sdfc, none, model"),
     (["experiment", "phase", "--gains", "/no/such/gains.yaml"], "/no/such/gains.yaml"),
     (["experiment", "phase", "--mode", "ros", "--compensator", "mpc"], "compensator 'mpc' is not one of"),
 ])
