@@ -54,6 +54,16 @@ def scene_path() -> pathlib.Path:
     return share_dir() / "mjcf" / "scene.xml"
 
 
+def display_path(path) -> str:
+    """``path`` as a run's records name it: relative to the working directory when it lies inside
+    it (so a committed report does not carry the machine's checkout path), else absolute."""
+    p = pathlib.Path(path).resolve()
+    try:
+        return str(p.relative_to(pathlib.Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
+
+
 def read_yaml(path) -> dict:
     """Parse a YAML mapping; missing file or bad syntax -> DescriptionError naming the file."""
     path = pathlib.Path(path)

@@ -87,7 +87,7 @@ class Session:
         self.q_home = list(q0)
         self.traj = tj.Trajectory([fw.q_hall_rad for fw in self.firmwares], 0.0)
         self.log = RunLog(meta={"compensator": self.compensator, "seed": self.seed,
-                                "keyframe": self.keyframe, "gains": str(gains) if gains else "table6"})
+                                "keyframe": self.keyframe, "gains": description.display_path(gains) if gains else "table6"})
         ff = RigidBodyFeedforward(self.motors) if self.compensator == "model" else None
         self.harness = Harness(self.plant, self.firmwares, self.kinematics, self._setpoints, self.log,
                                feedforward_fn=ff, record_every=self.record_every)

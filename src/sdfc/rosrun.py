@@ -43,7 +43,7 @@ from std_msgs.msg import Float64MultiArray, Header, String
 from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from sdfc import bags, bringup, bus, experiments
+from sdfc import bags, bringup, bus, description, experiments
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError, ConfigError, TrajectoryError
@@ -379,7 +379,7 @@ class RosSession:
         self._tick = 0
         self._log = graph.log
         self._log.meta.update({"compensator": compensator, "seed": seed, "keyframe": keyframe,
-                               "gains": gains or "table6"})
+                               "gains": description.display_path(gains) if gains else "table6"})
 
     @property
     def tick(self) -> int:

@@ -307,3 +307,14 @@ def test_plot_friction(tmp_path):
     with pytest.raises(ReportError, match="J1 needs as many currents as velocities"):
         plots.plot_friction({"J1": {"v": [1.0, 2.0], "i": [0.2], "fit_pos": (0, 0), "fit_neg": (0, 0)}},
                             tmp_path / "x.png")
+
+
+def test_records_name_files_inside_the_working_directory_relatively(tmp_path, monkeypatch):
+    from sdfc import description
+
+    inside = tmp_path / "cfg" / "gains.yaml"
+    monkeypatch.chdir(tmp_path)
+    assert description.display_path(inside) == "cfg/gains.yaml"
+    assert description.display_path("cfg/gains.yaml") == "cfg/gains.yaml"
+    outside = tmp_path.parent / "elsewhere.yaml"
+    assert description.display_path(outside) == str(outside.resolve())
