@@ -30,7 +30,7 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterType, SetParametersResult
+from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
@@ -61,7 +61,6 @@ class ModelFeedforwardNode(Node):
         super().__init__("model_feedforward_node", **kwargs)
         for name, default, descriptor in PARAMETERS:
             self.declare_parameter(name, default, descriptor)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         postures = description.load_postures()
         posture = self.get_parameter("initial_posture").value
         if posture not in postures:
@@ -95,10 +94,6 @@ class ModelFeedforwardNode(Node):
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics)
         self.get_logger().info(f"rigid-body current feedforward (Pinocchio RNEA, {description.urdf_path().name}) "
                                f"on {bus.TOPIC_FEEDFORWARD}, {'lock-step' if self._lockstep else 'free-running'}")
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        # every parameter is read-only (rclpy refuses a change before this callback)
-        return SetParametersResult(successful=True)
 
     def _bad(self, exc: Exception) -> None:
         self.bad_messages += 1
