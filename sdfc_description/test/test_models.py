@@ -1,7 +1,9 @@
 """The generated arm models: URDF and MJCF agree with each other, with the YAML they come from
 and with Pinocchio; every scene loads and steps without a MuJoCo warning; files are current."""
+import math
 import importlib.util
 import pathlib
+import re
 import sys
 
 import mujoco
@@ -56,12 +58,37 @@ def _bid(m, name):
     return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _same_up_to_last_bits(committed: str, generated: str, rel: float = 1e-12) -> bool:
+    """The texts are the same except for numbers that agree within ``rel`` (relative, and 1e-15
+    absolute). make_models writes full-precision floats made with libm and BLAS (asin, atan2,
+    norms), whose last bits depend on the CPU: the committed files were made on another one."""
+    text_a, text_b = _NUMBER.split(committed), _NUMBER.split(generated)
+    if text_a != text_b:
+        return False
+    for x, y in zip(_NUMBER.findall(committed), _NUMBER.findall(generated)):
+        if x != y and not math.isclose(float(x), float(y), rel_tol=rel, abs_tol=1e-15):
+            return False
+    return True
+
+
 def test_generated_files_are_current(tmp_path):
     written = _make_models().generate(tmp_path)
     assert len(written) == 3
     for path in written:
         rel = path.relative_to(tmp_path)
-        assert (PKG / rel).read_text() == path.read_text(), f"{rel} is stale: run scripts/make_models.py"
+        assert _same_up_to_last_bits((PKG / rel).read_text(), path.read_text()), (
+            f"{rel} is stale: run scripts/make_models.py")
+
+
+def test_the_staleness_check_ignores_last_bits_only():
+    line = '<origin xyz="0 0 0.1565" rpy="-0.26179938779914946 0 0"/>'
+    assert _same_up_to_last_bits(line, line.replace("0.26179938779914946", "0.2617993877991495"))
+    assert not _same_up_to_last_bits(line, line.replace("0.1565", "0.1566"))
+    assert not _same_up_to_last_bits(line, line.replace("rpy", "xyz"))
+    assert not _same_up_to_last_bits(line, line.replace("0.26179938779914946", "0.26179939"))
 
 
 def test_mjcf_names_and_settings_follow_the_interfaces(mj):

@@ -6,8 +6,8 @@ current_sensor.py), bit for bit, and check the contact guard (contact_guard.py) 
 MuJoCo's collision detection: its bound is a true bound, and skipping changes nothing. Each
 test runs on both hot paths (``kernel``: the compiled one of sdfc/plant/kernel.py, skipped with
 the reason only where it cannot be built, and the Python reference).
-test_plant_golden.py pins the absolute output of a fixed run; test_plant_kernel.py compares the
-two paths directly.
+test_plant_reference.py holds a fixed run against a recorded reference (by tolerance: last bits
+differ between CPUs); test_plant_kernel.py compares the two paths directly.
 """
 import math
 import random

@@ -25,8 +25,8 @@ Speed (the plant runs 1000 ticks per simulated second): the per-joint models are
 (one module each, tested on their own); :meth:`ArmPlant.step` and :meth:`ArmPlant.sensor_frames`
 run their equations inlined in one loop over the joints, with the models' own constants, in
 the same floating-point operation order, so the results are bit-identical to calling the
-models (src/tests/test_plant_golden.py pins every output bit of a fixed run; test_plant_fast.py
-compares the loops with the models). Collision detection is skipped while no contact is
+models (test_plant_fast.py compares the loops with the models; test_plant_reference.py holds a
+fixed run against a recorded reference, within a tolerance that last-bit CPU differences pass). Collision detection is skipped while no contact is
 possible (:mod:`sdfc.plant.contact_guard`), again without changing a bit. Those loops are also
 compiled (:mod:`sdfc.plant.kernel`, a C extension that runs them and ``mj_step`` without the
 interpreter, bit-identical; ``kernel=`` / $SDFC_PLANT_KERNEL chooses, :attr:`ArmPlant.kernel`

@@ -44,8 +44,9 @@ reassociation, no reciprocal tricks), and libm's ``sin`` / ``cos`` / ``exp`` / `
 functions Python's ``math`` module calls (same process, same library). The contact guard's
 ``math.dist(q, q_ref) < radius`` is decided by a plain sum of squares when that is at least
 1e-13 (relative) away from the radius, and by ``math.dist`` itself otherwise.
-src/tests/test_plant_golden.py and test_plant_fast.py run against both kernels;
-test_plant_kernel.py compares the two tick by tick.
+src/tests/test_plant_reference.py (a recorded trace, by tolerance; the two paths to the bit in
+one process) and test_plant_fast.py run against both kernels; test_plant_kernel.py compares the
+two tick by tick.
 
 Choosing: ``ArmPlant(..., kernel=...)`` or the environment variable ``SDFC_PLANT_KERNEL``:
 ``auto`` (default: compiled when it can be built and loaded, else the Python path with one
