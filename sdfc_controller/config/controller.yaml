@@ -34,3 +34,25 @@ model_feedforward_node:
     initial_posture: home          # homing posture: the pose of tick 0 (no driver state before it)
     queue_depth: 100
     diagnostics_period_s: 1.0
+bag_recorder:
+  ros__parameters:
+    use_sim_time: true             # no effect on the stamps: time_source decides them
+    path: ""                       # required: the bag directory to create (-p path:=DIR)
+    storage: mcap                  # mcap or sqlite3
+    compression: none              # none or zstd (mcap only)
+    topics: [/clock, /sdfc/bus/sensor_frames, /sdfc/bus/duty, /sdfc/bus/setpoints, /sdfc/bus/dynamics,
+             /sdfc/bus/driver_state, /sdfc/sim/ground_truth, /sdfc/bus/current_feedforward, /joint_states,
+             /sdfc/experiment/events, /sdfc/experiment/meta, /robot_description,
+             /sdfc/trajectory/joint_trajectory, /sdfc/trajectory/status]
+    queue_depth: 10000             # also the most messages held until the first sim time
+    flush_interval_s: 1.0
+    time_source: sim               # sim: /clock and bus ticks; wall: the system clock at receipt
+bag_player:
+  ros__parameters:
+    use_sim_time: false            # the player is the clock source (it publishes /clock)
+    path: ""                       # required: the bag to play (-p path:=DIR)
+    rate: 1.0                      # 0 = as fast as possible; may be changed while playing
+    clock: true
+    wait_for_subscribers_s: 0.0
+    linger_s: 1.0
+    max_gap_s: 60.0                # longer gaps of bag time are not waited for; 0 = wait for every gap

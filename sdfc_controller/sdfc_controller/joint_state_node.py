@@ -11,12 +11,15 @@ J1..J7, header.stamp = tick * 1 ms):
   total current command of the servo plus the SDFC).
 
 Also publishes ``/robot_description`` (std_msgs/String, transient local) with the URDF text of
-sdfc_description, once, for RViz and other ROS 2 tools.
+sdfc_description, once, for RViz and other ROS 2 tools, and ``/diagnostics`` every second
+(last tick published, messages published, ticks dropped incomplete, bad frames; WARN when no
+tick completed in the last second although driver states came, or on bad frames).
 """
 from __future__ import annotations
 
 import pathlib
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -64,7 +67,14 @@ class JointStateNode(Node):
         self._open: dict[int, dict[int, bus.DriverState]] = {}
         self._last_complete: int | None = None
         self.dropped_ticks = 0
+        self.published = 0
+        self.bad_frames = 0
+        self._received = 0   # driver_state messages since the last diagnostics
+        self._completed = 0  # ticks completed since the last diagnostics
+        self._bad_reported = 0
         self._pub = self.create_publisher(JointState, "/joint_states", 10)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._publish_diagnostics)
         self.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE, self._on_driver_state, 50)
         if self.get_parameter("publish_robot_description").value:
             path = pathlib.Path(self.get_parameter("urdf_path").value or description.urdf_path())
@@ -94,13 +104,16 @@ class JointStateNode(Node):
         try:
             tick, states = bus.unpack_driver_state(msg.data)
         except FrameError as exc:
+            self.bad_frames += 1
             self.get_logger().warning(f"ignoring a driver_state frame: {exc}", throttle_duration_sec=1.0)
             return
+        self._received += 1
         if self._last_complete is not None and tick <= self._last_complete:
             return  # late records of a tick already published or dropped
         records = self._open.setdefault(tick, {})
         for s in states:
             if not 0 <= s.joint_index < len(self._joints):
+                self.bad_frames += 1
                 self.get_logger().warning(f"driver_state: joint index {s.joint_index} out of range",
                                           throttle_duration_sec=1.0)
                 continue
@@ -118,13 +131,33 @@ class JointStateNode(Node):
                 self.dropped_ticks += 1
             del self._open[k]
         self._last_complete = tick
+        self._completed += 1
         if tick % self._every:
             return
+        self.published += 1
         st = [records[i] for i in range(len(self._joints))]
         self._pub.publish(JointState(
             header=Header(stamp=stamp_of_tick(tick)), name=list(self._joints),
             position=[s.q_hall_rad for s in st], velocity=[s.qd_filtered_rad_s for s in st],
             effort=[c * s.i_total_a for c, s in zip(self._torque_per_amp, st)]))
+
+    def _publish_diagnostics(self) -> None:
+        received, completed, self._received, self._completed = self._received, self._completed, 0, 0
+        new_bad, self._bad_reported = self.bad_frames - self._bad_reported, self.bad_frames
+        if new_bad:
+            level, message = DiagnosticStatus.WARN, f"{new_bad} bad driver_state frames in the last period"
+        elif received and not completed:
+            level, message = DiagnosticStatus.WARN, "driver states arrive but no tick has all 7 joints"
+        elif not received:
+            level, message = DiagnosticStatus.OK, "waiting for driver states"
+        else:
+            level, message = DiagnosticStatus.OK, f"{completed} ticks complete in the last period"
+        values = (("last_tick", self._last_complete), ("published", self.published),
+                  ("dropped_ticks", self.dropped_ticks), ("open_ticks", len(self._open)),
+                  ("bad_frames", self.bad_frames), ("publish_every_ticks", self._every))
+        st = DiagnosticStatus(level=level, name="sdfc_controller: joint states", hardware_id="sdfc_arm",
+                              message=message, values=[KeyValue(key=k, value=str(v)) for k, v in values])
+        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st]))
 
 
 def main(args=None) -> int:

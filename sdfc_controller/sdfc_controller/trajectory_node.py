@@ -10,8 +10,10 @@ Translates messages, parameters and services into calls of :mod:`sdfc.trajectory
   JointTrajectory with ``target_msg_type``): positions by name, moved at ``speed_fraction``.
 * ``/sdfc/bus/setpoints``: in lock-step, ``setpoints(k)`` on receipt of ``sensor_frames(k)``;
   free-running, every 1 ms of the node's clock.
-* ``/sdfc/trajectory/status`` (std_msgs/String, JSON): state idle/moving/holding/stopping,
-  goal id, progress 0..1, time remaining, last rejection; on change and at ``status_rate_hz``.
+* ``/sdfc/trajectory/status`` (std_msgs/String, JSON): state (idle, moving, stopping, holding,
+  or how the last goal ended: succeeded, stopped, cancelled, aborted), goal id, progress 0..1
+  (of an ended goal: as reached), time remaining, last rejection, last result; on change and at
+  ``status_rate_hz``. See the package README, "Status".
 * services ``~/stop`` (decelerate to rest) and ``~/hold`` (hold the current desired position),
   std_srvs/Trigger, applied at the next tick.
 
@@ -43,6 +45,8 @@ TOPIC_TARGET = "/sdfc/trajectory/target"
 TOPIC_STATUS = "/sdfc/trajectory/status"
 
 RAMPS = ("times", "limits")
+# how a goal ends (the status' last_result.outcome, and its state once the goal is over)
+ENDED = ("succeeded", "stopped", "cancelled", "aborted")
 TARGET_TYPES = ("JointState", "JointTrajectory")
 _P = ParameterType
 
@@ -105,7 +109,7 @@ class TrajectoryNode(Node):
         self._generator = self._make_generator()
         self._traj = Trajectory(q0, 0.0)
         self._q_initial = q0
-        self._mode = "idle"               # idle | moving | stopping | holding
+        self._mode = "idle"               # idle | moving | stopping | holding | an ENDED outcome
         self._goal_id: int | None = None  # the goal being executed (or last executed)
         self._next_goal_id = 1
         self._pending: _Pending | None = None
@@ -113,6 +117,8 @@ class TrajectoryNode(Node):
         self._last_tick: int | None = None
         self._last_setpoints: list[float] | None = None
         self._rejection: dict | None = None
+        self._result: dict | None = None  # how the last goal ended: {goal_id, outcome, progress, reason}
+        self._reached: float | None = None  # progress of the current goal_id when it ended
         self._last_status_key = None
 
         self._pub_setpoints = self.create_publisher(Float64MultiArray, bus.TOPIC_SETPOINTS, 10)
@@ -209,6 +215,7 @@ class TrajectoryNode(Node):
             return
         if self._pending is not None:
             self.get_logger().info(f"goal {self._pending.goal_id} replaced by goal {goal_id} before it started")
+            self._cancel_pending(f"replaced by goal {goal_id} before it started")
         self._pending = _Pending(goal_id, goal, start_ns)
         self.get_logger().info(f"goal {goal_id} accepted: {len(goal.positions)} point(s), "
                                f"{'timed' if goal.times_s else f'speed fraction {goal.speed_fraction:g}'}"
@@ -234,14 +241,37 @@ class TrajectoryNode(Node):
         self._rejection = {"goal_id": goal_id, "reason": reason}
         self._publish_status()
 
+    def _end(self, goal_id: int, outcome: str, progress: float, reason: str) -> None:
+        """Record how goal ``goal_id`` ended (one of ENDED) with the progress it had reached."""
+        self._result = {"goal_id": goal_id, "outcome": outcome, "progress": progress, "reason": reason}
+        if goal_id == self._goal_id:
+            self._reached = progress
+        text = f"goal {goal_id} {outcome} at progress {progress:.3f}: {reason}"
+        if outcome == "aborted":
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _end_running(self, t: float, outcome: str, reason: str) -> None:
+        """End the goal that is moving now (if any) with ``outcome`` at time ``t``."""
+        if self._mode == "moving" and self._goal_id is not None:
+            self._end(self._goal_id, outcome, self._traj.progress(t), reason)
+
+    def _cancel_pending(self, reason: str) -> None:
+        if self._pending is not None:
+            self._end(self._pending.goal_id, "cancelled", 0.0, reason)
+            self._pending = None
+
     # --- services ---------------------------------------------------------------------------------
     def _on_stop(self, request, response):
-        self._command, self._pending = "stop", None
+        self._command = "stop"
+        self._cancel_pending("stop requested before it started")
         response.success, response.message = True, "decelerating to rest from the next tick"
         return response
 
     def _on_hold(self, request, response):
-        self._command, self._pending = "hold", None
+        self._command = "hold"
+        self._cancel_pending("hold requested before it started")
         response.success, response.message = True, "holding the desired position from the next tick"
         return response
 
@@ -266,50 +296,74 @@ class TrajectoryNode(Node):
         if self._last_tick is not None and k < self._last_tick:
             self.get_logger().warning(f"tick went back from {self._last_tick} to {k}: restarting from the "
                                       f"initial posture")
-            self._traj, self._mode, self._pending, self._command = Trajectory(self._q_initial, 0.0), "idle", None, None
+            reason = f"the tick went back from {self._last_tick} to {k} (simulator reset)"
+            self._end_running(self._last_tick * TICK_S, "aborted", reason)
+            if self._pending is not None:
+                self._end(self._pending.goal_id, "aborted", 0.0, reason)
+            self._traj, self._pending, self._command = Trajectory(self._q_initial, 0.0), None, None
+            self._mode = {"moving": "aborted", "stopping": "stopped"}.get(
+                self._mode, self._mode if self._mode in ENDED else "idle")
         t = k * TICK_S
         if self._command == "stop":
-            self._traj, self._mode = self._traj.stopped(t), "stopping"
+            if self._mode == "moving":
+                self._end_running(t, "stopped", "~/stop")
+                self._mode = "stopping"
+            self._traj = self._traj.stopped(t)
         elif self._command == "hold":
+            self._end_running(t, "stopped", "~/hold")
             self._traj, self._mode = self._traj.held(t), "holding"
         self._command = None
         p = self._pending
         if p is not None and (p.start_ns is None or p.start_ns <= k * NS_PER_TICK):
             self._pending = None
             try:
-                self._traj = self._plan(p.goal, self._start_time(p.start_ns, k))
-                self._mode, self._goal_id = "moving", p.goal_id
+                traj = self._plan(p.goal, self._start_time(p.start_ns, k))
             except TrajectoryError as exc:  # the state changed since receipt (stop, hold)
+                self._end(p.goal_id, "aborted", 0.0, f"cannot start: {exc}")
                 self._reject(p.goal_id, str(exc))
+            else:
+                self._end_running(t, "cancelled", f"preempted by goal {p.goal_id}")
+                self._traj, self._mode, self._goal_id, self._reached = traj, "moving", p.goal_id, None
         if self._mode in ("moving", "stopping") and not self._traj.is_moving(t):
-            self._mode = "idle"
+            if self._mode == "moving":
+                self._end(self._goal_id, "succeeded", 1.0, "reached the goal")
+            self._mode = "succeeded" if self._mode == "moving" else "stopped"
         self._last_tick = k
         q, qd, qdd = self._traj.sample(t)
         self._last_setpoints = bus.pack_setpoints(k, q, qd, qdd)
         self._pub_setpoints.publish(bus_array("setpoints", self._last_setpoints))
-        key = (self._mode, self._goal_id, self._pending.goal_id if self._pending else None,
-               self._rejection and self._rejection["goal_id"])
-        if key != self._last_status_key:
+        if self._status_key() != self._last_status_key:
             self._publish_status()
 
     # --- status -------------------------------------------------------------------------------------
     def status(self) -> dict:
         t = (self._last_tick or 0) * TICK_S
         active = self._mode in ("moving", "stopping")
+        if self._goal_id is None:
+            progress = 0.0
+        elif self._reached is not None:   # the goal has ended (stopped, held, cancelled, aborted, succeeded)
+            progress = self._reached
+        else:
+            progress = self._traj.progress(t)
         return {
             "state": self._mode,
             "goal_id": self._goal_id,
             "pending_goal_id": self._pending.goal_id if self._pending else None,
-            "progress": self._traj.progress(t) if self._goal_id is not None else 0.0,
+            "progress": progress,
             "time_remaining_s": self._traj.time_remaining(t) if active else 0.0,
             "tick": self._last_tick,
             "last_rejection": self._rejection,
+            "last_result": self._result,
         }
+
+    def _status_key(self):
+        return (self._mode, self._goal_id, self._pending.goal_id if self._pending else None,
+                self._rejection and self._rejection["goal_id"],
+                self._result and (self._result["goal_id"], self._result["outcome"]))
 
     def _publish_status(self) -> None:
         s = self.status()
-        self._last_status_key = (s["state"], s["goal_id"], s["pending_goal_id"],
-                                 self._rejection and self._rejection["goal_id"])
+        self._last_status_key = self._status_key()
         self._pub_status.publish(String(data=json.dumps(s)))
 
     def _publish_diagnostics(self) -> None:

@@ -84,3 +84,24 @@ def test_bad_period_refuses_to_start(rig, tmp_path):
     with pytest.raises(ConfigError, match="7 does not divide"):
         JointStateNode(context=rig.context, parameter_overrides=[Parameter("publish_every_ticks", value=7),
                                                                  Parameter("publish_robot_description", value=False)])
+
+
+def test_publishes_diagnostics_every_second(rig, setup):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+
+    node, pub, got, _ = setup
+    diags = []
+    sub = rig.probe.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.extend(
+        s for s in m.status if s.name == "sdfc_controller: joint states"), 10)
+    rig.wait_matched(sub)
+    for k in range(0, 21):
+        send(pub, k, range(7))
+        rig.spin_for(0.005)
+    pub.publish(Float64MultiArray(data=[21.0, 1.0]))  # malformed: counted
+    rig.spin_until(lambda: diags and dict((kv.key, kv.value) for kv in diags[-1].values)["bad_frames"] == "1",
+                   3.0, "/diagnostics of joint_state_node")
+    values = dict((kv.key, kv.value) for kv in diags[-1].values)
+    assert values["last_tick"] == "20" and values["published"] == "3" and values["dropped_ticks"] == "0"
+    assert diags[-1].level == DiagnosticStatus.WARN and "1 bad driver_state frames" in diags[-1].message
+    n = len(diags)
+    rig.spin_until(lambda: len(diags) > n, 2.0, "the next /diagnostics a second later")

@@ -104,8 +104,9 @@ def test_goal_in_lockstep_equals_the_core_profile_tick_by_tick(rig):
         assert sp == tuple(expected.sample_tick(k)), k
     assert got[100][0] != p1  # it moved
     assert got[-1][0] == pytest.approx(target, abs=1e-12) and got[-1][1] == [0.0] * 7
-    s = d.wait_status(lambda s: s["state"] == "idle" and s["goal_id"] == 1, "goal 1 done")
+    s = d.wait_status(lambda s: s["state"] == "succeeded" and s["goal_id"] == 1, "goal 1 done")
     assert s["progress"] == 1.0 and s["time_remaining_s"] == 0.0
+    assert s["last_result"] == {"goal_id": 1, "outcome": "succeeded", "progress": 1.0, "reason": "reached the goal"}
 
 
 def test_timed_and_stamped_goals_start_exactly(rig):
@@ -182,7 +183,7 @@ def test_stop_and_hold_services(rig):
     for k, sp in zip(range(150, 400), got):
         assert sp == tuple(stopping.sample_tick(k)), k
     assert got[-1][1] == [0.0] * 7 and 0 < got[-1][0][0] < target[0]
-    d.wait_status(lambda s: s["state"] == "idle" and s["tick"] is not None and s["tick"] >= 399, "stopped")
+    d.wait_status(lambda s: s["state"] == "stopped" and s["tick"] is not None and s["tick"] >= 399, "stopped")
     # hold freezes the desired position where it is
     d.send(named(target))
     d.wait_status(lambda s: s["pending_goal_id"] == 2, "goal 2 accepted")
@@ -238,3 +239,59 @@ def test_target_as_one_point_joint_trajectory(rig):
     expected = gen.plan(gen.make_goal(JOINTS, [[0.0] * 6 + [5 * DEG]]), 2 * TICK_S, [0.0] * 7)
     for k, sp in zip(range(2, 100), d.run(2, 100)):
         assert sp == tuple(expected.sample_tick(k))
+
+
+def test_status_says_how_each_goal_ended_with_the_progress_reached(rig):
+    """succeeded / stopped (~/stop, ~/hold) / cancelled (replaced) / aborted (the tick went back),
+    each with the progress the goal had reached, in state and in last_result."""
+    d = Driver(rig)
+    d.run(0, 2)
+    far = named([20 * DEG, -20 * DEG, 0, 0, 0, 0, 0])
+    near = named([1 * DEG] * 7)
+
+    def result(goal_id, what):
+        return d.wait_status(lambda s: (s["last_result"] or {}).get("goal_id") == goal_id, what)
+
+    # stopped: not "idle" with progress 1.0
+    d.send(far)
+    d.wait_status(lambda s: s["pending_goal_id"] == 1, "goal 1 accepted")
+    running = core().plan(core().make_goal(JOINTS, [list(far.values())]), 2 * TICK_S, [0.0] * 7)
+    d.run(2, 150)
+    assert d.call("stop").success
+    d.run(150, 152)
+    reached = running.progress(150 * TICK_S)
+    r = result(1, "goal 1 stopped")["last_result"]
+    assert r["outcome"] == "stopped" and r["progress"] == pytest.approx(reached) and 0 < reached < 0.5
+    assert d.wait_status(lambda s: s["state"] == "stopping", "stopping")["progress"] == pytest.approx(reached)
+    d.run(152, 400)
+    s = d.wait_status(lambda s: s["state"] == "stopped" and s["tick"] == 399, "at rest: stopped")
+    assert s["goal_id"] == 1 and s["progress"] == pytest.approx(reached) and s["time_remaining_s"] == 0.0
+    # cancelled: goal 2 replaced by goal 3 while it runs; goal 3 succeeds
+    d.send(far)
+    d.wait_status(lambda s: s["pending_goal_id"] == 2, "goal 2 accepted")
+    d.run(400, 450)
+    d.send(near)
+    d.wait_status(lambda s: s["pending_goal_id"] == 3, "goal 3 accepted")
+    d.run(450, 452)
+    r = result(2, "goal 2 cancelled")["last_result"]
+    assert r["outcome"] == "cancelled" and 0 < r["progress"] < 1 and "preempted by goal 3" in r["reason"]
+    d.run(452, 1200)
+    s = d.wait_status(lambda s: s["state"] == "succeeded" and s["goal_id"] == 3, "goal 3 succeeded")
+    assert s["progress"] == 1.0 and s["last_result"]["outcome"] == "succeeded"
+    # a pending goal dropped by ~/stop is cancelled; the state stays that of goal 3
+    d.send(far, stamp_ns=5_000_000_000)
+    d.wait_status(lambda s: s["pending_goal_id"] == 4, "goal 4 accepted")
+    assert d.call("stop").success
+    r = result(4, "goal 4 cancelled")["last_result"]
+    assert r["outcome"] == "cancelled" and r["progress"] == 0.0
+    d.run(1200, 1202)
+    assert d.status[-1]["state"] == "succeeded" and d.status[-1]["goal_id"] == 3
+    # aborted: the tick goes back (simulator reset) while goal 5 moves
+    d.send(far)
+    d.wait_status(lambda s: s["pending_goal_id"] == 5, "goal 5 accepted")
+    d.run(1202, 1300)
+    d.setpoints.clear()
+    d.tick(0)
+    s = d.wait_status(lambda s: s["state"] == "aborted" and s["goal_id"] == 5, "goal 5 aborted")
+    assert s["last_result"]["outcome"] == "aborted" and 0 < s["progress"] < 1
+    assert "simulator reset" in s["last_result"]["reason"]

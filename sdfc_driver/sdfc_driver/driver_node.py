@@ -8,6 +8,9 @@ This node only translates: bus messages (sdfc.bus layouts) -> sdfc.firmware.lock
 -> a backend (sdfc.firmware.drivers.LocalDrivers for ``sim``, sdfc.spi.boards.BoardDrivers for
 ``emulated`` / ``spi``) -> /sdfc/bus/duty, /sdfc/bus/driver_state; ROS parameters <->
 sdfc.firmware.config (one schema: config.SCHEMA); a 1 Hz timer -> /diagnostics; ~/reset_fault.
+A fault latch is logged (an error line with the joint and the fault), and so is a rejected
+setpoints message (non-finite values, or a tick ahead of the sensor frames), each rate-limited
+per joint / kind to one line a second, and counted in /diagnostics.
 With ``current_feedforward: true`` (backend ``sim``) it also takes /sdfc/bus/current_feedforward
 (model_feedforward_node) and adds those currents in place of the SDFC.
 See the package README for the parameters and the tick rule.
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,6 +45,30 @@ _PTYPE = {"float": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETE
           "bool": ParameterType.PARAMETER_BOOL, "str": ParameterType.PARAMETER_STRING}
 _WARN_BITS = int(Status.WATCHDOG | Status.DYNAMICS_STALE | Status.HALL_INVALID | Status.HALL_JUMP |
                  Status.OVERCURRENT_WARN | Status.NOT_HOMED | Status.LINK_ERROR)
+_FAULT_BIT = int(Status.FAULT)
+# setpoints(k) may legitimately arrive before sensor_frames(k) (the trajectory answers the same
+# frame); one for a tick further ahead of the newest sensor frame than this is rejected
+SETPOINT_LEAD_TICKS = 20
+LOG_INTERVAL_S = 1.0  # at most one log line per joint and fault kind / per rejection kind
+
+
+class _LogLimiter:
+    """At most one line per key every ``interval_s`` of wall time; counts what it holds back."""
+
+    def __init__(self, interval_s: float = LOG_INTERVAL_S):
+        self.interval_s = interval_s
+        self._last: dict = {}
+        self.suppressed: dict = {}
+
+    def take(self, key) -> int | None:
+        """None: stay quiet; else the number of lines held back for ``key`` since the last one."""
+        now = time.monotonic()
+        last = self._last.get(key)
+        if last is not None and now - last < self.interval_s:
+            self.suppressed[key] = self.suppressed.get(key, 0) + 1
+            return None
+        self._last[key] = now
+        return self.suppressed.pop(key, 0)
 
 
 def _fault_name(code: int) -> str:
@@ -136,6 +164,11 @@ class DriverNode(Node):
         self.ticks_done = 0
         self.bad_messages = 0
         self.last_tick = -1
+        self.fault_latches = 0
+        self.rejected_setpoints = {"non_finite": 0, "future_tick": 0}
+        self._faulted: set[int] = set()   # joints whose FAULT bit was set on the last tick
+        self._sensor_tick: int | None = None  # newest sensor frame's tick (the reference for setpoints)
+        self._log_limit = _LogLimiter()
         self.get_logger().info(f"driving {', '.join(self.joint_names)} with backend '{self.backend_name}'" +
                                (f", current feedforward from {bus.TOPIC_FEEDFORWARD}" if self.current_feedforward else ""))
 
@@ -267,6 +300,8 @@ class DriverNode(Node):
             self._bad(exc)
             return
         self.gate.add_sensor(tick, (halls, currents))
+        if self._sensor_tick is None or tick > self._sensor_tick or self.gate.restarted:
+            self._sensor_tick = tick
         if self.gate.restarted:
             self.gate.restarted = False
             self.backend.homed = False
@@ -279,11 +314,37 @@ class DriverNode(Node):
         except FrameError as exc:
             self._bad(exc)
             return
-        if self.backend_name == "spi":  # real boards: the setpoint stream is the tick
-            self._run_tick(tick, None, (q, qd, qdd), self._take_dynamics(tick))
+        setpoints = (q, qd, qdd)
+        if not all(map(math.isfinite, msg.data)):   # NaN or inf anywhere
+            self._reject_setpoints("non_finite", tick, self._non_finite_reason(q, qd, qdd))
+            setpoints = None   # tick k still runs, without setpoints: the firmware holds (SETPOINT_MISSING)
+        elif self._sensor_tick is not None and tick > self._sensor_tick + SETPOINT_LEAD_TICKS \
+                and self.backend_name != "spi":
+            self._reject_setpoints("future_tick", tick, f"the newest sensor frame is tick {self._sensor_tick} "
+                                   f"(at most {SETPOINT_LEAD_TICKS} ticks ahead are accepted)")
             return
-        self.gate.add_setpoints(tick, (q, qd, qdd))
+        if self.backend_name == "spi":  # real boards: the setpoint stream is the tick
+            self._run_tick(tick, None, setpoints, self._take_dynamics(tick))
+            return
+        self.gate.add_setpoints(tick, setpoints)
         self._drain()
+
+    @staticmethod
+    def _non_finite_reason(q, qd, qdd) -> str:
+        for what, values in (("q_d", q), ("qd_d", qd), ("qdd_d", qdd)):
+            for j, v in enumerate(values):
+                if not math.isfinite(v):
+                    return f"{what} of {description.JOINTS[j]} is {v!r}"
+        return "a non-finite value"
+
+    def _reject_setpoints(self, kind: str, tick: int, reason: str) -> None:
+        self.rejected_setpoints[kind] += 1
+        held_back = self._log_limit.take(("setpoints", kind))
+        if held_back is not None:
+            then = "the tick runs without them (the firmware holds)" if kind == "non_finite" else "dropped"
+            self.get_logger().warning(
+                f"rejected setpoints for tick {tick}: {reason}; {then} ({self.rejected_setpoints[kind]} "
+                f"{kind.replace('_', '-')} rejections so far" + (f", {held_back} not logged" if held_back else "") + ")")
 
     def _on_dynamics(self, msg: Float64MultiArray) -> None:
         try:
@@ -343,10 +404,30 @@ class DriverNode(Node):
         self.pub_state.publish(Float64MultiArray(layout=self._state_layout, data=bus.pack_driver_state(k, states)))
         self.ticks_done += 1
         self.last_tick = k
+        if self._faulted or any(s.status & _FAULT_BIT for s in states):
+            self._track_faults(k, states)
+
+    def _track_faults(self, k: int, states) -> None:
+        """One error line per fault latch (rate-limited per joint and fault kind)."""
+        faulted = {s.joint_index for s in states if s.status & _FAULT_BIT}
+        for j in sorted(faulted - self._faulted):
+            self.fault_latches += 1
+            _, fault, counters = self.backend.diagnostics(j)
+            name = _fault_name(fault)
+            held_back = self._log_limit.take(("fault", j, fault))
+            if held_back is None:
+                continue
+            detail = {"HALL": ("hall_invalid", "hall_jumps"), "OVERCURRENT": ("overcurrent_events",)}.get(name, ())
+            extra = ", ".join(f"{c} {counters[c]}" for c in detail if c in counters)
+            self.get_logger().error(
+                f"{description.JOINTS[j]}: fault {name} latched at tick {k}" + (f" ({extra})" if extra else "") +
+                "; duty 0 until ~/reset_fault" + (f" ({held_back} more latches not logged)" if held_back else ""))
+        self._faulted = faulted
 
     # --- services, diagnostics ----------------------------------------------------------------------------
     def _on_reset_fault(self, request, response):
         had = self.backend.reset_faults()
+        self._faulted.clear()  # a fault on the next tick is a new latch (logged again)
         faults = {description.JOINTS[j]: _fault_name(f) for j, f in had.items() if f}
         response.success = True
         response.message = (f"reset {', '.join(self.joint_names)}; faults were: " +
@@ -375,7 +456,9 @@ class DriverNode(Node):
                 st.level, st.message = DiagnosticStatus.OK, "ok"
             values = {"backend": self.backend_name, "last_tick": self.last_tick, "ticks_done": self.ticks_done,
                       "status_bits": f"0x{status:04X}", "fault": fault, "bad_messages": self.bad_messages,
-                      "duplicate_messages": self.gate.duplicates, **counters}
+                      "duplicate_messages": self.gate.duplicates, "fault_latches": self.fault_latches,
+                      "rejected_setpoints_non_finite": self.rejected_setpoints["non_finite"],
+                      "rejected_setpoints_future_tick": self.rejected_setpoints["future_tick"], **counters}
             if self.current_feedforward:
                 values.update(feedforward_held_ticks=self.gate.feedforward_held,
                               feedforward_missing_ticks=self.gate.feedforward_missing)

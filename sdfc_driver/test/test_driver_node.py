@@ -12,6 +12,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rcl_interfaces.msg import Log  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMsg  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
@@ -23,6 +24,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from sdfc import bus, description  # noqa: E402
 from sdfc.firmware.hall import code_of_count  # noqa: E402
+from sdfc.firmware.status import Status  # noqa: E402
 from sdfc_driver.driver_node import DriverNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -55,6 +57,8 @@ class Graph:
         h.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE,
                               lambda m: self.state.append(bus.unpack_driver_state(m.data)), qos)
         h.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, 10)
+        self.logs = []  # this driver's lines on /rosout
+        h.create_subscription(Log, "/rosout", lambda m: self.logs.append(m.msg) if m.name == name else None, 100)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.driver)
         self.ex.add_node(h)
@@ -74,12 +78,16 @@ class Graph:
         while time.monotonic() < end:
             self.ex.spin_once(timeout_sec=0.01)
 
-    def sensor(self, k, counts=None):
-        codes = [code_of_count(c) for c in (counts or [0] * N)]
+    def sensor(self, k, counts=None, codes=None):
+        codes = codes or [code_of_count(c) for c in (counts or [0] * N)]
         self.pub_sensor.publish(Float64MultiArray(data=bus.pack_sensor_frames(k, codes, [0.0] * N)))
 
-    def setpoints(self, k, q=0.01):
-        self.pub_sp.publish(Float64MultiArray(data=bus.pack_setpoints(k, [q] * N, [0.0] * N, [0.0] * N)))
+    def setpoints(self, k, q=0.01, qd=0.0):
+        qs = q if isinstance(q, list) else [q] * N
+        self.pub_sp.publish(Float64MultiArray(data=bus.pack_setpoints(k, qs, [qd] * N, [0.0] * N)))
+
+    def diag_values(self):
+        return dict((kv.key, kv.value) for kv in self.diag[-1].status[0].values) if self.diag else {}
 
     def dynamics(self, k, G=40):
         self.pub_dyn.publish(Float64MultiArray(data=bus.pack_dynamics(k, [10] * N, [G] * N, [0.0] * N)))
@@ -298,3 +306,64 @@ def test_current_feedforward_is_refused_with_board_backends():
     out = subprocess.run([_driver_exe(), "--ros-args", "-p", "joint:=J1", "-p", "feedforward_hold_ticks:=-1"],
                          capture_output=True, text=True, timeout=30, env=os.environ.copy())
     assert out.returncode == 1 and "feedforward_hold_ticks" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_fault_latch_is_logged_once_per_joint_and_kind(ctx):
+    """A latched Hall fault gives one error line naming the joint and the fault (not only
+    /diagnostics); a second latch within a second is counted but not logged again."""
+    g = Graph(ctx, "drv_fault", joint="J2", diagnostics_period_s=0.2,
+              **{"J2.current_offset_calibration_ticks": 0, "J2.hall_error_limit": 1})
+    try:
+        g.sensor(0)
+        g.setpoints(0)
+        assert g.wait(lambda: len(g.duty) == 1)
+        g.dynamics(0)
+        bad = [code_of_count(0)] * N
+        bad[1] = 0  # J2's Hall code 000: invalid
+        for k in (1, 2, 3):
+            g.sensor(k, codes=bad)
+            g.setpoints(k)
+        assert g.wait(lambda: len(g.state) == 4)
+        assert g.state[1][1][0].status & int(Status.FAULT)
+        assert g.wait(lambda: any("fault" in m for m in g.logs), 3.0), g.logs
+        assert g.call(Trigger, "/drv_fault/reset_fault", Trigger.Request()).success
+        for k in (4, 5):
+            g.sensor(k, codes=bad)  # latches again at once
+            g.setpoints(k)
+        assert g.wait(lambda: len(g.state) == 6)
+        assert g.wait(lambda: g.diag_values().get("fault_latches") == "2", 2.0)
+        g.spin_for(0.2)
+        lines = [m for m in g.logs if "fault" in m and "latched" in m]
+        assert len(lines) == 1, g.logs
+        assert lines[0].startswith("J2: fault HALL latched at tick 1") and "~/reset_fault" in lines[0]
+    finally:
+        g.close()
+
+
+def test_nan_and_future_setpoints_are_rejected_counted_and_logged(ctx):
+    g = Graph(ctx, "drv_sp", joint="J2", diagnostics_period_s=0.2, **{"J2.current_offset_calibration_ticks": 0})
+    try:
+        g.sensor(0)
+        q = [0.01] * N
+        q[2] = float("nan")
+        g.setpoints(0, q=q)  # NaN (for J3: the whole message is bad): rejected, tick 0 runs without
+        assert g.wait(lambda: len(g.state) == 1)
+        assert g.state[0][1][0].status & int(Status.SETPOINT_MISSING)
+        g.setpoints(1, q=0.02, qd=float("inf"))
+        g.dynamics(0)
+        g.sensor(1)
+        assert g.wait(lambda: len(g.state) == 2)
+        g.setpoints(500)  # far ahead of the sensor frames (tick 1): rejected, not kept for later
+        g.sensor(2)
+        g.setpoints(2)
+        assert g.wait(lambda: len(g.state) == 3)
+        assert not g.state[2][1][0].status & int(Status.SETPOINT_MISSING)  # tick 2 had its own
+        assert g.wait(lambda: g.diag_values().get("rejected_setpoints_future_tick") == "1", 2.0)
+        assert g.diag_values()["rejected_setpoints_non_finite"] == "2"
+        assert g.wait(lambda: sum("rejected setpoints" in m for m in g.logs) >= 2, 2.0)
+        lines = [m for m in g.logs if "rejected setpoints" in m]
+        assert len(lines) == 2, lines  # one per kind: the second NaN message is within the second
+        assert "tick 0: q_d of J3 is nan" in lines[0] and "runs without them" in lines[0]
+        assert "tick 500: the newest sensor frame is tick " in lines[1]
+    finally:
+        g.close()

@@ -711,7 +711,8 @@ def format_bag_info(info: dict) -> str:
 # --- playback ---------------------------------------------------------------------------------
 def play(path, publish_fn: Callable[[str, str, object], None], rate: float | Callable[[], float] = 1.0,
          clock: bool = True, raw: bool = False, should_stop: Callable[[], bool] | None = None,
-         sleep: Callable[[float], None] = time.sleep, now: Callable[[], float] = time.monotonic) -> int:
+         sleep: Callable[[float], None] = time.sleep, now: Callable[[], float] = time.monotonic,
+         max_gap_s: float | None = None, on_gap: Callable[[int, int], None] | None = None) -> int:
     """Call ``publish_fn(topic, msgtype, msg)`` for each message in timestamp order, at the
     recorded timing scaled by ``rate`` (2.0 = twice as fast; 0 = as fast as possible).
 
@@ -720,6 +721,11 @@ def play(path, publish_fn: Callable[[str, str, object], None], rate: float | Cal
     synthesised before each new timestamp. ``clock=False`` drops /clock. ``raw=True`` passes CDR
     bytes (what rclpy publishers accept) instead of type-store messages. Returns the number of
     messages published. Stops early when ``should_stop()`` turns true.
+
+    ``max_gap_s``: a gap of more than this much bag time [s] between two consecutive messages
+    is not waited for (the next message goes out at once and the timing continues from it), so
+    a bag whose time jumps (e.g. wall-clock stamps among sim-time ones) still plays to its end;
+    ``on_gap(t_prev_ns, t_ns)`` is called for each such gap. None: every gap is waited for.
     """
     rate_of = rate if callable(rate) else (lambda: rate)
     src = _open_source(path)
@@ -729,6 +735,8 @@ def play(path, publish_fn: Callable[[str, str, object], None], rate: float | Cal
     anchor_wall = anchor_t = None
     anchor_rate = None
     last_clock_t = None
+    prev_t = None
+    max_gap_ns = None if max_gap_s is None else float(max_gap_s) * 1e9
 
     def emit(topic, msgtype, payload):
         nonlocal n
@@ -741,8 +749,12 @@ def play(path, publish_fn: Callable[[str, str, object], None], rate: float | Cal
         r = float(rate_of())
         if not math.isfinite(r) or r < 0:
             raise BagError(f"play rate must be a finite number >= 0, got {r!r}")
+        gap = max_gap_ns is not None and prev_t is not None and t_ns - prev_t > max_gap_ns
+        if gap and on_gap is not None:
+            on_gap(prev_t, t_ns)
+        prev_t = t_ns
         if r > 0:
-            if anchor_wall is None or r != anchor_rate:
+            if anchor_wall is None or r != anchor_rate or gap:
                 anchor_wall, anchor_t, anchor_rate = now(), t_ns, r
             wait = anchor_wall + (t_ns - anchor_t) / 1e9 / r - now()
             if wait > 0:

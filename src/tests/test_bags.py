@@ -18,7 +18,7 @@ from rosbags.interfaces import QosDurability
 from rosbags.rosbag2 import Reader
 
 from sdfc import bags, bus, runlog
-from sdfc.errors import BagError
+from sdfc.errors import BagError, ConfigError
 from sdfc.runlog import RunLog
 
 SRC = Path(__file__).resolve().parents[1]
@@ -369,6 +369,34 @@ def test_play_clock_options_and_raw(tmp_path):
         bags.play(tmp_path / "run", lambda *a: None, rate=-1.0)
 
 
+WALL_NS = 1_797_440_550 * 10**9  # a wall-clock stamp (2026) among sim-time ones
+
+
+def _time_jump_bag(path, n_ticks=50, n_wall=3):
+    """A bag as the old recorder wrote it: sim-time ticks, then messages stamped with wall time."""
+    with bags.BagRecorder(path) as r:
+        for k in range(n_ticks):
+            r.write(bags.TOPIC_CLOCK, bags.T_CLOCK, k * 10**6, bags.clock_msg(k * 10**6))
+            r.write(bus.TOPIC_SENSOR_FRAMES, bags.T_ARRAY, k * 10**6, [k] + [1.0, 0.5] * 7)
+        for i in range(n_wall):
+            r.write("/sdfc/trajectory/status", bags.T_STRING, WALL_NS + i * 10**6, f"late {i}")
+    return 2 * n_ticks + n_wall
+
+
+def test_play_does_not_wait_for_a_time_jump(tmp_path):
+    total = _time_jump_bag(tmp_path / "bag")
+    clock = FakeTime()
+    gaps = []
+    n = bags.play(tmp_path / "bag", lambda *a: None, rate=1.0, sleep=clock.sleep, now=clock.now,
+                  max_gap_s=60.0, on_gap=lambda a, b: gaps.append((a, b)))
+    assert n == total
+    assert sum(clock.slept) == pytest.approx(0.049 + 0.002)  # the ticks, then the wall-stamped ones at once
+    assert gaps == [(49 * 10**6, WALL_NS)]
+    clock = FakeTime()
+    bags.play(tmp_path / "bag", lambda *a: None, rate=1.0, sleep=clock.sleep, now=clock.now)
+    assert sum(clock.slept) > 1e9  # without max_gap_s every gap is waited for, as recorded
+
+
 # --- ROS nodes ------------------------------------------------------------------------------------
 def _ros_env():
     """Child env: loopback discovery, this test process's domain, the node package from source."""
@@ -378,8 +406,11 @@ def _ros_env():
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("use_sim_time", [False, True])
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
-def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, stop_signal):
+def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, stop_signal, use_sim_time):
+    """The README's command (plus use_sim_time): sim-time stamps from the first message on, even for
+    what comes before the first /clock, and exit 0 on a signal that arrives while /clock streams."""
     rclpy = pytest.importorskip("rclpy")
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
@@ -388,7 +419,7 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
 
     bag = tmp_path / "live"
     proc = subprocess.Popen([sys.executable, "-m", "sdfc_controller.tools.recorder_node", "--ros-args",
-                             "-p", f"path:={bag}", "-p", "storage:=mcap"],
+                             "-p", f"path:={bag}", "-p", f"use_sim_time:={str(use_sim_time).lower()}"],
                             env=_ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     rclpy.init()
     node = rclpy.create_node("bag_test_publisher")
@@ -408,6 +439,8 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
             assert time.monotonic() < deadline, "recorder never subscribed"
             rclpy.spin_once(node, timeout_sec=0.05)
         time.sleep(0.3)
+        pub_js.publish(JointState(name=["J1"], position=[0.0]))  # before any sim time: held, stamped at tick 1
+        time.sleep(0.2)
         for k in range(1, 6):
             pub_clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=k * 10**6).to_msg()))
             pub_sf.publish(Float64MultiArray(data=[float(k)] + [1.0, 0.5] * 7))
@@ -417,8 +450,15 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
             pub_js.publish(JointState(name=["J1"], position=[0.1 * k]))
             time.sleep(0.02)
         time.sleep(0.5)
+        end = time.monotonic() + 0.3  # the signal lands while /clock streams (the executor is busy)
+        while time.monotonic() < end:
+            pub_clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=5 * 10**6).to_msg()))
+            time.sleep(0.0005)
     finally:
         proc.send_signal(stop_signal)
+        for _ in range(200):
+            pub_clock.publish(Clock(clock=rclpy.time.Time(nanoseconds=5 * 10**6).to_msg()))
+            time.sleep(0.0005)
         out, _ = proc.communicate(timeout=20)
         node.destroy_node()
         rclpy.shutdown()
@@ -426,7 +466,8 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
     assert (bag / "metadata.yaml").is_file(), out  # closed cleanly
     info = bags.bag_info(bag)
     assert info["topics"][bus.TOPIC_SENSOR_FRAMES]["count"] == 5
-    assert info["topics"]["/joint_states"]["count"] == 5
+    assert info["topics"]["/joint_states"]["count"] == 6
+    assert info["start_ns"] == 1 * 10**6 and info["end_ns"] == 5 * 10**6, info  # sim time only
     assert info["topics"][bags.TOPIC_META]["latched"]
     log = bags.read_runlog(bag)
     assert list(log.ticks("sensor_frames")) == [1, 2, 3, 4, 5]
@@ -438,6 +479,11 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
         for conn, t, raw in r.messages():
             stamps[conn.topic].append(t)
     assert stamps[bus.TOPIC_SENSOR_FRAMES] == [k * 10**6 for k in range(1, 6)]  # stamped by tick
+    # the one sent before any sim time is held and written at the first (1 ms); the others carry the
+    # newest /clock when they are taken (within a tick of their own)
+    assert len(stamps["/joint_states"]) == 6 and stamps["/joint_states"][0] == 10**6
+    assert all(10**6 <= t <= 5 * 10**6 for t in stamps["/joint_states"])
+    assert stamps[bags.TOPIC_META] == [1 * 10**6]
 
 
 @pytest.mark.ros
@@ -481,6 +527,59 @@ def test_player_node_publishes_bag_with_clock(tmp_path):
     assert got["sf"] == [list(r) for r in log.array("sensor_frames")]
     assert got["clock"] == [k * 10**6 for k in range(200)]
     assert [json.loads(m) for m in got["meta"]] == [log.meta]
+
+
+@pytest.mark.ros
+def test_player_node_plays_a_bag_with_a_time_jump_to_the_end(tmp_path):
+    """A bag with wall-clock stamps after sim-time ones (what the recorder used to write) plays to
+    its end at rate 1.0 instead of waiting 57 years for the first wall-stamped message."""
+    total = _time_jump_bag(tmp_path / "bag")
+    out = subprocess.run([sys.executable, "-m", "sdfc_controller.tools.player_node", "--ros-args",
+                          "-p", f"path:={tmp_path / 'bag'}", "-p", "rate:=1.0", "-p", "linger_s:=0.0"],
+                         env=_ros_env(), capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert f"played {total} messages" in out.stderr, out.stderr
+    assert "bag time jumps by" in out.stderr and "not waited for" in out.stderr
+
+
+@pytest.mark.ros
+def test_recorder_time_sources(rig, tmp_path):
+    """In-process: 'sim' holds what comes before the first sim time and writes it at that time;
+    'wall' stamps everything, /clock and bus ticks included, with the system clock."""
+    from rclpy.parameter import Parameter
+
+    from sdfc_controller.tools.recorder_node import BagRecorderNode
+
+    def raw(topic, msgtype, msg):
+        return bags.serialize(topic, msgtype, msg)
+
+    msgs = [(bags.TOPIC_META, bags.T_STRING, raw(bags.TOPIC_META, bags.T_STRING, "{}")),
+            ("/sdfc/trajectory/status", bags.T_STRING, raw("", bags.T_STRING, "before")),
+            (bags.TOPIC_CLOCK, bags.T_CLOCK, raw("", bags.T_CLOCK, bags.clock_msg(7 * 10**6))),
+            ("/sdfc/trajectory/status", bags.T_STRING, raw("", bags.T_STRING, "after")),
+            (bus.TOPIC_SENSOR_FRAMES, bags.T_ARRAY, raw(bus.TOPIC_SENSOR_FRAMES, bags.T_ARRAY,
+                                                        [8.0] + [1.0, 0.5] * 7))]
+    stamps = {}
+    for source in ("sim", "wall"):
+        node = BagRecorderNode(context=rig.context, parameter_overrides=[
+            Parameter("path", value=str(tmp_path / source)), Parameter("time_source", value=source)])
+        t_before = time.time_ns()
+        for m in msgs:
+            node._on_message(*m)
+        t_after = time.time_ns()
+        node.close()
+        node.destroy_node()
+        with Reader(tmp_path / source) as r:
+            stamps[source] = [(c.topic, t) for c, t, _ in r.messages()]
+        assert [t for _, t in stamps[source]] == sorted(t for _, t in stamps[source])
+        if source == "wall":
+            assert all(t_before <= t <= t_after for _, t in stamps[source])
+    assert sorted(stamps["sim"]) == sorted([(bags.TOPIC_META, 7 * 10**6), ("/sdfc/trajectory/status", 7 * 10**6),
+                                            (bags.TOPIC_CLOCK, 7 * 10**6), ("/sdfc/trajectory/status", 7 * 10**6),
+                                            (bus.TOPIC_SENSOR_FRAMES, 8 * 10**6)])
+    with pytest.raises(ConfigError, match="time_source must be one of sim, wall"):
+        BagRecorderNode(context=rig.context, parameter_overrides=[
+            Parameter("path", value=str(tmp_path / "x")), Parameter("time_source", value="gps")])
 
 
 @pytest.mark.ros

@@ -170,3 +170,13 @@ def test_local_drivers_apply_the_feedforward_in_place_of_the_sdfc():
     assert [s.i_sdfc_a for s in states] == [0.125, -0.375]   # exactly the external currents, not eq. (12)
     _, states = d.step(1, codes, [0.0] * 7, sp, None)
     assert states[1].i_sdfc_a != -0.375                       # without it: the SDFC again
+
+
+def test_rejected_setpoints_do_not_block_their_tick():
+    g = TickGate()
+    g.add_sensor(0, "s0")
+    g.add_setpoints(0, None)  # came, but unusable (the driver rejected it): run without
+    assert g.ready() == [(0, "s0", None, None, None)]
+    g.add_setpoints(1, "p1")
+    g.add_setpoints(1, None)  # a second copy of a tick is a duplicate either way
+    assert g.duplicates == 1

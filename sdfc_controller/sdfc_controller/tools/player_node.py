@@ -5,7 +5,10 @@
 Messages go out as recorded CDR bytes (no conversion) through :func:`sdfc.bags.play`, in
 timestamp order, ``rate`` times real time (0 = as fast as possible; changeable while playing).
 Latched topics (transient-local in the bag, e.g. the experiment meta) are re-offered latched.
-The node exits with code 0 when the bag is done or on SIGINT/SIGTERM.
+A gap of more than ``max_gap_s`` of bag time between two messages (a bag whose time jumps, e.g.
+one recorded before the recorder kept to one time base, with wall-clock stamps among sim-time
+ones) is not waited for: the next message goes out at once, with a warning, so a bag always
+plays to its end. The node exits with code 0 when the bag is done or on SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
@@ -18,32 +21,44 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParameters
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from sdfc import bags
 from sdfc.errors import BagError, ConfigError
-from sdfc_controller.tools import check_number, declare_number, message_class
+from sdfc_controller.tools import check_number, declare_parameters, message_class, number_param, stop_on_signals
 
 RATE_RANGE = (0.0, 1000.0)
+_P = ParameterType
+
+# the node's parameter schema: (name, default, descriptor)
+PARAMETERS = (
+    ("path", "", ParameterDescriptor(type=_P.PARAMETER_STRING, read_only=True,
+                                     description="Bag to play (directory, or a .mcap / .db3 file).")),
+    ("rate", 1.0, number_param("Playback speed as a factor of recorded time (0 = as fast as possible).",
+                               *RATE_RANGE)),
+    ("clock", True, ParameterDescriptor(
+        type=_P.PARAMETER_BOOL, read_only=True,
+        description="Publish /clock (the bag's own, or one per timestamp if it has none).")),
+    ("wait_for_subscribers_s", 0.0, number_param(
+        "Before playing, wait up to this long [s] until every topic has a subscriber.", 0.0, 600.0, read_only=True)),
+    ("linger_s", 1.0, number_param(
+        "Stay up this long [s] after the last message so reliable delivery completes.", 0.0, 600.0, read_only=True)),
+    ("max_gap_s", 60.0, number_param(
+        "A gap of more than this [s of bag time] between two messages is not waited for (the next one goes "
+        "out at once, with a warning); 0 = wait for every gap.", 0.0, 1e9, read_only=True)),
+)
 
 
 class BagPlayerNode(Node):
     def __init__(self, **node_kwargs):
         super().__init__("bag_player", **node_kwargs)
-        self.declare_parameter("path", "", ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="Bag to play (directory, or a .mcap / .db3 file)."))
-        self.rate = declare_number(self, "rate", 1.0,
-                                   "Playback speed as a factor of recorded time (0 = as fast as possible).",
-                                   *RATE_RANGE)
-        self.declare_parameter("clock", True, ParameterDescriptor(
-            type=ParameterType.PARAMETER_BOOL, read_only=True,
-            description="Publish /clock (the bag's own, or one per timestamp if it has none)."))
-        self.wait_s = declare_number(self, "wait_for_subscribers_s", 0.0,
-                                     "Before playing, wait up to this long [s] until every topic has a subscriber.",
-                                     0.0, 600.0, read_only=True)
-        self.linger_s = declare_number(self, "linger_s", 1.0,
-                                       "Stay up this long [s] after the last message so reliable delivery completes.",
-                                       0.0, 600.0, read_only=True)
+        declare_parameters(self, PARAMETERS)
+        g = self.get_parameter
+        self.rate = float(g("rate").value)
+        self.wait_s = float(g("wait_for_subscribers_s").value)
+        self.linger_s = float(g("linger_s").value)
+        self.max_gap_s = float(g("max_gap_s").value)
+        self.stop_event = threading.Event()  # main() puts its SIGINT/SIGTERM event here
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.path = self.get_parameter("path").value
         if not self.path:
@@ -76,7 +91,7 @@ class BagPlayerNode(Node):
     def wait_for_subscribers(self) -> None:
         timeout = self.wait_s
         deadline = time.monotonic() + timeout
-        while rclpy.ok() and time.monotonic() < deadline:
+        while self._running() and time.monotonic() < deadline:
             missing = [t for t, p in self.publishers_by_topic.items() if p.get_subscription_count() == 0]
             if not missing:
                 return
@@ -86,16 +101,23 @@ class BagPlayerNode(Node):
             if missing:
                 self.get_logger().info(f"no subscriber after {timeout} s on {missing}; playing anyway")
 
+    def _running(self) -> bool:
+        return not self.stop_event.is_set() and rclpy.ok(context=self.context)
+
     def publish(self, topic: str, _msgtype: str, raw: bytes) -> None:
         try:
             self.publishers_by_topic[topic].publish(raw)
-        except Exception:  # noqa: BLE001 - a publish racing a Ctrl-C shutdown is not an error
-            if rclpy.ok():
+        except Exception:  # noqa: BLE001 - a publish racing a shutdown is not an error
+            if self._running():
                 raise
+
+    def _on_gap(self, t_prev_ns: int, t_ns: int) -> None:
+        self.get_logger().warning(f"{self.path}: bag time jumps by {(t_ns - t_prev_ns) / 1e9:.3f} s (more than "
+                                  f"max_gap_s {self.max_gap_s:g} s) at t = {t_ns / 1e9:.3f} s: not waited for")
 
     def run(self) -> int:
         self.wait_for_subscribers()
-        stop = lambda: not rclpy.ok()  # noqa: E731
+        stop = lambda: not self._running()  # noqa: E731
 
         def sleep(dt: float) -> None:  # in slices, so a shutdown is noticed during long gaps
             end = time.monotonic() + dt
@@ -103,8 +125,8 @@ class BagPlayerNode(Node):
                 time.sleep(min(left, 0.05))
 
         n = bags.play(self.path, self.publish, rate=lambda: self.rate, clock=self.clock, raw=True,
-                      should_stop=stop, sleep=sleep)
-        if rclpy.ok():
+                      should_stop=stop, sleep=sleep, max_gap_s=self.max_gap_s or None, on_gap=self._on_gap)
+        if self._running():
             self.get_logger().info(f"played {n} messages from {self.path}")
         else:
             print(f"bag_player: stopped after {n} messages from {self.path}", flush=True)
@@ -113,12 +135,14 @@ class BagPlayerNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
+    stop = stop_on_signals()  # our own handlers: play() stops, then the node shuts down in order
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
     spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
     try:
         node = BagPlayerNode()
+        node.stop_event = stop
         executor.add_node(node)
         spinner.start()  # parameter services (live rate changes) while the main thread plays
         node.run()

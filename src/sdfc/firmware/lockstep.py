@@ -11,6 +11,9 @@ earlier tick is held for up to ``feedforward_hold_ticks`` ticks (counted in
 :attr:`feedforward_held`), after that the tick gets none (the driver applies 0 A; counted in
 :attr:`feedforward_missing`).
 
+``add_setpoints(k, None)`` says setpoints(k) came but were unusable (the driver rejected them):
+tick k does not wait for them and runs without (the firmware holds its last setpoint).
+
 Messages for ticks already run are dropped and counted (re-published ticks); a sensor frame
 for tick 0 after later ticks means the simulator was reset: the gate starts over and says so
 (:attr:`restarted`), so the driver re-homes.
@@ -110,9 +113,9 @@ class TickGate:
         out = []
         while self._sensors:
             k = min(self._sensors)
-            sp = self._setpoints.get(k)
-            if sp is None and self.wait_for_setpoints:
+            if self.wait_for_setpoints and k not in self._setpoints:
                 break
+            sp = self._setpoints.get(k)
             if self._needs_dynamics(k) and (k - 1) not in self._dynamics:
                 break
             if self.feedforward and self.wait_for_feedforward and k not in self._feedforward:
