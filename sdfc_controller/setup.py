@@ -26,6 +26,7 @@ setup(
             'kinematics_node = sdfc_controller.kinematics_node:main',
             'joint_state_node = sdfc_controller.joint_state_node:main',
             'model_feedforward_node = sdfc_controller.model_feedforward_node:main',
+            'robot_state_node = sdfc_controller.robot_state_node:main',
             'bag_recorder = sdfc_controller.tools.recorder_node:main',
             'bag_player = sdfc_controller.tools.player_node:main',
             'sdfc = sdfc.cli:main',  # the front door: ros2 run sdfc_controller sdfc tune / experiment ...
