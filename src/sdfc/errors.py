@@ -79,3 +79,19 @@ class BringupError(SdfcError):
     """The ROS graph cannot be started, a process of it died, or a ROS-mode run lost sync with
     it (an executable or params file missing, a node exiting, a bus stream with a gap); the
     message names the process or stream and what happened."""
+
+
+class WiringError(SdfcError):
+    """The shared-memory wiring harness (sdfc.wiring) cannot be created, attached or used: its name
+    is in use by a live simulator, a joint is already driven, the layout version differs; the
+    message names the harness and what is wrong."""
+
+
+class WiringTimeout(WiringError):
+    """A wiring harness wait ran out: no simulator created the harness, or (lock-step) a joint's
+    duty for the tick did not come. ``joints`` lists the joint names missing, ``tick`` the tick."""
+
+    def __init__(self, message: str, joints=(), tick: int = -1):
+        super().__init__(message)
+        self.joints = list(joints)
+        self.tick = tick
