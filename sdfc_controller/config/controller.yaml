@@ -14,6 +14,27 @@ trajectory_node:
     lockstep: true                 # setpoints(k) on sensor_frames(k)
     target_msg_type: JointState    # type of /sdfc/trajectory/target
     status_rate_hz: 10.0
+    # control_msgs/action/FollowJointTrajectory and ~/controller_state (as the joint_trajectory_controller's)
+    action_name: /sdfc_arm_controller/follow_joint_trajectory
+    allow_partial_joints_goal: false
+    action_monitor_rate_hz: 20.0   # feedback, in /joint_states stamp time (sim time)
+    state_publish_rate_hz: 50.0    # ~/controller_state; 0 = off
+    constraints.stopped_velocity_tolerance: 0.01   # default goal tolerances; a goal's own override them
+    constraints.goal_time: 0.0     # 0: no time limit to get within the goal tolerances
+    constraints.J1.trajectory: 0.0  # path tolerances [rad]; 0 = not checked
+    constraints.J2.trajectory: 0.0
+    constraints.J3.trajectory: 0.0
+    constraints.J4.trajectory: 0.0
+    constraints.J5.trajectory: 0.0
+    constraints.J6.trajectory: 0.0
+    constraints.J7.trajectory: 0.0
+    constraints.J1.goal: 0.0       # goal tolerances [rad]; 0 = not checked
+    constraints.J2.goal: 0.0
+    constraints.J3.goal: 0.0
+    constraints.J4.goal: 0.0
+    constraints.J5.goal: 0.0
+    constraints.J6.goal: 0.0
+    constraints.J7.goal: 0.0
 kinematics_node:
   ros__parameters:
     use_sim_time: true

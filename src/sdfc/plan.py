@@ -29,6 +29,7 @@ from typing import Sequence
 from sdfc.errors import FrameError
 from sdfc.trajectory import N_JOINTS, TICK_S, Segment, Trajectory, _Phase
 
+TOPIC = "/sdfc/trajectory/plan"   # trajectory node -> drivers (transient local, reliable)
 KINDS = ("move", "dwell", "stop")
 _SEG_FIXED = 1 + 1 + 2 * N_JOINTS + 3 + N_JOINTS + 1   # kind .. n_phases
 
