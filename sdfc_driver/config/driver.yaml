@@ -28,6 +28,7 @@
 #    cold 20 degC figure of a winding that runs ~25 K warmer (copper +0.39 %/K).
 /**:
   ros__parameters:
+    use_sim_time: true        # the graph runs on sim_node's /clock (lock-step and real time alike)
     defaults:
       dt_s: 0.001
       position_gain_per_s: 4.0

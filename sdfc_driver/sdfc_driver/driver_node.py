@@ -17,8 +17,11 @@ See the package README for the parameters and the tick rule.
 """
 from __future__ import annotations
 
+import collections
 import math
 import sys
+import threading
+import time
 import time
 
 import rclpy
@@ -29,18 +32,22 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
 
-from sdfc import bus, description
-from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, TransportError
+from sdfc import bus, description, plan, wiring
+from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
+                         WiringTimeout)
 from sdfc.firmware import config as fw_config
 from sdfc.firmware.drivers import LocalDrivers
 from sdfc.firmware.lockstep import TickGate
 from sdfc.firmware.status import Fault, Status
 
 BACKENDS = ("sim", "emulated", "spi")
+WIRINGS = ("shm", "dds")
+TOPIC_TELEMETRY = "/sdfc/bus/driver_telemetry"
+TELEMETRY_FIELDS = bus.DRIVER_STATE_FIELDS + bus.SETPOINT_FIELDS   # per joint in a telemetry row
 _PTYPE = {"float": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETER_INTEGER,
           "bool": ParameterType.PARAMETER_BOOL, "str": ParameterType.PARAMETER_STRING}
 _WARN_BITS = int(Status.WATCHDOG | Status.DYNAMICS_STALE | Status.HALL_INVALID | Status.HALL_JUMP |
@@ -76,6 +83,17 @@ def _fault_name(code: int) -> str:
         return Fault(code).name
     except ValueError:
         return f"code {code}"
+
+
+def _gains_file(value: str) -> str | None:
+    """The gains file for ``sdfc_gains_file``: '' -> the committed tuned gains when present,
+    'table6' -> None (Table 6 converted), else the path given."""
+    if value == "table6":
+        return None
+    if value:
+        return value
+    path = description.config_path("sdfc_gains_tuned.yaml")
+    return str(path) if path.is_file() else None
 
 
 def _layout(kind: str, n: int) -> MultiArrayLayout:
@@ -117,7 +135,7 @@ class DriverNode(Node):
         if self.backend_name not in BACKENDS:
             raise ConfigError(f"backend {self.backend_name!r} is not one of {', '.join(BACKENDS)}")
         self._driver_path = g("config_file").value or None
-        self._gains_path = g("sdfc_gains_file").value or None
+        self._gains_path = _gains_file(g("sdfc_gains_file").value)
         self.configs = {}
         for j in self.joint_names:
             base = fw_config.load(j, gains_path=self._gains_path, driver_path=self._driver_path)
@@ -131,6 +149,15 @@ class DriverNode(Node):
         if self.current_feedforward and self.backend_name != "sim":
             raise ConfigError(f"current_feedforward: true needs backend 'sim' (backend {self.backend_name!r}: "
                               f"the SPI codec v1 has no feedforward current field)")
+        self.wiring = g("wiring").value
+        if self.wiring not in WIRINGS:
+            raise ConfigError(f"wiring {self.wiring!r} is not one of {', '.join(WIRINGS)}")
+        if self.wiring == "shm" and self.backend_name == "spi":
+            self.wiring = "dds"   # real boards: the SPI link is the wire; the setpoint stream is the tick
+        if self.wiring == "shm" and self.current_feedforward:
+            raise ConfigError("current_feedforward: true needs wiring 'dds' (the model compensator's feedforward "
+                              "is a per-tick message; the shared-memory wiring carries only the motors' wires)")
+        self._backend_lock = threading.RLock()     # backend: tick thread vs parameters, services, diagnostics
         self.backend = self._make_backend()
         self._zero_feedforward = {j: 0.0 for j in self.backend.joint_indices}
         self.gate = TickGate(wait_for_dynamics=g("wait_for_dynamics").value,
@@ -153,10 +180,11 @@ class DriverNode(Node):
         self.pub_duty = self.create_publisher(Float64MultiArray, bus.TOPIC_DUTY, qos)
         self.pub_state = self.create_publisher(Float64MultiArray, bus.TOPIC_DRIVER_STATE, qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        if self.backend_name != "spi":
-            self.create_subscription(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, self._on_sensor_frames, qos)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, self._on_setpoints, qos)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics, qos)
+        if self.wiring == "dds":
+            if self.backend_name != "spi":
+                self.create_subscription(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, self._on_sensor_frames, qos)
+            self.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, self._on_setpoints, qos)
+            self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics, qos)
         if self.current_feedforward:
             self.create_subscription(Float64MultiArray, bus.TOPIC_FEEDFORWARD, self._on_feedforward, qos)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
@@ -169,8 +197,215 @@ class DriverNode(Node):
         self._faulted: set[int] = set()   # joints whose FAULT bit was set on the last tick
         self._sensor_tick: int | None = None  # newest sensor frame's tick (the reference for setpoints)
         self._log_limit = _LogLimiter()
-        self.get_logger().info(f"driving {', '.join(self.joint_names)} with backend '{self.backend_name}'" +
+        self._tick_thread = None
+        self._stop = threading.Event()
+        if self.wiring == "shm":
+            self._start_shm(qos)
+        self.get_logger().info(f"driving {', '.join(self.joint_names)} with backend '{self.backend_name}', "
+                               f"wiring {self.wiring}" +
+                               (f" {self._harness_name!r}" if self.wiring == "shm" else "") +
                                (f", current feedforward from {bus.TOPIC_FEEDFORWARD}" if self.current_feedforward else ""))
+        if self._tick_thread is not None:
+            self._tick_thread.start()
+
+    # --- shared-memory wiring: the tick thread ------------------------------------------------------
+    def _start_shm(self, qos) -> None:
+        """Plans and dynamics from DDS (executor thread), the motors' wires from the harness (tick
+        thread), driver state and telemetry back to DDS through an outbox (never blocking the tick)."""
+        g = self.get_parameter
+        sys.setswitchinterval(1e-4)   # the tick thread gets the GIL within 0.1 ms of its wake-up, not 5 ms
+        self._harness_name = g("wiring_name").value or wiring.default_name()
+        self._state_every = g("state_every_ticks").value
+        self._batch_ticks = g("telemetry_batch_ticks").value
+        self._rt_priority = g("realtime_priority").value
+        self._debug_delay_s = g("debug_tick_delay_us").value * 1e-6
+        self._lockstep_warn_s = g("lockstep_timeout_s").value
+        self.plans = plan.PlanBuffer(self._q0)
+        self._plans_lock = threading.Lock()
+        self.plans_rejected = 0
+        self._dyn: dict[int, tuple] = {}           # tick -> (M_k, G_k), from the executor thread
+        self._dyn_applied = -1
+        self._dyn_cv = threading.Condition()
+        self._outbox: collections.deque = collections.deque()
+        self._batch: list[list[float]] = []
+        self._outbox_guard = self.create_guard_condition(self._drain_outbox)
+        self.pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, qos)
+        plan_qos = QoSProfile(depth=8, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Float64MultiArray, plan.TOPIC, self._on_plan, plan_qos)
+        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
+        self.harness_driver = None
+        self.epoch = 0
+        self.epochs_seen = 0
+        self.sched = "default scheduler"
+        self.lateness = wiring.LatenessStats()
+        self._tick_thread = threading.Thread(target=self._shm_loop, name="driver_wiring", daemon=True)
+
+    def _on_plan(self, msg: Float64MultiArray) -> None:
+        try:
+            plan_id, _epoch, traj = plan.unpack(msg.data)
+        except FrameError as exc:
+            self.plans_rejected += 1
+            self._bad(exc)
+            return
+        with self._plans_lock:
+            self.plans.add(plan_id, traj)
+
+    def _on_dynamics_shm(self, msg: Float64MultiArray) -> None:
+        try:
+            tick, M_k, G_k, _q = bus.unpack_dynamics(msg.data)
+        except FrameError as exc:
+            self._bad(exc)
+            return
+        with self._dyn_cv:
+            if tick > self._dyn_applied and tick not in self._dyn:
+                self._dyn[tick] = (M_k, G_k)
+                self._dyn_cv.notify_all()
+            else:
+                self.gate.duplicates += 1
+
+    def _take_dynamics_shm(self, k: int, lockstep: bool):
+        """Lock-step: dynamics(k-1) when (k-1) is on the 20-tick grid, waited for (a warning names the
+        tick every lockstep_timeout_s); else (and in real time) the newest not applied yet, or None."""
+        period = bus.KINEMATICS_PERIOD_TICKS
+        need = lockstep and self.gate.wait_for_dynamics and k >= 1 and (k - 1) % period == 0
+        with self._dyn_cv:
+            if need:
+                waited = 0.0
+                while (k - 1) not in self._dyn and not self._stop.is_set():
+                    if not self._dyn_cv.wait(0.05):
+                        waited += 0.05
+                        if waited >= self._lockstep_warn_s:
+                            self._outbox.append(("warn", f"tick {k}: still waiting for dynamics({k - 1}) from "
+                                                 f"the kinematics node after {waited:.1f} s"))
+                            self._outbox_guard.trigger()
+                            waited = 0.0
+            older = [t for t in self._dyn if t < k]
+            if not older:
+                return None
+            t = max(older)
+            payload = self._dyn[t]
+            for t2 in older:
+                del self._dyn[t2]
+            self._dyn_applied = t
+            return payload
+
+    def _shm_loop(self) -> None:
+        n_all = len(description.JOINTS)
+        halls, currents = [0] * n_all, [0.0] * n_all
+        idx = self.backend.joint_indices
+        waiting_logged = False
+        rt_asked = False
+        drv = None
+        try:
+            while not self._stop.is_set():
+                if drv is None:
+                    try:
+                        drv = wiring.HarnessDriver.attach(self._harness_name, idx, timeout_s=0.5)
+                    except WiringTimeout:
+                        if not waiting_logged:
+                            waiting_logged = True
+                            self._outbox.append(("log", f"waiting for the simulator's wiring harness "
+                                                 f"{self._harness_name!r}"))
+                            self._outbox_guard.trigger()
+                        continue
+                    self.harness_driver = drv
+                    self._outbox.append(("log", f"attached to wiring harness {self._harness_name!r} for "
+                                         f"{', '.join(self.joint_names)}"))
+                    self._outbox_guard.trigger()
+                f = drv.wait_frame(timeout_s=0.02)
+                if f is None:
+                    if self._batch:                      # idle (a held or paused sim): flush what we have
+                        self._outbox.append(("telemetry", self._batch))
+                        self._batch = []
+                        self._outbox_guard.trigger()
+                    continue
+                k = f.tick
+                realtime = f.mode == "realtime"
+                if realtime:
+                    self.lateness.record((time.monotonic_ns() - f.deadline_ns + 1_000_000) if f.deadline_ns else 0)
+                    if not rt_asked:
+                        rt_asked = True
+                        self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
+                                      else "default scheduler (realtime_priority 0)")
+                        self._outbox.append(("log", f"real-time ticks: {self.sched}"))
+                        self._outbox_guard.trigger()
+                if f.new_epoch:
+                    self._new_epoch(f.epoch, k)
+                for i, j in enumerate(idx):
+                    halls[j] = f.hall_codes[i]
+                    currents[j] = f.currents_a[i]
+                with self._plans_lock:
+                    setpoints = self.plans.sample_tick(k)
+                dynamics = self._take_dynamics_shm(k, not realtime)
+                if self._stop.is_set():
+                    return
+                with self._backend_lock:
+                    duties, states = self._tick_core(k, halls, currents, setpoints, dynamics)
+                if self._debug_delay_s:
+                    time.sleep(self._debug_delay_s)
+                drv.answer(duties)
+                self._after_tick(k, states, setpoints)
+        except Exception as exc:  # noqa: BLE001 (report, do not die silently)
+            if not self._stop.is_set():
+                self._outbox.append(("error", f"tick thread stopped: {type(exc).__name__}: {exc}"))
+                self._outbox_guard.trigger()
+                raise
+        finally:
+            if drv is not None:
+                drv.close()
+
+    def _new_epoch(self, epoch: int, k: int) -> None:
+        """First frame after attaching, or the sim was reset: re-home, forget plans and dynamics."""
+        with self._backend_lock:
+            self.backend.homed = False
+        with self._plans_lock:
+            self.plans.reset()
+        with self._dyn_cv:
+            self._dyn.clear()
+            self._dyn_applied = -1
+        self._batch = []
+        if self.epochs_seen:
+            self._outbox.append(("warn", f"wiring epoch {epoch} (simulator reset or restarted) at tick {k}: re-homing"))
+            self._outbox_guard.trigger()
+        self.epoch = epoch
+        self.epochs_seen += 1
+
+    def _after_tick(self, k: int, states, setpoints) -> None:
+        """Driver state every state_every_ticks and on the kinematics grid; telemetry batches."""
+        post = False
+        if k % self._state_every == 0 or k % bus.KINEMATICS_PERIOD_TICKS == 0:
+            self._outbox.append(("state", bus.pack_driver_state(k, states)))
+            post = True
+        if self._batch_ticks:
+            row = [float(k)]
+            q_d, qd_d, qdd_d = setpoints
+            for st in states:
+                j = st.joint_index
+                row += (float(j), st.q_hall_rad, st.qd_filtered_rad_s, st.i_servo_a, st.i_sdfc_a, st.i_total_a,
+                        st.i_measured_a, st.duty, float(st.status), q_d[j], qd_d[j], qdd_d[j])
+            self._batch.append(row)
+            if len(self._batch) >= self._batch_ticks:
+                self._outbox.append(("telemetry", self._batch))
+                self._batch = []
+                post = True
+        if post:
+            self._outbox_guard.trigger()
+
+    def _drain_outbox(self) -> None:
+        box = self._outbox
+        while box:
+            kind, payload = box.popleft()
+            if kind == "state":
+                self.pub_state.publish(Float64MultiArray(layout=self._state_layout, data=payload))
+            elif kind == "telemetry":
+                self.pub_telemetry.publish(Float64MultiArray(data=bus.pack_batch(payload)))
+            elif kind == "log":
+                self.get_logger().info(payload)
+            elif kind == "warn":
+                self.get_logger().warning(payload)
+            elif kind == "error":
+                self.get_logger().error(payload)
 
     # --- parameters ------------------------------------------------------------------------------
     def _declare_node_parameters(self) -> None:
@@ -189,8 +424,10 @@ class DriverNode(Node):
                                                     "spi: real boards over Linux spidev", S,
                                                     additional_constraints="one of: " + ", ".join(BACKENDS)))
         self.declare_parameter("config_file", "", ro("driver.yaml with the firmware defaults ('' = the package's)", S))
-        self.declare_parameter("sdfc_gains_file", "", ro("tuned SDFC gains in SI (sdfc_gains.yaml layout; "
-                                                         "'' = Table 6 converted)", S))
+        self.declare_parameter("sdfc_gains_file", "", ro(
+            "SDFC gains in SI (sdfc_gains.yaml layout); '' = the committed tuned gains "
+            "(sdfc_description/config/sdfc_gains_tuned.yaml, what the README's results use), 'table6' = "
+            "the paper's Table 6 converted", S))
         self.declare_parameter("initial_keyframe", "home", ro(
             "posture (sdfc_description/config/postures.yaml) the arm powers up in: homing reference", S))
         self.declare_parameter("initial_positions", Parameter.Type.DOUBLE_ARRAY, ro(
@@ -216,6 +453,28 @@ class DriverNode(Node):
         self.declare_parameter("queue_depth", 100, ro(
             "depth of the bus subscriptions and publishers [messages]", I,
             integer_range=[IntegerRange(from_value=1, to_value=10000, step=1)]))
+        self.declare_parameter("wiring", "shm", ro(
+            "the motors' wires: shm (the simulator's shared-memory harness, sdfc.wiring: Hall codes, currents "
+            "and duties per 1 ms tick without DDS; setpoints sampled from /sdfc/trajectory/plan) or dds (a topic "
+            "message per tick each way: sensor_frames, setpoints, duty; slow); backend spi always uses its link", S,
+            additional_constraints="one of: " + ", ".join(WIRINGS)))
+        self.declare_parameter("wiring_name", "", ro(
+            "wiring shm: the harness name ('' = sdfc_wiring_<ROS_DOMAIN_ID>, as sim_node's default)", S))
+        self.declare_parameter("state_every_ticks", 5, ro(
+            "wiring shm: publish /sdfc/bus/driver_state every this many ticks, and on every 20-tick kinematics "
+            "tick [ticks]", I, integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
+        self.declare_parameter("telemetry_batch_ticks", 10, ro(
+            "wiring shm: ticks per /sdfc/bus/driver_telemetry batch (every tick's state and setpoints, for "
+            "recorders; 0 = off) [ticks]", I, integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
+        self.declare_parameter("realtime_priority", 50, ro(
+            "wiring shm, real time: SCHED_FIFO priority asked for the tick thread (0 = the default scheduler); "
+            "a log line says what was granted", I, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
+        self.declare_parameter("lockstep_timeout_s", 2.0, ro(
+            "wiring shm, lock-step: warn (and keep waiting) when dynamics(k-1) takes longer [s]", D,
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
+        self.declare_parameter("debug_tick_delay_us", 0.0, ro(
+            "test only: sleep this long in every tick before answering, to make a deliberately slow driver [us]", D,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
         self.declare_parameter("spi_device", "/dev/spidev0.0", ro("backend spi: the spidev device", S))
         self.declare_parameter("spi_speed_hz", 4_000_000, ro(
             "backend spi: clock [Hz]", I, integer_range=[IntegerRange(from_value=1000, to_value=50_000_000, step=1)]))
@@ -260,7 +519,8 @@ class DriverNode(Node):
                 self.gate.feedforward_hold_ticks = p.value
         for j, ch in self._joint_changes(params).items():
             cfg = self.configs[j].with_changes(**ch)
-            self.backend.configure(j, cfg)
+            with self._backend_lock:
+                self.backend.configure(j, cfg)
             self.configs[j] = cfg
             self.get_logger().info(f"{description.JOINTS[j]}: applied {', '.join(f'{k}={v!r}' for k, v in ch.items())}")
 
@@ -386,8 +646,8 @@ class DriverNode(Node):
                                        f"({self.gate.feedforward_missing} ticks so far)", throttle_duration_sec=1.0)
             self._run_tick(k, sensor, setpoints, dynamics, feedforward)
 
-    def _run_tick(self, k, sensor, setpoints, dynamics, feedforward=None) -> None:
-        halls, currents = sensor if sensor is not None else (None, None)
+    def _tick_core(self, k, halls, currents, setpoints, dynamics, feedforward=None):
+        """Home if needed, run the backend's tick k; (duties, states). Both wirings."""
         if not self.backend.homed:
             try:
                 self.backend.home(self._q0, halls)
@@ -397,15 +657,20 @@ class DriverNode(Node):
             duties, states = self.backend.step(k, halls, currents, setpoints, dynamics)
         else:
             duties, states = self.backend.step(k, halls, currents, setpoints, dynamics, feedforward)
+        self.ticks_done += 1
+        self.last_tick = k
+        if self._faulted or any(s.status & _FAULT_BIT for s in states):
+            self._track_faults(k, states)
+        return duties, states
+
+    def _run_tick(self, k, sensor, setpoints, dynamics, feedforward=None) -> None:
+        halls, currents = sensor if sensor is not None else (None, None)
+        duties, states = self._tick_core(k, halls, currents, setpoints, dynamics, feedforward)
         if duties is not None:
             msg = Float64MultiArray(layout=self._duty_layout,
                                     data=bus.pack_duty(k, [s.joint_index for s in states], duties))
             self.pub_duty.publish(msg)
         self.pub_state.publish(Float64MultiArray(layout=self._state_layout, data=bus.pack_driver_state(k, states)))
-        self.ticks_done += 1
-        self.last_tick = k
-        if self._faulted or any(s.status & _FAULT_BIT for s in states):
-            self._track_faults(k, states)
 
     def _track_faults(self, k: int, states) -> None:
         """One error line per fault latch (rate-limited per joint and fault kind)."""
@@ -426,7 +691,8 @@ class DriverNode(Node):
 
     # --- services, diagnostics ----------------------------------------------------------------------------
     def _on_reset_fault(self, request, response):
-        had = self.backend.reset_faults()
+        with self._backend_lock:
+            had = self.backend.reset_faults()
         self._faulted.clear()  # a fault on the next tick is a new latch (logged again)
         faults = {description.JOINTS[j]: _fault_name(f) for j, f in had.items() if f}
         response.success = True
@@ -442,7 +708,8 @@ class DriverNode(Node):
         self._ff_missing_reported = self.gate.feedforward_missing
         for name in self.joint_names:
             j = description.JOINTS.index(name)
-            status, fault, counters = self.backend.diagnostics(j)
+            with self._backend_lock:
+                status, fault, counters = self.backend.diagnostics(j)
             st = DiagnosticStatus(name=f"sdfc_driver: {name}", hardware_id=name)
             if fault:
                 st.level, st.message = DiagnosticStatus.ERROR, f"fault {_fault_name(fault)} (call ~/reset_fault)"
@@ -462,9 +729,37 @@ class DriverNode(Node):
             if self.current_feedforward:
                 values.update(feedforward_held_ticks=self.gate.feedforward_held,
                               feedforward_missing_ticks=self.gate.feedforward_missing)
+            if self.wiring == "shm":
+                values.update(self._shm_diagnostics(j))
+                if values.get("safe") == "True" and st.level == DiagnosticStatus.OK:
+                    st.level, st.message = DiagnosticStatus.WARN, "power stage in the safe state (timing fault)"
             st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
             arr.status.append(st)
         self.pub_diag.publish(arr)
+
+    def _shm_diagnostics(self, j: int) -> dict:
+        """wiring shm: harness, epoch, plans, lateness, and the sim's timing-fault counters of joint j."""
+        out = {"wiring": f"shm {self._harness_name}", "epoch": self.epoch, "scheduler": self.sched,
+               "plans_received": self.plans.plans_received, "plans_late": self.plans.plans_late,
+               "plans_rejected": self.plans_rejected}
+        st = self.lateness.summary()
+        if st["ticks"]:
+            out.update(wake_lateness_p50_us=f"{st['p50_us']:.0f}", wake_lateness_p99_us=f"{st['p99_us']:.0f}",
+                       wake_lateness_max_us=f"{st['max_us']:.0f}")
+        drv = self.harness_driver
+        if drv is not None:
+            for c in drv.sim_counters():
+                if c.get("joint") == description.JOINTS[j]:
+                    out.update({key: str(v) for key, v in c.items() if key != "joint"})
+        return out
+
+    def destroy_node(self):
+        self._stop.set()
+        if self._tick_thread is not None and self._tick_thread.is_alive():
+            with self._dyn_cv:
+                self._dyn_cv.notify_all()
+            self._tick_thread.join(timeout=2.0)
+        return super().destroy_node()
 
 
 def _node_name(argv) -> str:

@@ -44,6 +44,8 @@ class Graph:
     """A driver node plus a helper node that plays simulator, trajectory and kinematics."""
 
     def __init__(self, ctx, name, **overrides):
+        overrides.setdefault("wiring", "dds")              # these tests play the sim on the DDS wires
+        overrides.setdefault("sdfc_gains_file", "table6")   # and compare with Table 6's firmware
         params = [Parameter(k, value=v) for k, v in overrides.items()]
         self.driver = DriverNode(node_name=name, context=ctx, parameter_overrides=params)
         self.helper = rclpy.create_node("test_helper_" + name, context=ctx)

@@ -9,13 +9,21 @@
 sim_node:
   ros__parameters:
     mode: lockstep            # lockstep | realtime
-    seed: 1                   # plant RNG seed (noise, Hall edge errors, glitches)
+    seed: 0                   # plant RNG seed (noise, Hall edge errors, glitches); 0 as the README's results
     keyframe: home            # initial / reset posture (scene.xml keyframe: home, P1..P4)
     max_ticks: 0              # stop after this many ticks (0 = unbounded)
     model_path: ""            # MJCF scene; "" = sdfc_description's mjcf/scene.xml
     republish_period_s: 0.1   # lockstep: re-send the current tick's frames while waiting
     diagnostics_period_s: 1.0
-    ground_truth_every_ticks: 1   # /sdfc/sim/ground_truth every n ticks (0 = off)
+    ground_truth_every_ticks: 10  # /sdfc/sim/ground_truth every n ticks (0 = off; wiring dds: 1 recommended)
+    wiring: shm               # shm: the motors' wires in shared memory (sdfc.wiring) | dds: a topic per tick
+    wiring_name: ""           # shm harness name; "" = sdfc_wiring_<ROS_DOMAIN_ID> (drivers use the same)
+    clock_every_ticks: 10     # wiring shm: /clock at 100 Hz (sim time advances in 10 ms steps on DDS)
+    telemetry_batch_ticks: 10 # wiring shm: every tick's frames + ground truth, 10 ticks a message (0 = off)
+    hold_ticks: 10            # realtime: a late duty is held at most 10 ticks, then 0 (safe state)
+    driver_timeout_ms: 20.0   # realtime: a driver silent for 20 ms is lost: its joints at duty 0 at once
+    lockstep_timeout_s: 2.0   # lockstep: warn (and keep waiting) when a tick's duties take longer
+    realtime_priority: 50     # realtime: SCHED_FIFO priority asked for the tick loop (0 = don't ask)
     # fault injection (all off; may be changed at run time with `ros2 param set`)
     fault:
       hall_glitch_rate_hz: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]      # random Hall bit flips per second

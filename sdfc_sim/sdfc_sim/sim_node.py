@@ -1,9 +1,22 @@
 """sim_node: the simulated arm (sdfc.plant.ArmPlant) on the ROS graph.
 
-Publishes ``/clock`` (sim time), per 1 ms tick ``/sdfc/bus/sensor_frames``
-(``[tick, (hall_code, current_a) x 7]``) and ``/sdfc/sim/ground_truth`` (evaluation only), and
-``/diagnostics`` (1 Hz); subscribes ``/sdfc/bus/duty`` (``[tick, (joint_index, duty) x n]``, a
-driver node sends only its own joints: records are collected until all 7 are there for tick k).
+The motors' wires (parameter ``wiring``, read-only):
+
+* ``shm`` (default): the simulated wiring harness in shared memory (:mod:`sdfc.wiring`): per
+  1 ms tick the Hall codes and current readings go to the driver nodes and their PWM duties come
+  back without DDS, as a real arm's wires are not a network. A thread of its own runs the tick
+  loop (lock-step: publish frames, wait for every duty, step; real time: an absolute-deadline
+  1 kHz loop, SCHED_FIFO where granted). On DDS, at controller rates: ``/clock`` every
+  ``clock_every_ticks``, ``/sdfc/sim/telemetry`` (batches of ``[tick, (hall_code, current_a) x 7,
+  (q, qd, i_motor, tau_motor_joint) x 7]`` rows every ``telemetry_batch_ticks``, for recorders
+  and evaluation), ``/sdfc/sim/ground_truth`` every ``ground_truth_every_ticks``.
+* ``dds``: the wires as topics, one message per tick each way (slow: for inspection with
+  ``ros2 topic echo``): per tick ``/clock``, ``/sdfc/bus/sensor_frames``
+  (``[tick, (hall_code, current_a) x 7]``) and ``/sdfc/sim/ground_truth``; subscribes
+  ``/sdfc/bus/duty`` (``[tick, (joint_index, duty) x n]``, a driver node sends only its own
+  joints: records are collected until all 7 are there for tick k).
+
+Always ``/diagnostics`` (1 Hz, wall time).
 
 Modes (parameter ``mode``, read-only):
 
@@ -15,11 +28,16 @@ Modes (parameter ``mode``, read-only):
   Parameter ``hold_at_tick`` (>= 0) is a barrier: the sim does not step from that tick on
   until the parameter is raised (an orchestrator, sdfc.rosrun, acts between ticks with it).
 * ``realtime``: a wall-clock 1 kHz absolute-deadline loop (own thread); at each deadline the
-  plant steps with the newest duty per joint (zero-order hold). A tick whose duties had not all
-  arrived is counted late and reported in /diagnostics, with deadline lateness and re-syncs.
+  plant steps with the newest duty per joint (zero-order hold). With ``wiring: shm`` a duty not
+  stamped with the previous tick is a timing fault, never a sensor fault: held for at most
+  ``hold_ticks`` ticks, then duty 0 (windings shorted: the power stage's safe state); a driver
+  whose heartbeat is older than ``driver_timeout_ms`` gets duty 0 at once (sdfc.wiring gives the
+  rule). Counted per joint in /diagnostics, one log line per second while they grow. With
+  ``wiring: dds`` a tick whose duties had not all arrived is counted late (zero-order hold).
 
 Services: ``~/reset`` (std_srvs/Trigger: back to tick 0 at the ``keyframe`` parameter, seed
-``seed``), ``~/pause`` (std_srvs/SetBool: true pauses, false resumes).
+``seed``; with ``wiring: shm`` a new wiring epoch, so every driver re-homes and drops what it
+held), ``~/pause`` (std_srvs/SetBool: true pauses, false resumes).
 
 Parameters: node parameters and the plant's physical parameters (``plant.*``, read-only) are
 declared from sdfc_sim/config/sim.yaml (one source; ``--params-file`` overrides), fault
@@ -28,6 +46,7 @@ is sdfc.plant (ROS-free).
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import sys
@@ -46,15 +65,17 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import SetBool, Trigger
 
-from sdfc import bus
+from sdfc import bus, wiring
 from sdfc.description import JOINTS, read_yaml
-from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError
+from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import ROS_NODE_KEY, default_config_path
 
 NS_PER_TICK = 1_000_000
 N = len(JOINTS)
 MODES = ("lockstep", "realtime")
+WIRINGS = ("shm", "dds")
+TOPIC_TELEMETRY = "/sdfc/sim/telemetry"
 MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
 _P = ParameterType
 
@@ -83,6 +104,23 @@ NODE_PARAMETERS = {
     "diagnostics_period_s": _desc(_P.PARAMETER_DOUBLE, "/diagnostics period [s] (wall time)", True, 0.1, 60.0),
     "ground_truth_every_ticks": _desc(_P.PARAMETER_INTEGER, "publish /sdfc/sim/ground_truth every this many "
                                       "ticks (0 = never)", False, 0, 1000),
+    "wiring": _desc(_P.PARAMETER_STRING, "the motors' wires: shm (shared-memory harness, sdfc.wiring; "
+                    "DDS at controller rates) or dds (one topic message per tick each way, slow)", True,
+                    constraints="shm|dds"),
+    "wiring_name": _desc(_P.PARAMETER_STRING, "wiring: shm: the harness name ('' = sdfc_wiring_<ROS_DOMAIN_ID>); "
+                         "drivers use the same", True),
+    "clock_every_ticks": _desc(_P.PARAMETER_INTEGER, "wiring: shm: publish /clock every this many ticks "
+                               "(wiring: dds: every tick)", True, 1, 1000),
+    "telemetry_batch_ticks": _desc(_P.PARAMETER_INTEGER, "wiring: shm: ticks per /sdfc/sim/telemetry batch "
+                                   "(every tick's frames and ground truth, for recorders; 0 = off)", True, 0, 1000),
+    "hold_ticks": _desc(_P.PARAMETER_INTEGER, "realtime, wiring: shm: a late duty is held at most this many ticks, "
+                        "then duty 0 (the safe state) [ticks]", True, 1, 1000),
+    "driver_timeout_ms": _desc(_P.PARAMETER_DOUBLE, "realtime, wiring: shm: a driver silent this long is lost: "
+                               "its joints at duty 0 at once [ms]", True, 1.0, 10000.0),
+    "lockstep_timeout_s": _desc(_P.PARAMETER_DOUBLE, "lockstep, wiring: shm: wait this long for a tick's duties "
+                                "before a warning naming the joints (it keeps waiting) [s]", True, 0.1, 600.0),
+    "realtime_priority": _desc(_P.PARAMETER_INTEGER, "realtime: SCHED_FIFO priority asked for the 1 kHz loop "
+                               "(0 = the default scheduler); the start-up line says what was granted", True, 0, 99),
     "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
                                        "(0 = off), 7 values in [0, 1000] Hz"),
     "fault.hall_stuck_line": _desc(_P.PARAMETER_INTEGER_ARRAY, "per joint: Hall line stuck (0=A, 1=B, 2=C; "
@@ -169,6 +207,10 @@ class SimNode(Node):
         mode = self.get_parameter("mode").value
         if mode not in MODES:
             raise ConfigError(f"parameter mode: must be one of {MODES}, got {mode!r}")
+        self.wiring = self.get_parameter("wiring").value
+        if self.wiring not in WIRINGS:
+            raise ConfigError(f"parameter wiring: must be one of {WIRINGS}, got {self.wiring!r}")
+        self._cv = threading.Condition(self._lock)      # shm: hold_at_tick, pause, reset wake the tick thread
         base = PlantParams.load()
         schema = PlantParams.schema()
         flat = base.to_flat()
@@ -207,24 +249,214 @@ class SimNode(Node):
         self._layout_truth = _layout("ground_truth")
 
         self._pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
-        self._pub_frames = self.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, 10)
         self._pub_truth = self.create_publisher(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DUTY, self._on_duty, 50)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
         steady = Clock(clock_type=ClockType.STEADY_TIME)   # wall timers, never sim time
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics, clock=steady)
-        self._publish_tick()
         self._rt_thread = None
         self._rt_stop = threading.Event()
-        if mode == "lockstep":
-            self.create_timer(0.01, self._republish_if_waiting, clock=steady)
+        self.sched = "default scheduler"
+        self.lateness = wiring.LatenessStats()
+        if self.wiring == "dds":
+            self._pub_frames = self.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, 10)
+            self.create_subscription(Float64MultiArray, bus.TOPIC_DUTY, self._on_duty, 50)
+            self._publish_tick()
+            if mode == "lockstep":
+                self.create_timer(0.01, self._republish_if_waiting, clock=steady)
+            else:
+                self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
         else:
-            self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
-            self._rt_thread.start()
+            self._start_shm(mode)
         self.get_logger().info(f"{mode} at keyframe {self.get_parameter('keyframe').value!r}, "
-                               f"seed {self.get_parameter('seed').value}, model {params.model_path or 'scene.xml'}")
+                               f"seed {self.get_parameter('seed').value}, model {params.model_path or 'scene.xml'}, "
+                               f"wiring {self.wiring}" + (f" {self.harness.name!r}" if self.wiring == "shm" else ""))
+        if self._rt_thread is not None:
+            self._rt_thread.start()
+
+    # --- shared-memory wiring ---------------------------------------------------------------------
+    def _start_shm(self, mode: str) -> None:
+        """Create the harness, the outbox the tick thread fills for the executor, and the thread."""
+        g = lambda n: self.get_parameter(n).value  # noqa: E731
+        sys.setswitchinterval(1e-4)   # the tick thread gets the GIL within 0.1 ms of its wake-up, not 5 ms
+        self.harness = wiring.HarnessSim.create(g("wiring_name") or None, mode=mode, hold_ticks=g("hold_ticks"),
+                                                driver_timeout_ms=g("driver_timeout_ms"))
+        self._pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, 10)
+        self._clock_every = g("clock_every_ticks")
+        self._batch_ticks = g("telemetry_batch_ticks")
+        self._truth_every = g("ground_truth_every_ticks")
+        self._outbox: collections.deque = collections.deque()   # (kind, payload) for the executor
+        self._batch: list[list[float]] = []
+        self._outbox_guard = self.create_guard_condition(self._drain_outbox)
+        self._reset_request = False
+        self._timing_reported = (0, 0, 0)
+        self._first_tick_wall = None
+        self._started_wall = time.monotonic()
+        loop = self._shm_lockstep_loop if mode == "lockstep" else self._shm_realtime_loop
+        self._rt_thread = threading.Thread(target=loop, name="sim_wiring", daemon=True)
+
+    def _frames_and_publish(self, deadline_ns: int = 0) -> list:
+        """Read the plant's frames of the current tick and put them on the wires (lock held)."""
+        frames = self.plant.sensor_frames()
+        self.harness.publish(self.plant.tick, [f.hall_code for f in frames], [f.current_a for f in frames],
+                             deadline_ns=deadline_ns)
+        return frames
+
+    def _shm_step(self, frames, duties) -> None:
+        """Tick k's bookkeeping for DDS (outbox), then the plant's step into tick k+1 (lock held)."""
+        k = self.plant.tick
+        post = False
+        if self._batch_ticks or (self._truth_every and k % self._truth_every == 0):
+            t = self.plant.truth()
+            if self._batch_ticks:
+                row = bus.pack_sensor_frames(k, [f.hall_code for f in frames], [f.current_a for f in frames])
+                row += bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)[1:]
+                self._batch.append(row)
+                if len(self._batch) >= self._batch_ticks:
+                    self._outbox.append(("telemetry", self._batch))
+                    self._batch = []
+                    post = True
+            if self._truth_every and k % self._truth_every == 0:
+                self._outbox.append(("truth", bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a,
+                                                                    t.tau_motor_joint_nm)))
+                post = True
+        self.plant.step(duties)
+        if self._first_tick_wall is None:
+            self._first_tick_wall = time.monotonic()
+        if self.plant.tick % self._clock_every == 0:
+            self._outbox.append(("clock", self.plant.tick))
+            post = True
+        max_ticks = self.get_parameter("max_ticks").value
+        if max_ticks and self.plant.tick >= max_ticks and not self.finished:
+            self.finished = True
+            self._flush_batch()
+            post = True
+            self._outbox.append(("log", f"max_ticks {max_ticks} reached: stopped"))
+        if post:
+            self._outbox_guard.trigger()
+
+    def _flush_batch(self) -> None:
+        if self._batch:
+            self._outbox.append(("telemetry", self._batch))
+            self._batch = []
+
+    def _drain_outbox(self) -> None:
+        """Executor side: publish what the tick thread queued (never the other way round)."""
+        box = self._outbox
+        while box:
+            kind, payload = box.popleft()
+            if kind == "clock":
+                self._pub_clock.publish(ClockMsg(clock=_time_of_tick(payload)))
+            elif kind == "telemetry":
+                self._pub_telemetry.publish(Float64MultiArray(data=bus.pack_batch(payload)))
+            elif kind == "truth":
+                self._pub_truth.publish(Float64MultiArray(layout=self._layout_truth, data=payload))
+            elif kind == "log":
+                self.get_logger().info(payload)
+            elif kind == "warn":
+                self.get_logger().warning(payload)
+
+    def _blocked(self) -> bool:
+        """Lock-step: the tick thread may not step now (lock held)."""
+        k = self.plant.tick
+        return self.paused or self.finished or 0 <= self._hold_at_tick <= k
+
+    def _do_reset(self) -> None:
+        """A requested ~/reset, run by the tick thread between ticks (lock held)."""
+        self._reset_request = False
+        self.plant.reset(self.get_parameter("keyframe").value, seed=self.get_parameter("seed").value)
+        self.harness.reset_epoch()
+        self._batch = []
+        self.finished = False
+        self._outbox.append(("clock", 0))
+        self._outbox_guard.trigger()
+
+    def _shm_lockstep_loop(self) -> None:
+        """publish frames(k) -> every driver's duty(k) -> (hold?) -> step; the tick order of the
+        in-process harness, so the same seed gives the same bits."""
+        h = self.harness
+        warn_after = self.get_parameter("lockstep_timeout_s").value
+        try:
+            with self._lock:
+                self._outbox.append(("clock", self.plant.tick))
+                self._outbox_guard.trigger()
+            while not self._rt_stop.is_set():
+                with self._lock:
+                    if self._reset_request:
+                        self._do_reset()
+                    frames = self._frames_and_publish()
+                    k = self.plant.tick
+                waited = 0.0
+                while True:
+                    try:
+                        duties = h.wait_duties(timeout_s=0.05)
+                        break
+                    except WiringTimeout as exc:
+                        if self._rt_stop.is_set() or self._reset_request:
+                            break
+                        waited += 0.05
+                        if waited >= warn_after:
+                            self._outbox.append(("warn", f"tick {k}: still waiting for the duty of "
+                                                 f"{', '.join(exc.joints)} after {waited:.1f} s"))
+                            self._outbox_guard.trigger()
+                            waited = 0.0
+                            with self._lock:
+                                self._frames_and_publish()   # wakes a driver that attached late
+                else:
+                    duties = None
+                if self._rt_stop.is_set():
+                    return
+                with self._cv:
+                    if self._reset_request:
+                        continue
+                    while self._blocked() and not self._rt_stop.is_set() and not self._reset_request:
+                        self._flush_batch()
+                        if self._outbox:
+                            self._outbox_guard.trigger()
+                        self._cv.wait(0.1)
+                    if self._rt_stop.is_set():
+                        return
+                    if self._reset_request:
+                        continue
+                    self._shm_step(frames, duties)
+        except Exception as exc:  # noqa: BLE001 (report, do not die silently)
+            if not self._rt_stop.is_set():
+                self._outbox.append(("warn", f"tick loop stopped: {type(exc).__name__}: {exc}"))
+                self._outbox_guard.trigger()
+                raise
+
+    def _shm_realtime_loop(self) -> None:
+        """At each 1 ms deadline: the newest duties (safe rule of sdfc.wiring), step, publish."""
+        h = self.harness
+        prio = self.get_parameter("realtime_priority").value
+        self.sched = wiring.try_realtime(prio) if prio else "default scheduler (realtime_priority 0)"
+        self._outbox.append(("log", f"real-time tick loop: {self.sched}"))
+        self._outbox_guard.trigger()
+        clock = wiring.TickClock()
+        stats = self.lateness
+        with self._lock:
+            frames = self._frames_and_publish(clock.deadline_ns)
+        try:
+            with wiring.gc_paused():
+                while not self._rt_stop.is_set():
+                    late = clock.wait()
+                    with self._lock:
+                        if self._reset_request:
+                            self._do_reset()
+                            frames = self._frames_and_publish(clock.deadline_ns)
+                            continue
+                        if self.paused or self.finished:
+                            continue
+                        stats.record(late)
+                        duties = h.take_duties()
+                        self._shm_step(frames, duties)
+                        frames = self._frames_and_publish(clock.deadline_ns)
+        except Exception as exc:  # noqa: BLE001
+            if not self._rt_stop.is_set():
+                self._outbox.append(("warn", f"tick loop stopped: {type(exc).__name__}: {exc}"))
+                self._outbox_guard.trigger()
+                raise
 
     # --- parameters -----------------------------------------------------------------------------
     def _scene_keyframes(self) -> list[str]:
@@ -258,7 +490,9 @@ class SimNode(Node):
             if p.name == "hold_at_tick":
                 with self._lock:
                     self._hold_at_tick = p.value
-                    if self.mode == "lockstep":
+                    if self.wiring == "shm":
+                        self._cv.notify_all()
+                    elif self.mode == "lockstep":
                         self._advance_lockstep()
 
     def _apply_faults(self, changed=None) -> None:
@@ -390,8 +624,21 @@ class SimNode(Node):
 
     # --- services -----------------------------------------------------------------------------------
     def _on_reset(self, request, response):
+        kf = self.get_parameter("keyframe").value
+        if self.wiring == "shm":   # the tick thread resets between two ticks: a new wiring epoch
+            with self._cv:
+                self._reset_request = True
+                self._cv.notify_all()
+            deadline = time.monotonic() + 10.0
+            while self._reset_request and time.monotonic() < deadline and self._rt_thread.is_alive():
+                time.sleep(0.002)
+            if self._reset_request:
+                response.success, response.message = False, "the tick thread did not take the reset within 10 s"
+            else:
+                response.success = True
+                response.message = f"reset to {kf!r} at tick 0, wiring epoch {self.harness.epoch}"
+            return response
         with self._lock:
-            kf = self.get_parameter("keyframe").value
             try:
                 self.plant.reset(kf, seed=self.get_parameter("seed").value)
             except SdfcError as exc:
@@ -407,7 +654,9 @@ class SimNode(Node):
     def _on_pause(self, request, response):
         with self._lock:
             self.paused = bool(request.data)
-            if not self.paused and self.mode == "lockstep":
+            if self.wiring == "shm":
+                self._cv.notify_all()
+            elif not self.paused and self.mode == "lockstep":
                 self._advance_lockstep()
         response.success, response.message = True, "paused" if self.paused else "running"
         return response
@@ -425,21 +674,57 @@ class SimNode(Node):
         level = DiagnosticStatus.OK
         held = self.mode == "lockstep" and 0 <= self._hold_at_tick <= k
         msg = "finished" if self.finished else "paused" if self.paused else f"held at tick {k}" if held else "running"
-        if self.mode == "realtime" and c["late_ticks"]:
-            level = DiagnosticStatus.WARN
-            msg += f", {c['late_ticks']} late ticks"
-        values = dict(mode=self.mode, tick=k, sim_time_s=f"{k * bus.TICK_S:.3f}", real_time_factor=f"{rtf:.3f}",
-                      paused=self.paused, finished=self.finished, hold_at_tick=self._hold_at_tick,
-                      faults=self.active_faults(),
-                      max_deadline_lateness_us=f"{lateness * 1e6:.0f}", **c)
+        values = dict(mode=self.mode, wiring=self.wiring, tick=k, sim_time_s=f"{k * bus.TICK_S:.3f}",
+                      real_time_factor=f"{rtf:.3f}", paused=self.paused, finished=self.finished,
+                      hold_at_tick=self._hold_at_tick, faults=self.active_faults())
+        if self.wiring == "dds":
+            if self.mode == "realtime" and c["late_ticks"]:
+                level = DiagnosticStatus.WARN
+                msg += f", {c['late_ticks']} late ticks"
+            values.update(max_deadline_lateness_us=f"{lateness * 1e6:.0f}", **c)
+        else:
+            timing = self.timing_faults()
+            values.update(harness=self.harness.name, epoch=self.harness.epoch, scheduler=self.sched,
+                          **{f"{key}_ticks": v for key, v in timing.items() if key != "per_joint"})
+            if self.mode == "realtime":
+                st = self.lateness.summary()
+                values.update(tick_lateness_p50_us=f"{st['p50_us']:.0f}", tick_lateness_p99_us=f"{st['p99_us']:.0f}",
+                              tick_lateness_max_us=f"{st['max_us']:.0f}", deadlines_missed=st["missed"])
+            if self._first_tick_wall is not None:
+                values["startup_s"] = f"{self._first_tick_wall - self._started_wall:.3f}"
+            for j, name in enumerate(JOINTS):
+                values[f"{name}.timing"] = " ".join(f"{key}={v}" for key, v in timing["per_joint"][j].items())
+            new = (timing["late"], timing["missing"], timing["lost"])
+            if new != self._timing_reported:
+                grown = [f"{n} +{b - a}" for n, a, b in zip(("late", "missing", "lost"), self._timing_reported, new)
+                         if b > a]
+                if grown and self.mode == "realtime":
+                    level = DiagnosticStatus.WARN
+                    msg += ", timing faults: " + ", ".join(grown)
+                    self.get_logger().warning(f"timing faults since the last report: {', '.join(grown)} ticks "
+                                              f"(per joint in /diagnostics); affected joints got held or 0 duty",
+                                              throttle_duration_sec=1.0)
+                self._timing_reported = new
         st = DiagnosticStatus(level=level, name="sdfc_sim: sim_node", message=msg, hardware_id="sdfc_sim",
                               values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])
         self._pub_diag.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st]))
 
+    def timing_faults(self) -> dict:
+        """wiring: shm: the harness's timing-fault counters, summed and per joint (sdfc.wiring)."""
+        per = self.harness.counters()
+        out = {key: sum(c.get(key + "_ticks", c.get(key, 0)) for c in per) for key in ("late", "missing", "lost")}
+        out["per_joint"] = per
+        return out
+
     def destroy_node(self):
         self._rt_stop.set()
-        if self._rt_thread is not None:
-            self._rt_thread.join(timeout=1.0)
+        if self.wiring == "shm":
+            with self._cv:
+                self._cv.notify_all()
+        if self._rt_thread is not None and self._rt_thread.is_alive():
+            self._rt_thread.join(timeout=2.0)
+        if self.wiring == "shm":
+            self.harness.close()
         return super().destroy_node()
 
 

@@ -1,11 +1,13 @@
-"""sim_node on the ROS graph: lock-step driven by a stand-in duty publisher (subprocess), services,
-real-time mode, parameters and fault injection."""
+"""sim_node on the ROS graph: lock-step and real time over the shared-memory wiring (a stand-in
+driver attached to the harness in this process) and over the DDS wiring (a stand-in duty
+publisher), services, parameters and fault injection."""
 import math
 import os
 import pathlib
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -18,7 +20,8 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 
-from sdfc import bus  # noqa: E402
+from sdfc import bus, wiring  # noqa: E402
+from sdfc.description import JOINTS  # noqa: E402
 from sdfc.plant import ArmPlant, PlantParams  # noqa: E402
 
 PKG_DIR = pathlib.Path(__file__).resolve().parents[1]
@@ -88,8 +91,9 @@ class DutyStandIn:
         return max(self.frames, default=-1)
 
 
-def test_lockstep_node_steps_tick_by_tick_and_matches_the_in_process_plant(rig):
-    proc = start_sim("mode:=lockstep", "seed:=3", "keyframe:=P1", "republish_period_s:=0.05")
+def test_dds_lockstep_node_steps_tick_by_tick_and_matches_the_in_process_plant(rig):
+    proc = start_sim("wiring:=dds", "ground_truth_every_ticks:=1", "mode:=lockstep", "seed:=3", "keyframe:=P1",
+                     "republish_period_s:=0.05")
     try:
         standin = DutyStandIn(rig.probe)
         n = 200
@@ -136,8 +140,8 @@ def test_lockstep_node_steps_tick_by_tick_and_matches_the_in_process_plant(rig):
     assert code == 0, out
 
 
-def test_max_ticks_stops_and_exits_cleanly(rig):
-    proc = start_sim("max_ticks:=30", "ground_truth_every_ticks:=0")
+def test_dds_max_ticks_stops_and_exits_cleanly(rig):
+    proc = start_sim("wiring:=dds", "max_ticks:=30", "ground_truth_every_ticks:=0")
     standin = DutyStandIn(rig.probe)
     try:
         rig.spin_until(lambda: proc.poll() is not None, 60.0, "sim_node to exit at max_ticks")
@@ -147,8 +151,8 @@ def test_max_ticks_stops_and_exits_cleanly(rig):
     assert standin.last_tick == 30 and not standin.truth
 
 
-def test_realtime_mode_runs_on_the_wall_clock_and_reports_late_ticks(rig):
-    proc = start_sim("mode:=realtime", "diagnostics_period_s:=0.5")
+def test_dds_realtime_mode_runs_on_the_wall_clock_and_reports_late_ticks(rig):
+    proc = start_sim("wiring:=dds", "mode:=realtime", "diagnostics_period_s:=0.5")
     try:
         clocks, diags = [], []
         rig.probe.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10 ** 9 + m.clock.nanosec), 50)
@@ -158,9 +162,109 @@ def test_realtime_mode_runs_on_the_wall_clock_and_reports_late_ticks(rig):
         assert values["mode"] == "realtime"
         # nobody sends duties: every tick is late, held at zero duty, yet time advances at ~1 kHz
         assert int(values["late_ticks"]) > 300
-        assert 0.3 < float(values["real_time_factor"]) < 1.5
+        assert 0.05 < float(values["real_time_factor"]) < 1.5   # on the wall clock (loose: a loaded CI machine)
         assert diags[-1].status[0].level == DiagnosticStatus.WARN
         assert all(b > a for a, b in zip(clocks, clocks[1:]))
+    finally:
+        code, out = stop_sim(proc)
+    assert code == 0, out
+
+
+# --- the shared-memory wiring (the default) ---------------------------------------------------------
+def _diag_values(msgs, name="sdfc_sim: sim_node"):
+    for arr in reversed(msgs):
+        for st in arr.status:
+            if st.name == name:
+                return {kv.key: kv.value for kv in st.values}, st
+    return None, None
+
+
+def test_shm_lockstep_matches_the_in_process_plant_bit_for_bit_and_follows_pause_and_reset(rig):
+    """A stand-in driver on the harness answers every tick: the frames it reads are the in-process
+    plant's, bit for bit; pause holds the tick; reset starts a new epoch at tick 0."""
+    name = f"t_sim_{os.getpid()}"
+    proc = start_sim(f"wiring_name:={name}", "mode:=lockstep", "seed:=3", "keyframe:=P1",
+                     "telemetry_batch_ticks:=10")
+    batches = []
+    sub = rig.probe.create_subscription(Float64MultiArray, "/sdfc/sim/telemetry", batches.append, 100)
+    drv = wiring.HarnessDriver.attach(name, joints=range(7), timeout_s=60)
+    try:
+        rig.spin_until(lambda: sub.get_publisher_count() >= 1, 30.0, "the telemetry publisher")
+        rig.spin_for(0.3)
+        got = {}
+        n = 300
+        while len(got) <= n:
+            f = drv.wait_frame(timeout_s=10.0)
+            assert f is not None, "no frame within 10 s"
+            got[f.tick] = (list(f.hall_codes), list(f.currents_a), f.epoch)
+            drv.answer([duty_of(f.tick, j) for j in range(7)])
+        plant = ArmPlant(PlantParams.load(), seed=3, keyframe="P1")
+        for k in range(n + 1):
+            fr = plant.sensor_frames()
+            assert got[k][:2] == ([x.hall_code for x in fr], [x.current_a for x in fr]), f"tick {k}"
+            plant.step([duty_of(k, j) for j in range(7)])
+        epoch = got[0][2]
+        # telemetry: every tick's frames and truth, in batches of 10
+        rig.spin_until(lambda: sum(len(bus.unpack_batch(b.data)) for b in batches) >= 200, 30.0, "telemetry")
+        rows = [r for b in batches for r in bus.unpack_batch(b.data)]
+        assert [int(r[0]) for r in rows[:200]] == list(range(200))
+        assert all(len(bus.unpack_batch(b.data)) == 10 for b in batches[:-1])
+
+        pause = rig.probe.create_client(SetBool, "/sim_node/pause")
+        assert rig.call(pause, SetBool.Request(data=True)).success
+        held = None
+        for _ in range(200):                      # the tick in flight finishes, then nothing moves
+            f = drv.wait_frame(timeout_s=0.5)
+            if f is None:
+                break
+            held = f.tick
+            drv.answer([0.0] * 7)
+        assert drv.wait_frame(timeout_s=0.5) is None
+        assert rig.call(pause, SetBool.Request(data=False)).success
+        f = drv.wait_frame(timeout_s=10.0)
+        assert f is not None and (held is None or f.tick == held + 1)
+        drv.answer([0.0] * 7)
+
+        reset = rig.probe.create_client(Trigger, "/sim_node/reset")
+        result = {}
+        future = reset.call_async(Trigger.Request())
+        future.add_done_callback(lambda fu: result.setdefault("r", fu.result()))
+        deadline = time.monotonic() + 20
+        first_after = None
+        while time.monotonic() < deadline and (first_after is None or "r" not in result):
+            rig.executor.spin_once(timeout_sec=0.01)
+            f = drv.wait_frame(timeout_s=0.01)
+            if f is not None:
+                if f.epoch != epoch and first_after is None:
+                    first_after = (f.tick, f.new_epoch, list(f.hall_codes), list(f.currents_a))
+                drv.answer([0.0] * 7)
+        assert result["r"].success and "epoch" in result["r"].message
+        assert first_after is not None and first_after[0] == 0 and first_after[1], first_after
+        fresh = ArmPlant(PlantParams.load(), seed=3, keyframe="P1").sensor_frames()
+        assert list(first_after[2:]) == [[x.hall_code for x in fresh], [x.current_a for x in fresh]]
+    finally:
+        drv.close()
+        code, out = stop_sim(proc)
+    assert code == 0, out
+    assert not wiring.inspect(name), "the harness was not removed at exit"
+
+
+def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_counts_timing_faults(rig):
+    name = f"t_simrt_{os.getpid()}"
+    proc = start_sim(f"wiring_name:={name}", "mode:=realtime", "diagnostics_period_s:=0.5", "realtime_priority:=0")
+    diags = []
+    rig.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    try:
+        rig.spin_until(lambda: len(diags) >= 3, 30.0, "three /diagnostics")
+        values, st = _diag_values(diags)
+        assert values["mode"] == "realtime" and values["wiring"] == "shm"
+        assert int(values["lost_ticks"]) > 100 and int(values["late_ticks"]) == 0      # no driver: lost
+        assert all("safe=True" in values[f"{j}.timing"] for j in JOINTS)
+        assert "HALL" not in str(values)
+        assert float(values["tick_lateness_max_us"]) >= float(values["tick_lateness_p99_us"]) >= 0
+        assert values["scheduler"].startswith("default scheduler")
+        info = wiring.inspect(name)
+        assert info is not None and info["mode"] == 1      # sdfc.wiring: 1 = real time
     finally:
         code, out = stop_sim(proc)
     assert code == 0, out

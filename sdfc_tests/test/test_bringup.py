@@ -30,7 +30,7 @@ def _args(spec):
 def test_bus_layout_lockstep_command_lines():
     specs = bringup.graph_specs(bringup.GraphOptions(seed=7, gains_path="/tmp/gains.yaml"))
     names = [s.name for s in specs]
-    assert sorted(names) == sorted(["joint_state_node", "kinematics_node", "trajectory_node", "driver_bus",
+    assert sorted(names) == sorted(["joint_state_node", "robot_state_node", "kinematics_node", "trajectory_node", "driver_bus",
                                     "sim_node"])
     assert names[-1] == "trajectory_node" and specs[-1].stage == 1      # lock-step: setpoints(0) last
     assert all(s.stage == 0 for s in specs[:-1])
@@ -56,7 +56,8 @@ def test_per_joint_realtime_no_sdfc_command_lines():
     assert [n for n in by if n.startswith("driver_")] == [f"driver_{j}" for j in JOINTS]
     for j in JOINTS:
         d = _args(by[f"driver_{j}"])
-        assert d["joint"] == j and d[f"{j}.sdfc_enabled"] == "false" and d["wait_for_dynamics"] == "false"
+        assert d["joint"] == j and d[f"{j}.sdfc_enabled"] == "false" and d["wiring"] == "shm"
+        assert "wait_for_dynamics" not in d      # wiring shm: the driver reads the sim's mode from each frame
         assert not any(k.endswith("sdfc_enabled") and not k.startswith(j) for k in d)
     assert _args(by["sim_node"])["mode"] == "realtime"
     assert specs[-1].name == "sim_node" and specs[-1].stage == 1      # real time: physics starts last

@@ -9,6 +9,7 @@ processes. The graph (docs/INTERFACES.md):
   kinematics_node     sdfc_controller  M_k, G_k every 20 ms
   trajectory_node     sdfc_controller  setpoints(k) per tick
   joint_state_node    sdfc_controller  /joint_states, /robot_description
+  robot_state_node    sdfc_controller  /tf, /tf_static from the URDF and /joint_states (for RViz)
   model_feedforward_node
                       sdfc_controller  optional (--compensator model): the rigid-body current
                                        feedforward per tick, which the drivers add in place of
@@ -53,6 +54,7 @@ from sdfc.description import JOINTS
 from sdfc.errors import BringupError
 
 SOURCE_ROOT = pathlib.Path(__file__).resolve().parents[2]
+WIRINGS = ("shm", "dds")
 LAYOUTS = ("bus", "per-joint")
 COMPENSATORS = ("sdfc", "none", "model")
 # stop rank: lower ranks are stopped first and waited for before the next rank is signalled
@@ -118,7 +120,8 @@ class GraphOptions:
     ``model_feedforward`` True adds model_feedforward_node and sets the drivers'
     ``current_feedforward: true`` (compensator ``model``, with ``sdfc_enabled`` False);
     ``hold_at_tick`` (lock-step) makes the sim wait at that tick until the parameter is raised;
-    ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``extra`` adds
+    ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``wiring``: the motors'
+    wires, ``shm`` (shared memory, sdfc.wiring) or ``dds`` (a topic per tick); ``extra`` adds
     ``-p name:=value`` arguments per process name.
     """
 
@@ -133,7 +136,13 @@ class GraphOptions:
     storage: str = "mcap"
     max_ticks: int = 0
     hold_at_tick: int | None = None
+    wiring: str = "shm"
     extra: dict = field(default_factory=dict)
+
+    def wires(self) -> str:
+        """The motors' wires this graph uses: ``shm`` unless asked for ``dds`` or the model
+        compensator runs (its feedforward is a per-tick message that needs the DDS wiring)."""
+        return "dds" if self.model_feedforward else self.wiring
 
 
 def _p(name: str, value) -> list[str]:
@@ -165,6 +174,7 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         specs.append(node("sdfc_controller", "bag_recorder", ctl_cfg, "bag_recorder",
                           _p("path", opts.record_dir) + _p("storage", opts.storage), RANK_RECORDER))
     specs.append(node("sdfc_controller", "joint_state_node", ctl_cfg, "joint_state_node", []))
+    specs.append(node("sdfc_controller", "robot_state_node", ctl_cfg, "robot_state_node", []))
     specs.append(node("sdfc_controller", "kinematics_node", ctl_cfg, "kinematics_node", []))
     specs.append(node("sdfc_controller", "trajectory_node", ctl_cfg, "trajectory_node",
                       _p("initial_posture", opts.keyframe)))
@@ -173,14 +183,17 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         if opts.realtime:
             ff_args += _p("lockstep", False)   # free-running: from the newest driver state
         specs.append(node("sdfc_controller", "model_feedforward_node", ctl_cfg, "model_feedforward_node", ff_args))
+    wires = opts.wires()
+    if wires not in WIRINGS:
+        raise BringupError(f"wiring must be one of {', '.join(WIRINGS)}, got {wires!r}")
     groups = [("driver_bus", list(JOINTS))] if opts.driver_layout == "bus" else [(f"driver_{j}", [j]) for j in JOINTS]
     for name, joints in groups:
         args = _p("joints", joints) if len(joints) > 1 else _p("joint", joints[0])
-        args += _p("initial_keyframe", opts.keyframe)
+        args += _p("initial_keyframe", opts.keyframe) + _p("wiring", wires)
         if opts.gains_path:
             args += _p("sdfc_gains_file", str(opts.gains_path))
-        if opts.realtime:
-            args += _p("wait_for_dynamics", False)  # free-running: use the newest M_k, G_k
+        if opts.realtime and wires == "dds":
+            args += _p("wait_for_dynamics", False)  # free-running: use the newest M_k, G_k (shm: from the frame's mode)
         if opts.model_feedforward:
             args += _p("current_feedforward", True)
             if opts.realtime:
@@ -190,6 +203,9 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
                 args += _p(f"{j}.sdfc_enabled", False)
         specs.append(node("sdfc_driver", "driver_node", drv_cfg, name, args))
     sim_args = _p("mode", "realtime" if opts.realtime else "lockstep") + _p("keyframe", opts.keyframe)
+    sim_args += _p("wiring", wires)
+    if wires == "dds":
+        sim_args += _p("ground_truth_every_ticks", 1)   # the DDS graph's recorders want every tick
     if opts.seed is not None:
         sim_args += _p("seed", int(opts.seed))
     if opts.max_ticks:
@@ -461,6 +477,9 @@ def add_arguments(p) -> None:
                         "drivers' current feedforward in place of the SDFC")
     p.add_argument("--no-sdfc", action="store_true", help="switch the SDFC off in every joint "
                    "(the same as --compensator none)")
+    p.add_argument("--wiring", choices=WIRINGS, default="shm",
+                   help="the motors' wires between sim and drivers: shm (shared memory, default) or dds (a "
+                        "topic message per tick, slow: for inspection); --compensator model needs dds")
     p.add_argument("--max-ticks", type=int, default=0, help="lock-step: stop the graph after this many "
                    "ticks (0 = run until Ctrl-C)")
     p.add_argument("--log-dir", default=None, help="folder for the per-process logs "
@@ -477,7 +496,8 @@ def options_from_args(args) -> GraphOptions:
     return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
                         seed=args.seed, gains_path=gains, sdfc_enabled=compensator == "sdfc",
                         model_feedforward=compensator == "model",
-                        record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks)
+                        record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks,
+                        wiring=args.wiring)
 
 
 def cmd_bringup(args) -> int:
@@ -492,8 +512,8 @@ def cmd_bringup(args) -> int:
                      finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset())
     mode = "real time" if opts.realtime else "lock-step"
     comp = "model" if opts.model_feedforward else ("sdfc" if opts.sdfc_enabled else "none")
-    print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, compensator {comp}, "
-          f"keyframe {opts.keyframe}, "
+    print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, wiring {opts.wires()}, "
+          f"compensator {comp}, keyframe {opts.keyframe}, "
           f"gains {opts.gains_path or 'Table 6'}; logs in {run_dir}/ (Ctrl-C stops all)", file=sys.stderr)
     return sup.run()
 

@@ -185,3 +185,30 @@ def pack_ground_truth(tick: int, q, qd, i_motor, tau) -> list[float]:
 def unpack_ground_truth(data):
     tick, recs = _records(data, 4, "ground_truth")
     return tick, [r[0] for r in recs], [r[1] for r in recs], [r[2] for r in recs], [r[3] for r in recs]
+
+
+# --- batches: many ticks' rows in one message (telemetry at controller rates) -------------------
+def pack_batch(rows: Sequence[Sequence[float]]) -> list[float]:
+    """``[n_rows, row_width, row_1..., row_n...]``: rows of equal width (each one of the per-tick
+    arrays above, starting with its tick), so that a 1 kHz stream crosses DDS at 1 kHz / n."""
+    n = len(rows)
+    width = len(rows[0]) if n else 0
+    out = [float(n), float(width)]
+    for r in rows:
+        if len(r) != width:
+            raise FrameError(f"batch: rows of width {len(r)} and {width}")
+        out += r
+    return out
+
+
+def unpack_batch(data) -> list[list[float]]:
+    """The rows of :func:`pack_batch`; FrameError on a malformed array."""
+    if len(data) < 2:
+        raise FrameError(f"batch: length {len(data)} < 2")
+    n, width = data[0], data[1]
+    if n != int(n) or width != int(width) or n < 0 or width < 1 and n:
+        raise FrameError(f"batch: header {n!r}, {width!r} is not (n_rows, row_width)")
+    n, width = int(n), int(width)
+    if len(data) != 2 + n * width:
+        raise FrameError(f"batch: length {len(data)}, expected 2 + {n} x {width}")
+    return [list(data[2 + i * width:2 + (i + 1) * width]) for i in range(n)]

@@ -53,6 +53,8 @@ TICK_S = bus.TICK_S
 NS_PER_TICK = 1_000_000
 PER_TICK = ("sensor_frames", "setpoints", "driver_state", "ground_truth")
 TOPIC_GOALS = "/sdfc/trajectory/joint_trajectory"
+TOPIC_SIM_TELEMETRY = "/sdfc/sim/telemetry"            # sim_node, wiring shm
+TOPIC_DRIVER_TELEMETRY = "/sdfc/bus/driver_telemetry"  # driver_node, wiring shm
 TOPIC_STATUS = "/sdfc/trajectory/status"
 RAMP = tj.RampTimes(0.5, 1.0)   # the in-process Session's ramp (experiment 1: accel 0.5 s, decel 1 s)
 
@@ -77,6 +79,7 @@ class BusRecorder:
         self.gaps: list[tuple[str, int, int]] = []
         self.duplicates = 0
         self._driver_open: dict[int, dict[int, list[float]]] = {}
+        self._telemetry_open: dict[int, dict[int, list[float]]] = {}
         self.cond = threading.Condition()
 
     def _append(self, stream: str, tick: int, row, step: int = 1) -> None:
@@ -100,6 +103,37 @@ class BusRecorder:
             self._append(stream, tick, data, bus.KINEMATICS_PERIOD_TICKS)
         else:
             self._append(stream, tick, data)
+
+    def on_sim_telemetry(self, data) -> None:
+        """wiring shm: a batch of ``[tick, (hall, current) x 7, (q, qd, i_motor, tau) x 7]`` rows
+        (sim_node's /sdfc/sim/telemetry) -> the sensor_frames and ground_truth streams."""
+        n_f = 1 + len(bus.SENSOR_FIELDS) * len(JOINTS)
+        for row in bus.unpack_batch(data):
+            tick = int(row[0])
+            self._append("sensor_frames", tick, row[:n_f])
+            self._append("ground_truth", tick, [row[0]] + row[n_f:])
+
+    def on_driver_telemetry(self, data) -> None:
+        """wiring shm: a batch of ``[tick, (driver state fields, q_d, qd_d, qdd_d) x n]`` rows from
+        one driver node -> the driver_state and setpoints streams, joints merged across nodes."""
+        width = len(bus.DRIVER_STATE_FIELDS) + len(bus.SETPOINT_FIELDS)
+        n_state = len(bus.DRIVER_STATE_FIELDS)
+        for row in bus.unpack_batch(data):
+            tick = int(row[0])
+            if tick <= self.last["driver_state"]:
+                self.duplicates += 1
+                continue
+            records = self._telemetry_open.setdefault(tick, {})
+            for i in range(1, len(row), width):
+                records[int(row[i])] = row[i:i + width]
+            if len(records) == len(JOINTS):
+                del self._telemetry_open[tick]
+                state, setpoints = [float(tick)], [float(tick)]
+                for j in range(len(JOINTS)):
+                    state += records[j][:n_state]
+                    setpoints += records[j][n_state:]
+                self._append("driver_state", tick, state)
+                self._append("setpoints", tick, setpoints)
 
     def _on_driver_state(self, tick: int, data) -> None:
         width = len(bus.DRIVER_STATE_FIELDS)
@@ -138,14 +172,22 @@ class BusRecorder:
 class _Orchestrator(Node):
     """This process on the graph: records the bus, sends goals, sets the sim's hold."""
 
-    def __init__(self, recorder: BusRecorder, context: Context):
+    def __init__(self, recorder: BusRecorder, context: Context, wires: str = "shm"):
         super().__init__("sdfc_experiment", context=context)
         self.recorder = recorder
         deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         self.subs = {}
-        for stream in (*PER_TICK, "dynamics"):
-            self.subs[stream] = self.create_subscription(
-                Float64MultiArray, TOPIC_OF[stream], lambda msg, s=stream: recorder.on_array(s, msg.data), deep)
+        if wires == "dds":
+            for stream in (*PER_TICK, "dynamics"):
+                self.subs[stream] = self.create_subscription(
+                    Float64MultiArray, TOPIC_OF[stream], lambda msg, s=stream: recorder.on_array(s, msg.data), deep)
+        else:   # every tick's data comes in batches at controller rates
+            self.subs["sim_telemetry"] = self.create_subscription(
+                Float64MultiArray, TOPIC_SIM_TELEMETRY, lambda msg: recorder.on_sim_telemetry(msg.data), deep)
+            self.subs["driver_telemetry"] = self.create_subscription(
+                Float64MultiArray, TOPIC_DRIVER_TELEMETRY, lambda msg: recorder.on_driver_telemetry(msg.data), deep)
+            self.subs["dynamics"] = self.create_subscription(
+                Float64MultiArray, TOPIC_OF["dynamics"], lambda msg: recorder.on_array("dynamics", msg.data), deep)
         self.status_cond = threading.Condition()
         self.statuses: list[dict] = []
         self.create_subscription(String, TOPIC_STATUS, self._on_status, 100)
@@ -200,7 +242,8 @@ class RosGraph:
         env = bringup.child_environment(self.domain_id)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.node = _Orchestrator(self.recorder, self.context)
+        wires = opts.wires()
+        self.node = _Orchestrator(self.recorder, self.context, wires)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._spin_thread = threading.Thread(target=self._spin, name="sdfc_experiment", daemon=True)
@@ -215,9 +258,14 @@ class RosGraph:
         n_bag = 1 if opts.record_dir else 0
         n_ff = 1 if opts.model_feedforward else 0
         node = self.node
-        heard = {"sensor_frames": 1, "ground_truth": 1, "driver_state": n_drivers, "dynamics": 1}
-        listened = {bus.TOPIC_SENSOR_FRAMES: n_drivers + 1 + n_bag, bus.TOPIC_DRIVER_STATE: 2 + n_ff + n_bag,
-                    bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag, bus.TOPIC_DUTY: 1, "/joint_states": 1}
+        if wires == "dds":
+            heard = {"sensor_frames": 1, "ground_truth": 1, "driver_state": n_drivers, "dynamics": 1}
+            listened = {bus.TOPIC_SENSOR_FRAMES: n_drivers + 1 + n_bag, bus.TOPIC_DRIVER_STATE: 2 + n_ff + n_bag,
+                        bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag, bus.TOPIC_DUTY: 1, "/joint_states": 1}
+        else:   # the wires are shared memory; the drivers' state, /joint_states and dynamics are DDS
+            heard = {"sim_telemetry": 1, "driver_telemetry": n_drivers, "dynamics": 1}
+            listened = {bus.TOPIC_DRIVER_STATE: 1 + n_bag, bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag,
+                        "/joint_states": 1, TOPIC_SIM_TELEMETRY: 1 + n_bag, TOPIC_DRIVER_TELEMETRY: 1 + n_bag}
         published = {}
         if n_ff:   # model_feedforward_node publishes, every driver (and a recorder) listens
             listened[bus.TOPIC_FEEDFORWARD] = n_drivers + n_bag
@@ -453,7 +501,7 @@ class RosSession:
 # --- the entry point ------------------------------------------------------------------------------------------
 def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
             log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
-            progress=None, echo=None, **kwargs) -> tuple[dict, RunLog]:
+            progress=None, echo=None, wiring: str = "dds", **kwargs) -> tuple[dict, RunLog]:
     """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
     schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
     (driver layout, graph wall time, real-time factor, log folder).
@@ -470,7 +518,7 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     gains = str(gains_path) if gains_path else bringup.default_gains()
     limits = tj.JointLimits.from_description()
     opts = bringup.GraphOptions(
-        driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains,
+        driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring,
         sdfc_enabled=compensator == "sdfc", model_feedforward=compensator == "model",
         record_dir=str(record_dir) if record_dir else None, storage=storage,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
