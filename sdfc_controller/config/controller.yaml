@@ -11,7 +11,9 @@ trajectory_node:
     accel_time_s: 0.5              # experiment 1
     decel_time_s: 1.0              # experiment 1
     max_acceleration_rad_s2: [4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0]
-    lockstep: true                 # setpoints(k) on sensor_frames(k)
+    lockstep: false                # ticks on its clock, plans ahead (wiring shm); true: on sensor_frames(k) (wiring dds)
+    publish_setpoints: false       # wiring dds: true (setpoints(k) per tick); wiring shm: the drivers sample the plan
+    plan_lead_s: 0.03              # lockstep false: unstamped goals start 30 ms after the node's clock
     target_msg_type: JointState    # type of /sdfc/trajectory/target
     status_rate_hz: 10.0
     # control_msgs/action/FollowJointTrajectory and ~/controller_state (as the joint_trajectory_controller's)

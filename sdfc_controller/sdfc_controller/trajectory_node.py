@@ -97,9 +97,15 @@ PARAMETERS = (
     ("max_acceleration_rad_s2", [4.0] * 7, param(
         _P.PARAMETER_DOUBLE_ARRAY, "Per-joint acceleration limits J1..J7 [rad/s^2]: goals needing more are "
         "rejected; also the ramp rates when ramp = 'limits'", constraints="7 values, each in (0, 100]")),
-    ("lockstep", True, param(
-        _P.PARAMETER_BOOL, "true: publish setpoints(k) on receipt of sensor_frames(k); false: every 1 ms of "
-        "the node's clock", read_only=True)),
+    ("lockstep", False, param(
+        _P.PARAMETER_BOOL, "true: run tick k on receipt of sensor_frames(k) (the DDS wiring); false: every 1 ms of "
+        "the node's clock (the shared-memory wiring: the drivers sample /sdfc/trajectory/plan)", read_only=True)),
+    ("publish_setpoints", False, param(
+        _P.PARAMETER_BOOL, "publish /sdfc/bus/setpoints every tick (the DDS wiring's drivers need them; with the "
+        "shared-memory wiring the drivers sample the plan and this is false)", read_only=True)),
+    ("plan_lead_s", 0.03, double_param(
+        "lockstep false: an unstamped goal starts this long after the node's clock, so that its plan reaches "
+        "the drivers before it starts [s] (/clock comes at 100 Hz)", 0.0, 10.0, read_only=True)),
     ("target_msg_type", "JointState", param(
         _P.PARAMETER_STRING, "Message type of /sdfc/trajectory/target: JointState or JointTrajectory "
         "(one point)", read_only=True, constraints="one of: JointState, JointTrajectory")),
@@ -142,6 +148,7 @@ class _Pending:
         self.start_ns = start_ns  # None: the next tick processed
         self.make = make
         self.action = action      # _ActionGoal of an action goal, else None
+        self.planned: Trajectory | None = None   # planned and published at acceptance (start time known)
 
 
 class _Tolerances:
@@ -226,6 +233,10 @@ class TrajectoryNode(Node):
         self._epoch = 0
         self._next_plan_id = 1
         self._plans = sdfc_plan.PlanBuffer(q0)
+        self._published: list[Trajectory] = []   # the newest trajectories already sent as plans
+        self._publish_setpoints = self.get_parameter("publish_setpoints").value
+        self._lead_ticks = 0 if self.get_parameter("lockstep").value else int(
+            math.ceil(self.get_parameter("plan_lead_s").value / TICK_S - 1e-9))
         # action goals not yet ended (by goal id), the one whose trajectory runs, validated requests
         self._actions: dict[int, _ActionGoal] = {}
         self._active_action: _ActionGoal | None = None
@@ -357,6 +368,9 @@ class TrajectoryNode(Node):
             self.get_logger().warning(f"goal {goal_id}: start time {start_ns * 1e-9:.4f} s is not after the last "
                                       f"tick processed ({self._last_tick} ms): starting at the next tick")
             start_ns = None
+        if start_ns is None and self._lead_ticks:   # free-running: ahead of the drivers by the lead
+            now = self.get_clock().now().nanoseconds // NS_PER_TICK
+            start_ns = (max(now, -1 if self._last_tick is None else self._last_tick) + self._lead_ticks) * NS_PER_TICK
         return start_ns
 
     def _accept(self, pending: _Pending) -> None:
@@ -365,6 +379,15 @@ class TrajectoryNode(Node):
             self._cancel_pending(f"replaced by goal {pending.goal_id} before it started")
         self._pending = pending
         goal, start_ns = pending.goal, pending.start_ns
+        if start_ns is not None:   # planned now, published now: the drivers switch at its start tick
+            t0 = self._start_time(start_ns)
+            try:
+                g = goal if pending.make is None else pending.make(self._generator, self._rest_at(t0))
+                pending.planned = self._plan(g, t0)
+            except TrajectoryError:
+                pending.planned = None   # planned again at the start (and rejected there with the reason)
+            else:
+                self._publish_plan(pending.planned)
         self.get_logger().info(f"goal {pending.goal_id} accepted{' (action)' if pending.action else ''}: "
                                f"{len(goal.positions)} point(s), "
                                f"{'timed' if goal.times_s else f'speed fraction {goal.speed_fraction:g}'}"
@@ -423,7 +446,16 @@ class TrajectoryNode(Node):
     def _cancel_pending(self, reason: str) -> None:
         if self._pending is not None:
             self._end(self._pending.goal_id, "cancelled", 0.0, reason)
-            self._pending = None
+            self._drop_pending()
+
+    def _drop_pending(self) -> None:
+        """Forget the pending goal; if its plan went out, send the current trajectory from its start
+        on, so that the drivers do not run a goal that will not run (a plan replaces what starts at
+        or after its t_begin)."""
+        p, self._pending = self._pending, None
+        if p is not None and p.planned is not None:
+            t0 = p.planned.t_begin
+            self._publish_plan(Trajectory(self._traj.q_hold, t0, self._traj.segments))
 
     # --- FollowJointTrajectory -------------------------------------------------------------------
     def _action_server_name(self) -> str:
@@ -556,7 +588,7 @@ class TrajectoryNode(Node):
             self._end(other.goal_id, "cancelled", progress, f"preempted by action goal {goal_id}",
                       action=("aborted", _R.INVALID_GOAL, TEXT_PREEMPTED))
             if self._pending is not None and self._pending.goal_id == other.goal_id:
-                self._pending = None
+                self._drop_pending()
         self._actions[goal_id] = ag
         self._accept(_Pending(goal_id, goal, start_ns, make=make, action=ag))
 
@@ -569,7 +601,7 @@ class TrajectoryNode(Node):
         self.get_logger().info(f"goal {ag.goal_id}: cancel requested by the action client")
         canceled = ("canceled", _R.SUCCESSFUL, "")
         if self._pending is not None and self._pending.goal_id == ag.goal_id:
-            self._pending = None
+            self._drop_pending()
             self._end(ag.goal_id, "cancelled", 0.0, "cancel requested before it started", action=canceled)
         else:
             self._end(ag.goal_id, "cancelled", self._traj.progress((self._last_tick or 0) * TICK_S),
@@ -722,7 +754,8 @@ class TrajectoryNode(Node):
 
     def _tick(self, k: int) -> None:
         if self._last_tick is not None and k == self._last_tick:  # a repeated frame: same answer
-            self._pub_setpoints.publish(bus_array("setpoints", self._last_setpoints))
+            if self._publish_setpoints and self._last_setpoints is not None:
+                self._pub_setpoints.publish(bus_array("setpoints", self._last_setpoints))
             return
         before = self._traj
         if self._last_tick is not None and k < self._last_tick:
@@ -754,8 +787,11 @@ class TrajectoryNode(Node):
             self._pending = None
             t0 = self._start_time(p.start_ns, k)
             try:
-                goal = p.goal if p.make is None else p.make(self._generator, self._rest_at(t0))
-                traj = self._plan(goal, t0)
+                if p.planned is not None:
+                    traj = p.planned
+                else:
+                    goal = p.goal if p.make is None else p.make(self._generator, self._rest_at(t0))
+                    traj = self._plan(goal, t0)
             except TrajectoryError as exc:  # the state changed since receipt (stop, hold)
                 self._end(p.goal_id, "aborted", 0.0, f"cannot start: {exc}")
                 self._reject(p.goal_id, str(exc))
@@ -776,20 +812,24 @@ class TrajectoryNode(Node):
                     self._end(self._goal_id, "succeeded", 1.0, "reached the goal")
                 self._mode = self._outcome  # "succeeded", or how it ended while it ran (preempted)
         self._last_tick = k
-        if self._traj is not before:
-            self._publish_plan()
-        q, qd, qdd = self._traj.sample(t)
-        self._last_setpoints = bus.pack_setpoints(k, q, qd, qdd)
-        self._pub_setpoints.publish(bus_array("setpoints", self._last_setpoints))
+        if self._traj is not before and not any(self._traj is x for x in self._published):
+            self._publish_plan(self._traj)
+        if self._publish_setpoints:
+            q, qd, qdd = self._traj.sample(t)
+            self._last_setpoints = bus.pack_setpoints(k, q, qd, qdd)
+            self._pub_setpoints.publish(bus_array("setpoints", self._last_setpoints))
         if self._status_key() != self._last_status_key:
             self._publish_status()
 
-    def _publish_plan(self) -> None:
-        """The trajectory in force from its t_begin on, as every driver will sample it."""
+    def _publish_plan(self, traj: Trajectory | None = None) -> None:
+        """A trajectory in force from its t_begin on (default: the current one), as every driver
+        will sample it."""
+        traj = self._traj if traj is None else traj
         plan_id = self._next_plan_id
         self._next_plan_id += 1
-        data = sdfc_plan.pack(plan_id, self._epoch, self._traj)
-        self._plans.add(plan_id, self._traj)
+        self._published = (self._published + [traj])[-8:]
+        data = sdfc_plan.pack(plan_id, self._epoch, traj)
+        self._plans.add(plan_id, traj)
         self._pub_plan.publish(Float64MultiArray(layout=MultiArrayLayout(
             dim=[MultiArrayDimension(label="plan", size=len(data), stride=len(data))]), data=data))
 
@@ -812,6 +852,7 @@ class TrajectoryNode(Node):
             "tick": self._last_tick,
             "last_rejection": self._rejection,
             "last_result": self._result,
+            "plan_id": self._next_plan_id - 1,   # the newest plan sent on /sdfc/trajectory/plan
         }
 
     def _status_key(self):

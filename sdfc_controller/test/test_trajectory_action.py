@@ -56,6 +56,7 @@ class Arm:
 
         overrides = [Parameter("accel_time_s", value=RAMP[0]), Parameter("decel_time_s", value=RAMP[1]),
                      Parameter("max_acceleration_rad_s2", value=[ACC_MAX] * 7)]
+        params = {"lockstep": True, "publish_setpoints": True, **params}   # ticks from sensor_frames
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.rig = rig
         self.node = rig.add(TrajectoryNode(context=rig.context, parameter_overrides=overrides))

@@ -31,6 +31,7 @@ class Driver:
 
         overrides = [Parameter("accel_time_s", value=RAMP[0]), Parameter("decel_time_s", value=RAMP[1]),
                      Parameter("max_acceleration_rad_s2", value=[ACC_MAX] * 7)]
+        params = {"lockstep": True, "publish_setpoints": True, **params}   # the DDS wiring's tick source
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.rig = rig
         self.node = rig.add(TrajectoryNode(context=rig.context, parameter_overrides=overrides))

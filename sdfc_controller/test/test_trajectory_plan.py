@@ -30,6 +30,7 @@ def test_the_plan_samples_the_published_setpoints_to_the_bit(rig):
     from sdfc_controller.trajectory_node import TrajectoryNode
 
     node = rig.add(TrajectoryNode(context=rig.context, parameter_overrides=[
+        Parameter("lockstep", value=True), Parameter("publish_setpoints", value=True),
         Parameter("initial_posture", value="P1"), Parameter("accel_time_s", value=0.1),
         Parameter("decel_time_s", value=0.2), Parameter("max_acceleration_rad_s2", value=[12.0] * 7)]))
     p = rig.probe

@@ -229,9 +229,13 @@ class DriverNode(Node):
         self._outbox: collections.deque = collections.deque()
         self._batch: list[list[float]] = []
         self._outbox_guard = self.create_guard_condition(self._drain_outbox)
-        self.pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, qos)
+        # transient local: a recorder or orchestrator that matches late still gets the last batches
+        self.pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, QoSProfile(
+            depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         plan_qos = QoSProfile(depth=8, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_plan_ack = self.create_publisher(Float64MultiArray, plan.TOPIC_ACK, qos)
         self.create_subscription(Float64MultiArray, plan.TOPIC, self._on_plan, plan_qos)
         self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
         self.harness_driver = None
@@ -250,6 +254,7 @@ class DriverNode(Node):
             return
         with self._plans_lock:
             self.plans.add(plan_id, traj)
+        self.pub_plan_ack.publish(Float64MultiArray(data=[float(plan_id)] + [float(j) for j in self.backend.joint_indices]))
 
     def _on_dynamics_shm(self, msg: Float64MultiArray) -> None:
         try:

@@ -61,6 +61,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import SetBool, Trigger
@@ -76,6 +77,8 @@ N = len(JOINTS)
 MODES = ("lockstep", "realtime")
 WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/sim/telemetry"
+TELEMETRY_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
 _P = ParameterType
 
@@ -282,12 +285,14 @@ class SimNode(Node):
         sys.setswitchinterval(1e-4)   # the tick thread gets the GIL within 0.1 ms of its wake-up, not 5 ms
         self.harness = wiring.HarnessSim.create(g("wiring_name") or None, mode=mode, hold_ticks=g("hold_ticks"),
                                                 driver_timeout_ms=g("driver_timeout_ms"))
-        self._pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, 10)
+        # transient local: a recorder or orchestrator that matches late still gets the last batches
+        self._pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, TELEMETRY_QOS)
         self._clock_every = g("clock_every_ticks")
         self._batch_ticks = g("telemetry_batch_ticks")
         self._truth_every = g("ground_truth_every_ticks")
         self._outbox: collections.deque = collections.deque()   # (kind, payload) for the executor
         self._batch: list[list[float]] = []
+        self._last_row_tick = -1
         self._outbox_guard = self.create_guard_condition(self._drain_outbox)
         self._reset_request = False
         self._timing_reported = (0, 0, 0)
@@ -296,34 +301,41 @@ class SimNode(Node):
         loop = self._shm_lockstep_loop if mode == "lockstep" else self._shm_realtime_loop
         self._rt_thread = threading.Thread(target=loop, name="sim_wiring", daemon=True)
 
-    def _frames_and_publish(self, deadline_ns: int = 0) -> list:
-        """Read the plant's frames of the current tick and put them on the wires (lock held)."""
-        frames = self.plant.sensor_frames()
-        self.harness.publish(self.plant.tick, [f.hall_code for f in frames], [f.current_a for f in frames],
-                             deadline_ns=deadline_ns)
-        return frames
-
-    def _shm_step(self, frames, duties) -> None:
-        """Tick k's bookkeeping for DDS (outbox), then the plant's step into tick k+1 (lock held)."""
-        k = self.plant.tick
+    def _frames_and_publish(self, deadline_ns: int = 0) -> None:
+        """Put the plant's frames of the current tick k on the wires, and queue tick k's telemetry
+        row (frames and truth at the start of tick k, as the in-process RunLog records them) and
+        its decimated ground truth (lock held)."""
+        plant = self.plant
+        k = plant.tick
+        frames = plant.sensor_frames()
+        halls = [f.hall_code for f in frames]
+        currents = [f.current_a for f in frames]
+        self.harness.publish(k, halls, currents, deadline_ns=deadline_ns)
+        if k == self._last_row_tick:   # a re-publish of the same tick (a late driver): queued already
+            return
+        self._last_row_tick = k
         post = False
         if self._batch_ticks or (self._truth_every and k % self._truth_every == 0):
-            t = self.plant.truth()
+            t = plant.truth()
+            truth = bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)
             if self._batch_ticks:
-                row = bus.pack_sensor_frames(k, [f.hall_code for f in frames], [f.current_a for f in frames])
-                row += bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)[1:]
-                self._batch.append(row)
+                self._batch.append(bus.pack_sensor_frames(k, halls, currents) + truth[1:])
                 if len(self._batch) >= self._batch_ticks:
                     self._outbox.append(("telemetry", self._batch))
                     self._batch = []
                     post = True
             if self._truth_every and k % self._truth_every == 0:
-                self._outbox.append(("truth", bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a,
-                                                                    t.tau_motor_joint_nm)))
+                self._outbox.append(("truth", truth))
                 post = True
+        if post:
+            self._outbox_guard.trigger()
+
+    def _shm_step(self, duties) -> None:
+        """The plant's step from tick k into k+1 with the drivers' duties; /clock (lock held)."""
         self.plant.step(duties)
         if self._first_tick_wall is None:
             self._first_tick_wall = time.monotonic()
+        post = False
         if self.plant.tick % self._clock_every == 0:
             self._outbox.append(("clock", self.plant.tick))
             post = True
@@ -368,6 +380,7 @@ class SimNode(Node):
         self.plant.reset(self.get_parameter("keyframe").value, seed=self.get_parameter("seed").value)
         self.harness.reset_epoch()
         self._batch = []
+        self._last_row_tick = -1
         self.finished = False
         self._outbox.append(("clock", 0))
         self._outbox_guard.trigger()
@@ -385,7 +398,7 @@ class SimNode(Node):
                 with self._lock:
                     if self._reset_request:
                         self._do_reset()
-                    frames = self._frames_and_publish()
+                    self._frames_and_publish()
                     k = self.plant.tick
                 waited = 0.0
                 while True:
@@ -403,8 +416,6 @@ class SimNode(Node):
                             waited = 0.0
                             with self._lock:
                                 self._frames_and_publish()   # wakes a driver that attached late
-                else:
-                    duties = None
                 if self._rt_stop.is_set():
                     return
                 with self._cv:
@@ -419,7 +430,7 @@ class SimNode(Node):
                         return
                     if self._reset_request:
                         continue
-                    self._shm_step(frames, duties)
+                    self._shm_step(duties)
         except Exception as exc:  # noqa: BLE001 (report, do not die silently)
             if not self._rt_stop.is_set():
                 self._outbox.append(("warn", f"tick loop stopped: {type(exc).__name__}: {exc}"))
@@ -436,7 +447,7 @@ class SimNode(Node):
         clock = wiring.TickClock()
         stats = self.lateness
         with self._lock:
-            frames = self._frames_and_publish(clock.deadline_ns)
+            self._frames_and_publish(clock.deadline_ns)
         try:
             with wiring.gc_paused():
                 while not self._rt_stop.is_set():
@@ -444,14 +455,14 @@ class SimNode(Node):
                     with self._lock:
                         if self._reset_request:
                             self._do_reset()
-                            frames = self._frames_and_publish(clock.deadline_ns)
+                            self._frames_and_publish(clock.deadline_ns)
                             continue
                         if self.paused or self.finished:
                             continue
                         stats.record(late)
                         duties = h.take_duties()
-                        self._shm_step(frames, duties)
-                        frames = self._frames_and_publish(clock.deadline_ns)
+                        self._shm_step(duties)
+                        self._frames_and_publish(clock.deadline_ns)
         except Exception as exc:  # noqa: BLE001
             if not self._rt_stop.is_set():
                 self._outbox.append(("warn", f"tick loop stopped: {type(exc).__name__}: {exc}"))

@@ -56,7 +56,8 @@ def _start(module, *ros_args):
 
 @pytest.fixture
 def graph():
-    procs = [_start("trajectory_node", "-p", "accel_time_s:=0.3", "-p", "decel_time_s:=0.6"),
+    procs = [_start("trajectory_node", "-p", "accel_time_s:=0.3", "-p", "decel_time_s:=0.6", "-p", "lockstep:=true",
+                    "-p", "publish_setpoints:=true"),
              _start("kinematics_node")]
     yield procs
     for p in procs:

@@ -176,8 +176,10 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     specs.append(node("sdfc_controller", "joint_state_node", ctl_cfg, "joint_state_node", []))
     specs.append(node("sdfc_controller", "robot_state_node", ctl_cfg, "robot_state_node", []))
     specs.append(node("sdfc_controller", "kinematics_node", ctl_cfg, "kinematics_node", []))
-    specs.append(node("sdfc_controller", "trajectory_node", ctl_cfg, "trajectory_node",
-                      _p("initial_posture", opts.keyframe)))
+    traj_args = _p("initial_posture", opts.keyframe)
+    if opts.wires() == "dds":   # tick k on sensor_frames(k), setpoints(k) per tick for the drivers
+        traj_args += _p("lockstep", True) + _p("publish_setpoints", True)
+    specs.append(node("sdfc_controller", "trajectory_node", ctl_cfg, "trajectory_node", traj_args))
     if opts.model_feedforward:
         ff_args = _p("initial_posture", opts.keyframe)
         if opts.realtime:

@@ -30,6 +30,7 @@ from sdfc.errors import FrameError
 from sdfc.trajectory import N_JOINTS, TICK_S, Segment, Trajectory, _Phase
 
 TOPIC = "/sdfc/trajectory/plan"   # trajectory node -> drivers (transient local, reliable)
+TOPIC_ACK = "/sdfc/trajectory/plan_ack"   # drivers -> orchestrators: [plan_id, joint_index...] on receipt
 KINDS = ("move", "dwell", "stop")
 _SEG_FIXED = 1 + 1 + 2 * N_JOINTS + 3 + N_JOINTS + 1   # kind .. n_phases
 
@@ -99,8 +100,8 @@ def trajectory_from_floats(data: Sequence[float]) -> tuple[Trajectory, int]:
         segments.append(_restore_segment(KINDS[int(kind_i)], t_start, q_start, delta, decel, duration, s_end,
                                          q_end, phases))
     starts = [s.t_start for s in segments]
-    if starts != sorted(starts) or (starts and starts[0] < t_begin):
-        raise FrameError("plan: segments are not in time order from t_begin")
+    if starts != sorted(starts):   # (a continuation plan may hold segments that began before t_begin)
+        raise FrameError("plan: segments are not in time order")
     return Trajectory(q_hold, t_begin, segments), i
 
 

@@ -43,7 +43,7 @@ from std_msgs.msg import Float64MultiArray, Header, String
 from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from sdfc import bags, bringup, bus, description, experiments
+from sdfc import bags, bringup, bus, description, experiments, plan
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError, ConfigError, TrajectoryError
@@ -181,15 +181,19 @@ class _Orchestrator(Node):
             for stream in (*PER_TICK, "dynamics"):
                 self.subs[stream] = self.create_subscription(
                     Float64MultiArray, TOPIC_OF[stream], lambda msg, s=stream: recorder.on_array(s, msg.data), deep)
-        else:   # every tick's data comes in batches at controller rates
+        else:   # every tick's data comes in batches at controller rates (transient local: none is missed)
+            kept = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.subs["sim_telemetry"] = self.create_subscription(
-                Float64MultiArray, TOPIC_SIM_TELEMETRY, lambda msg: recorder.on_sim_telemetry(msg.data), deep)
+                Float64MultiArray, TOPIC_SIM_TELEMETRY, lambda msg: recorder.on_sim_telemetry(msg.data), kept)
             self.subs["driver_telemetry"] = self.create_subscription(
-                Float64MultiArray, TOPIC_DRIVER_TELEMETRY, lambda msg: recorder.on_driver_telemetry(msg.data), deep)
+                Float64MultiArray, TOPIC_DRIVER_TELEMETRY, lambda msg: recorder.on_driver_telemetry(msg.data), kept)
             self.subs["dynamics"] = self.create_subscription(
                 Float64MultiArray, TOPIC_OF["dynamics"], lambda msg: recorder.on_array("dynamics", msg.data), deep)
         self.status_cond = threading.Condition()
         self.statuses: list[dict] = []
+        self.plan_acks = [0] * len(JOINTS)   # per joint: the newest plan id its driver took (wiring shm)
+        self.create_subscription(Float64MultiArray, plan.TOPIC_ACK, self._on_plan_ack, 100)
         self.create_subscription(String, TOPIC_STATUS, self._on_status, 100)
         self.pub_goal = self.create_publisher(JointTrajectory, TOPIC_GOALS, 10)
         self.pub_events = self.create_publisher(String, bags.TOPIC_EVENTS, 10)
@@ -198,6 +202,17 @@ class _Orchestrator(Node):
         self.pub_meta = self.create_publisher(String, bags.TOPIC_META, latched)
         self.clients_ = {n: self.create_client(SetParameters, f"/{n}/set_parameters")
                          for n in ("sim_node", "trajectory_node")}
+
+    def _on_plan_ack(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) < 2:
+            return
+        pid = int(msg.data[0])
+        with self.status_cond:
+            for j in msg.data[1:]:
+                j = int(j)
+                if 0 <= j < len(self.plan_acks) and pid > self.plan_acks[j]:
+                    self.plan_acks[j] = pid
+            self.status_cond.notify_all()
 
     def _on_status(self, msg: String) -> None:
         try:
@@ -386,7 +401,11 @@ class RosGraph:
                     if rej.get("goal_id") == goal_id:
                         raise TrajectoryError(f"trajectory_node rejected the goal for tick {k0}: {rej.get('reason')}")
                     if s.get("pending_goal_id") == goal_id:
-                        return
+                        if self.opts.wires() == "dds":
+                            return
+                        pid = s.get("plan_id") or 0   # shm: every driver has the goal's plan before the release
+                        if min(self.node.plan_acks) >= pid:
+                            return
                 self.node.status_cond.wait(0.2)
             self._check_children()
             if time.monotonic() > end:
@@ -501,7 +520,7 @@ class RosSession:
 # --- the entry point ------------------------------------------------------------------------------------------
 def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
             log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
-            progress=None, echo=None, wiring: str = "dds", **kwargs) -> tuple[dict, RunLog]:
+            progress=None, echo=None, wiring: str = "shm", **kwargs) -> tuple[dict, RunLog]:
     """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
     schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
     (driver layout, graph wall time, real-time factor, log folder).
