@@ -17,6 +17,8 @@ tick completed in the last second although driver states came, or on bad frames)
 """
 from __future__ import annotations
 
+import time
+
 import pathlib
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -45,6 +47,7 @@ PARAMETERS = (
         read_only=True)),
 )
 MAX_OPEN_TICKS = 50  # incomplete ticks kept while waiting for the remaining joints
+RESTART_TICKS = 100    # a tick this far behind the last one (or tick 0) is a simulator reset
 
 
 def robot_description_qos() -> QoSProfile:
@@ -67,6 +70,9 @@ class JointStateNode(Node):
         self._open: dict[int, dict[int, bus.DriverState]] = {}
         self._last_complete: int | None = None
         self.dropped_ticks = 0
+        self.restarts = 0   # simulator resets seen (the tick went back)
+        self._last_msg = None      # the newest /joint_states, re-sent when a held graph repeats its tick
+        self._last_resend = 0.0
         self.published = 0
         self.bad_frames = 0
         self._received = 0   # driver_state messages since the last diagnostics
@@ -109,7 +115,19 @@ class JointStateNode(Node):
             return
         self._received += 1
         if self._last_complete is not None and tick <= self._last_complete:
-            return  # late records of a tick already published or dropped
+            if (tick == 0 and self._last_complete > 0) or tick < self._last_complete - RESTART_TICKS:   # a sim reset
+                self.get_logger().warning(f"driver_state went back from tick {self._last_complete} to {tick}: "
+                                          f"simulator reset, starting over")
+                self._open.clear()
+                self._last_complete = None
+                self.restarts += 1
+            else:
+                if tick == self._last_complete and self._last_msg is not None:
+                    now = time.monotonic()   # a held graph's drivers repeat their state: so do we, for
+                    if now - self._last_resend > 0.1:   # a kinematics node that matched late
+                        self._last_resend = now
+                        self._pub.publish(self._last_msg)
+                return  # late records of a tick already published or dropped
         records = self._open.setdefault(tick, {})
         for s in states:
             if not 0 <= s.joint_index < len(self._joints):
@@ -136,10 +154,11 @@ class JointStateNode(Node):
             return
         self.published += 1
         st = [records[i] for i in range(len(self._joints))]
-        self._pub.publish(JointState(
+        self._last_msg = JointState(
             header=Header(stamp=stamp_of_tick(tick)), name=list(self._joints),
             position=[s.q_hall_rad for s in st], velocity=[s.qd_filtered_rad_s for s in st],
-            effort=[c * s.i_total_a for c, s in zip(self._torque_per_amp, st)]))
+            effort=[c * s.i_total_a for c, s in zip(self._torque_per_amp, st)])
+        self._pub.publish(self._last_msg)
 
     def _publish_diagnostics(self) -> None:
         received, completed, self._received, self._completed = self._received, self._completed, 0, 0

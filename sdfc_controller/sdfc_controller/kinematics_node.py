@@ -18,6 +18,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header
 
@@ -54,7 +55,10 @@ class KinematicsNode(Node):
         self._compute_us: list[float] = []  # since the last diagnostics message
         self._max_us = 0.0
         self._last_tick: int | None = None
-        self._pub_dynamics = self.create_publisher(Float64MultiArray, bus.TOPIC_DYNAMICS, 10)
+        # transient local: a driver that matches late (a held lock-step graph) still gets dynamics(k)
+        self._pub_dynamics = self.create_publisher(Float64MultiArray, bus.TOPIC_DYNAMICS, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._pub_compute = self.create_publisher(Float64, "~/compute_time_us", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, 50)

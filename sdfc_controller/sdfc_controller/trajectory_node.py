@@ -66,6 +66,7 @@ TOPIC_JOINT_STATES = "/joint_states"
 ACTION_NAME = "/sdfc_arm_controller/follow_joint_trajectory"
 
 RAMPS = ("times", "limits")
+RESTART_TICKS = 100   # lockstep false: the clock this far behind the last tick is a simulator reset
 # how a goal ends (the status' last_result.outcome, and its state once the goal is over)
 ENDED = ("succeeded", "stopped", "cancelled", "aborted")
 TARGET_TYPES = ("JointState", "JointTrajectory")
@@ -749,8 +750,8 @@ class TrajectoryNode(Node):
 
     def _on_timer(self) -> None:
         tick = self.get_clock().now().nanoseconds // NS_PER_TICK
-        if self._last_tick is None or tick > self._last_tick:
-            self._tick(tick)
+        if self._last_tick is None or tick > self._last_tick or tick < self._last_tick - RESTART_TICKS:
+            self._tick(tick)   # (far behind: the simulator was reset; _tick starts over)
 
     def _tick(self, k: int) -> None:
         if self._last_tick is not None and k == self._last_tick:  # a repeated frame: same answer

@@ -237,7 +237,11 @@ class DriverNode(Node):
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_plan_ack = self.create_publisher(Float64MultiArray, plan.TOPIC_ACK, qos)
         self.create_subscription(Float64MultiArray, plan.TOPIC, self._on_plan, plan_qos)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
+        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, QoSProfile(
+            depth=g("queue_depth").value, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))   # the kinematics' last dynamics, also when matched late
+        self._last_state = None      # the newest driver_state, repeated while the sim holds (see _shm_loop)
+        self._last_state_sent = 0.0
         self.harness_driver = None
         self.epoch = 0
         self.epochs_seen = 0
@@ -324,6 +328,11 @@ class DriverNode(Node):
                         self._outbox.append(("telemetry", self._batch))
                         self._batch = []
                         self._outbox_guard.trigger()
+                    now = time.monotonic()
+                    if self._last_state is not None and now - self._last_state_sent > 0.1:
+                        self._last_state_sent = now      # and repeat our state for nodes that matched late
+                        self._outbox.append(("state", self._last_state))
+                        self._outbox_guard.trigger()
                     continue
                 k = f.tick
                 realtime = f.mode == "realtime"
@@ -380,7 +389,9 @@ class DriverNode(Node):
         """Driver state every state_every_ticks and on the kinematics grid; telemetry batches."""
         post = False
         if k % self._state_every == 0 or k % bus.KINEMATICS_PERIOD_TICKS == 0:
-            self._outbox.append(("state", bus.pack_driver_state(k, states)))
+            self._last_state = bus.pack_driver_state(k, states)
+            self._last_state_sent = time.monotonic()
+            self._outbox.append(("state", self._last_state))
             post = True
         if self._batch_ticks:
             row = [float(k)]

@@ -172,10 +172,29 @@ def test_a_dying_child_is_reported_and_stops_the_rest_with_exit_code_1(tmp_path)
 
 
 # --- the real graph -------------------------------------------------------------------------------------
+_STARTED: list = []
+
+
+@pytest.fixture(autouse=True)
+def _no_graph_outlives_its_test():
+    """A failed test must not leave its graph running (it would talk on the next test's domain)."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+
+
 def _bringup(tmp_path, *extra):
     log_dir = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "sdfc.bringup", "--log-dir", str(log_dir), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    _STARTED.append(proc)
     return proc, log_dir
 
 
@@ -212,7 +231,9 @@ def test_lockstep_graph_runs_and_a_killed_child_stops_it(tmp_path):
                              lambda m: stamps.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), 100)
     try:
         deadline = time.monotonic() + 60
-        while not (clock and clock[-1] >= 1.0 and len(stamps) >= 5):
+        traj_log = log_dir / "trajectory_node.log"   # started last: up when it holds its posture
+        while not (clock and clock[-1] >= 1.0 and len(stamps) >= 5 and traj_log.exists()
+                   and "holding posture" in traj_log.read_text()):
             assert proc.poll() is None, proc.communicate()[0]
             assert time.monotonic() < deadline, f"no progress: clock {clock[-1:]}, {len(stamps)} joint states"
             ex.spin_once(timeout_sec=0.05)
@@ -224,7 +245,8 @@ def test_lockstep_graph_runs_and_a_killed_child_stops_it(tmp_path):
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     pids = _pids(log_dir)
-    assert set(pids) == {"sim_node", "driver_bus", "kinematics_node", "trajectory_node", "joint_state_node"}
+    assert set(pids) == {"sim_node", "driver_bus", "kinematics_node", "trajectory_node", "joint_state_node",
+                         "robot_state_node"}
     os.kill(pids["kinematics_node"], signal.SIGKILL)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode != 0, out
@@ -249,7 +271,7 @@ def test_one_sigint_stops_every_process_with_exit_code_0(tmp_path):
         time.sleep(0.2)
     time.sleep(1.0)
     pids = _pids(log_dir)
-    assert len(pids) == 4 + len(JOINTS)
+    assert len(pids) == 5 + len(JOINTS)   # sim, 4 controller nodes incl. robot_state_node, 7 drivers
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out

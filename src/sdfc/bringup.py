@@ -38,6 +38,7 @@ stop on request exits 0 when every child exited 0.
 from __future__ import annotations
 
 import argparse
+import itertools
 import collections
 import json
 import os
@@ -137,6 +138,7 @@ class GraphOptions:
     max_ticks: int = 0
     hold_at_tick: int | None = None
     wiring: str = "shm"
+    wiring_name: str | None = None
     extra: dict = field(default_factory=dict)
 
     def wires(self) -> str:
@@ -151,6 +153,15 @@ def _p(name: str, value) -> list[str]:
     elif isinstance(value, (list, tuple)):
         value = "[" + ",".join(str(v) for v in value) + "]"
     return ["-p", f"{name}:={value}"]
+
+
+_HARNESS_COUNT = itertools.count()
+
+
+def _unique_harness_name() -> str:
+    """``sdfc_<domain>_<pid>_<n>``: unique on this machine for each graph this process starts."""
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    return f"sdfc_{domain}_{os.getpid()}_{next(_HARNESS_COUNT)}"
 
 
 def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
@@ -188,10 +199,15 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     wires = opts.wires()
     if wires not in WIRINGS:
         raise BringupError(f"wiring must be one of {', '.join(WIRINGS)}, got {wires!r}")
+    # a harness of its own for every graph this process starts: a graph left running elsewhere on
+    # the same domain cannot take its wires (a name the user chose is kept)
+    harness = opts.wiring_name or _unique_harness_name()
     groups = [("driver_bus", list(JOINTS))] if opts.driver_layout == "bus" else [(f"driver_{j}", [j]) for j in JOINTS]
     for name, joints in groups:
         args = _p("joints", joints) if len(joints) > 1 else _p("joint", joints[0])
         args += _p("initial_keyframe", opts.keyframe) + _p("wiring", wires)
+        if wires == "shm":
+            args += _p("wiring_name", harness)
         if opts.gains_path:
             args += _p("sdfc_gains_file", str(opts.gains_path))
         if opts.realtime and wires == "dds":
@@ -206,6 +222,8 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         specs.append(node("sdfc_driver", "driver_node", drv_cfg, name, args))
     sim_args = _p("mode", "realtime" if opts.realtime else "lockstep") + _p("keyframe", opts.keyframe)
     sim_args += _p("wiring", wires)
+    if wires == "shm":
+        sim_args += _p("wiring_name", harness)
     if wires == "dds":
         sim_args += _p("ground_truth_every_ticks", 1)   # the DDS graph's recorders want every tick
     if opts.seed is not None:
