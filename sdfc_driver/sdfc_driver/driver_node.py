@@ -243,6 +243,7 @@ class DriverNode(Node):
         self._last_state = None      # the newest driver_state, repeated while the sim holds (see _shm_loop)
         self._last_state_sent = 0.0
         self.harness_driver = None
+        self.ticks_missed = 0    # real time: ticks this driver never saw (it was late); timing, not sensor
         self.epoch = 0
         self.epochs_seen = 0
         self.sched = "default scheduler"
@@ -306,6 +307,7 @@ class DriverNode(Node):
         waiting_logged = False
         rt_asked = False
         drv = None
+        last_k = -1
         try:
             while not self._stop.is_set():
                 if drv is None:
@@ -354,8 +356,12 @@ class DriverNode(Node):
                 dynamics = self._take_dynamics_shm(k, not realtime)
                 if self._stop.is_set():
                     return
+                elapsed = k - last_k if 0 <= last_k < k and not f.new_epoch else 1
+                if elapsed > 1:
+                    self.ticks_missed += elapsed - 1
+                last_k = k
                 with self._backend_lock:
-                    duties, states = self._tick_core(k, halls, currents, setpoints, dynamics)
+                    duties, states = self._tick_core(k, halls, currents, setpoints, dynamics, elapsed_ticks=elapsed)
                 if self._debug_delay_s:
                     time.sleep(self._debug_delay_s)
                 drv.answer(duties)
@@ -662,14 +668,18 @@ class DriverNode(Node):
                                        f"({self.gate.feedforward_missing} ticks so far)", throttle_duration_sec=1.0)
             self._run_tick(k, sensor, setpoints, dynamics, feedforward)
 
-    def _tick_core(self, k, halls, currents, setpoints, dynamics, feedforward=None):
-        """Home if needed, run the backend's tick k; (duties, states). Both wirings."""
+    def _tick_core(self, k, halls, currents, setpoints, dynamics, feedforward=None, elapsed_ticks=1):
+        """Home if needed, run the backend's tick k; (duties, states). Both wirings.
+        ``elapsed_ticks`` > 1: ticks were missed since the last one (a late emulated driver)."""
         if not self.backend.homed:
             try:
                 self.backend.home(self._q0, halls)
             except SdfcError as exc:
                 self.get_logger().error(f"homing at tick {k} failed: {exc}", throttle_duration_sec=1.0)
-        if feedforward is None:
+            elapsed_ticks = 1
+        if elapsed_ticks > 1 and isinstance(self.backend, LocalDrivers):
+            duties, states = self.backend.step(k, halls, currents, setpoints, dynamics, elapsed_ticks=elapsed_ticks)
+        elif feedforward is None:
             duties, states = self.backend.step(k, halls, currents, setpoints, dynamics)
         else:
             duties, states = self.backend.step(k, halls, currents, setpoints, dynamics, feedforward)
@@ -756,6 +766,7 @@ class DriverNode(Node):
     def _shm_diagnostics(self, j: int) -> dict:
         """wiring shm: harness, epoch, plans, lateness, and the sim's timing-fault counters of joint j."""
         out = {"wiring": f"shm {self._harness_name}", "epoch": self.epoch, "scheduler": self.sched,
+               "ticks_missed": self.ticks_missed,
                "plans_received": self.plans.plans_received, "plans_late": self.plans.plans_late,
                "plans_rejected": self.plans_rejected}
         st = self.lateness.summary()

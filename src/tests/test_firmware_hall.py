@@ -105,6 +105,23 @@ def test_double_step_accepted_only_when_the_velocity_makes_it_plausible():
     assert d2.update(code_of_count(2), v_hint_rad_s=fast) == 0 and d2.jump
 
 
+def test_sectors_passed_during_missed_ticks_are_counted_not_flagged():
+    """An emulated driver that missed ticks (real time, late: a timing fault of the wiring) sees
+    the joint several sectors on: counted the short way (3 sectors: the velocity's way), no Hall
+    error; the same change in consecutive ticks is a jump."""
+    d = decoder(accept_double_step=False, error_limit=2)
+    d.home(0.0, code_of_count(0))
+    assert d.update(code_of_count(2), elapsed_ticks=3) == 2 and not d.jump and d.count == 2
+    assert d.update(code_of_count(0), elapsed_ticks=2) == -2 and d.count == 0
+    assert d.update(code_of_count(3), v_hint_rad_s=0.5, elapsed_ticks=4) == 3 and d.count == 3
+    assert d.update(code_of_count(0), v_hint_rad_s=-0.5, elapsed_ticks=4) == -3 and d.count == 0
+    for _ in range(5):   # never a fault however often
+        d.update(code_of_count(2), elapsed_ticks=2)
+        d.update(code_of_count(0), elapsed_ticks=2)
+    assert not d.fault and d.jump_count == 0 and d.gap_steps == 30
+    assert d.update(code_of_count(2)) == 0 and d.jump     # consecutive ticks: impossible
+
+
 def test_hall_fault_after_too_many_errors_in_the_window_and_errors_expire():
     d = decoder(error_limit=3, error_window_ticks=10)
     d.home(0.0, code_of_count(0))

@@ -26,7 +26,7 @@ class LocalDrivers:
             fw.home(q0[j], hall_codes[j])
         self.homed = True
 
-    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics, feedforward=None):
+    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics, feedforward=None, elapsed_ticks: int = 1):
         """One tick. ``setpoints`` = (q_d, qd_d, qdd_d) arm-wide lists or None; ``dynamics`` = (M_k, G_k) or None;
         ``feedforward`` = external current feedforward [A] by joint index (a dict or an arm-wide list) or
         None: given, each firmware adds it in place of its SDFC (``JointFirmware.tick(..., i_ff_a=...)``).
@@ -42,10 +42,10 @@ class LocalDrivers:
             fw = self.firmware[j]
             i_ff = None if feedforward is None else feedforward[j]
             if setpoints is None:
-                o = fw.tick(hall_codes[j], currents_a[j], None, None, None, i_ff_a=i_ff)
+                o = fw.tick(hall_codes[j], currents_a[j], None, None, None, i_ff_a=i_ff, elapsed_ticks=elapsed_ticks)
             else:
                 o = fw.tick(hall_codes[j], currents_a[j], setpoints[0][j], setpoints[1][j], setpoints[2][j],
-                            i_ff_a=i_ff)
+                            i_ff_a=i_ff, elapsed_ticks=elapsed_ticks)
             duties.append(o.duty)
             states.append(bus.DriverState(j, o.q_hall_rad, o.qd_filtered_rad_s, o.i_servo_a, o.i_sdfc_a,
                                           o.i_total_a, o.i_measured_a, o.duty, int(o.status)))

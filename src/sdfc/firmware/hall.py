@@ -57,6 +57,7 @@ class HallDecoder:
         self.invalid_count = 0       # invalid codes seen since construction
         self.jump_count = 0          # impossible jumps seen since construction
         self.double_step_count = 0   # +-2 jumps accepted as two steps
+        self.gap_steps = 0           # steps counted across ticks an emulated driver missed
         self.invalid = False         # this tick's code was invalid
         self.jump = False            # this tick's code was an impossible jump
         self._errors: deque[int] = deque()  # ticks of recent errors
@@ -87,11 +88,17 @@ class HallDecoder:
     def _error(self) -> None:
         self._errors.append(self._tick)
 
-    def update(self, code: int, v_hint_rad_s: float = 0.0) -> int:
-        """Decode one tick's code; returns the signed number of steps counted (0, +-1, +-2).
+    def update(self, code: int, v_hint_rad_s: float = 0.0, elapsed_ticks: int = 1) -> int:
+        """Decode one tick's code; returns the signed number of steps counted (0, +-1, +-2, +-3).
 
         ``v_hint_rad_s`` (the current velocity estimate) decides whether a +-2 jump is plausible.
+        ``elapsed_ticks`` > 1: the code is the first one sampled after ticks the driver missed (an
+        emulated driver that was late: a timing fault, counted by the wiring, never a sensor fault):
+        a change of 2 sectors is two steps the short way, one of 3 sectors three steps in the
+        direction of the velocity hint (none at rest), and neither counts as a Hall error.
         """
+        if elapsed_ticks > 1:
+            return self._update_after_gap(code, v_hint_rad_s, elapsed_ticks)
         self._tick += 1
         errs = self._errors
         while errs and self._tick - errs[0] >= self.error_window_ticks:
@@ -120,6 +127,28 @@ class HallDecoder:
                 self.sector = s  # new reference, no motion counted
                 return 0
             self.double_step_count += 1
+        self.sector = s
+        self.count += step
+        return step
+
+
+    def _update_after_gap(self, code: int, v_hint_rad_s: float, elapsed_ticks: int) -> int:
+        self._tick += elapsed_ticks
+        errs = self._errors
+        while errs and self._tick - errs[0] >= self.error_window_ticks:
+            errs.popleft()
+        self.invalid = self.jump = False
+        s = SECTOR_OF_CODE[code] if 0 <= code <= 7 else -1
+        if s < 0:
+            self.invalid = True
+            self.invalid_count += 1
+            self._error()
+            return 0
+        d = (s - self.sector) % 6
+        step = (0, 1, 2, 0, -2, -1)[d]
+        if d == 3:
+            step = 3 if v_hint_rad_s > 0.0 else -3 if v_hint_rad_s < 0.0 else 0
+        self.gap_steps += abs(step)
         self.sector = s
         self.count += step
         return step

@@ -247,16 +247,19 @@ class JointFirmware:
     def counters(self) -> dict[str, int]:
         """Event counters for diagnostics."""
         return {"ticks": self.ticks, "hall_invalid": self.hall.invalid_count, "hall_jumps": self.hall.jump_count,
-                "hall_double_steps": self.hall.double_step_count, "watchdog_events": self.watchdog.events,
+                "hall_double_steps": self.hall.double_step_count, "hall_gap_steps": self.hall.gap_steps, "watchdog_events": self.watchdog.events,
                 "dynamics_updates": self.dynamics_updates, "final_approach_arrivals": self.final_approach.arrivals}
 
     # --- the 1 ms interrupt ------------------------------------------------------------------
     def tick(self, hall_code: int, current_a: float, q_d: float | None, qd_d: float | None,
-             qdd_d: float | None, i_ff_a: float | None = None) -> TickOutput:
+             qdd_d: float | None, i_ff_a: float | None = None, elapsed_ticks: int = 1) -> TickOutput:
         """One interrupt: sensors (Hall code 0..7, current magnitude [A]) and setpoints -> duty.
 
         ``q_d`` [rad], ``qd_d`` [rad/s], ``qdd_d`` [rad/s^2] may be None (no fresh command).
         ``i_ff_a`` [A], if given, replaces the SDFC current (an external current feedforward).
+        ``elapsed_ticks`` > 1: this call follows ticks an emulated driver missed (real time, late):
+        the Hall decoder counts the sectors passed meanwhile instead of flagging a jump
+        (HallDecoder.update); the real FPGA samples every tick and never passes it.
         """
         cfg = self.cfg
         self.ticks += 1
@@ -293,7 +296,7 @@ class JointFirmware:
 
         # 1. Hall position and edge velocity
         hall = self.hall
-        steps = hall.update(hall_code, self.edge_velocity.v_rad_s)
+        steps = hall.update(hall_code, self.edge_velocity.v_rad_s, elapsed_ticks)
         if hall.invalid:
             status |= _HALL_INVALID
         elif hall.jump:
