@@ -29,10 +29,19 @@ def _cmd_tables(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    """``sdfc bench``: the whole benchmark (sdfc.benchmarks.suite, bench.json); ``sdfc bench
+    NAME [ARGS]``: one cost benchmark, its arguments passed on."""
     import importlib
 
+    if args.what is None:
+        from sdfc.benchmarks import suite
+
+        if args.rest:
+            raise SystemExit(f"sdfc bench: unexpected arguments {args.rest}")
+        return suite.run_from_args(args)
     mod = importlib.import_module(f"sdfc.benchmarks.{args.what}")
-    return int(mod.main(args.rest) or 0)
+    rest = args.rest[1:] if args.rest[:1] == ["--"] else args.rest
+    return int(mod.main(rest) or 0)
 
 
 class Progress:
@@ -226,9 +235,18 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("tables", help="print Table 5 (M_k, G_k maxima) computed from the URDF")
     s.set_defaults(fn=_cmd_tables)
 
-    s = sub.add_parser("bench", help="benchmarks that print cost figures (plant, firmware, ...)")
-    s.add_argument("what", choices=["plant", "firmware", "model", "closed_loop"], help="which benchmark")
-    s.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to the benchmark")
+    from sdfc.benchmarks import suite
+
+    s = sub.add_parser("bench", help="the whole benchmark (real time, lock-step, in-process; bench.json), "
+                       "or one cost benchmark: plant, firmware, model, closed_loop",
+                       description="Without NAME: the whole benchmark of issue 11 in one run, a table printed "
+                       "and --out DIR/bench.json written (sdfc/benchmarks/suite.py). With NAME: that cost "
+                       "benchmark, the arguments after it passed to it (`sdfc bench firmware --help`).")
+    s.add_argument("what", nargs="?", default=None, choices=["plant", "firmware", "model", "closed_loop"],
+                   metavar="NAME", help="one benchmark: plant, firmware, model or closed_loop (default: all, "
+                   "the flags below)")
+    s.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to benchmark NAME")
+    suite.add_arguments(s)
     s.set_defaults(fn=_cmd_bench)
 
     def common(sp):

@@ -60,6 +60,16 @@ def bench_joint(joint: str, n: int, method: str) -> dict:
     return {"mean": mean_us, "p50": per[len(per) // 2], "p99": per[int(0.99 * len(per))], "max": per[-1]}
 
 
+def mean_us_per_joint_tick(ticks: int = 5000, joints=JOINTS, method: str | None = None) -> float:
+    """Mean firmware cost [us] per joint per tick over ``joints`` (``method`` None: each joint's
+    configured current-sign method, what the drivers run), for ``sdfc bench``."""
+    means = []
+    for j in joints:
+        cfg_method = method or load(j).current_sign_method
+        means.append(bench_joint(j, ticks, cfg_method)["mean"])
+    return statistics.mean(means)
+
+
 def bench_board(n: int) -> dict:
     from sdfc.spi import codec
     from sdfc.spi.codec import JointCommand, SlotFlags
