@@ -276,6 +276,8 @@ class _Graph:
         from sdfc import bringup
 
         self.specs = bringup.graph_specs(opts)
+        sim = next(sp for sp in self.specs if sp.name == "sim_node")
+        self.harness = next((a.split(":=", 1)[1] for a in sim.argv if a.startswith("wiring_name:=")), None)
         self.sup = bringup.Supervisor(self.specs, run_dir, env=bringup.child_environment(domain), echo=echo,
                                       finish_on=frozenset(finish_on))
         self.exits: list[dict] = []
@@ -430,7 +432,7 @@ def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, ec
         _sleep_until(t_end, graph)
         missing = _wait_fresh_diagnostics(probe, graph, [sim_name] + drv_names)
         t_stop = time.monotonic()
-        res["harness"] = _harness_snapshot(domain)     # the sim's counters, also when its /diagnostics starve
+        res["harness"] = _harness_snapshot(graph.harness or f"sdfc_wiring_{domain}")   # also when /diagnostics starve
         res["seconds_run"] = t_stop - t_first
         res["loadavg_end"] = list(os.getloadavg())
         diag = probe.snapshot_diag()
@@ -461,13 +463,13 @@ def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, ec
     return res
 
 
-def _harness_snapshot(domain: int) -> dict | None:
+def _harness_snapshot(name: str) -> dict | None:
     """Tick and timing-fault counters (summed over the joints, and per joint) straight from the
     wiring harness of the graph on ``domain`` (sdfc.wiring.inspect); None if it cannot be read."""
     from sdfc import wiring
 
     try:
-        hdr = wiring.inspect(f"sdfc_wiring_{domain}")
+        hdr = wiring.inspect(name)
     except Exception as exc:  # noqa: BLE001 - evidence only
         return {"error": f"{type(exc).__name__}: {exc}"}
     if hdr is None:
