@@ -90,15 +90,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 # --- helpers -------------------------------------------------------------------------------------------
 def _pid_alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    from sdfc.wiring import _pid_alive as alive   # one rule: exists and is not a zombie
+
+    return alive(pid)
 
 
 def pick_domain(requested: int | None = None) -> int:

@@ -97,23 +97,16 @@ class HallDecoder:
         a change of 2 sectors is two steps the short way, one of 3 sectors three steps in the
         direction of the velocity hint (none at rest), and neither counts as a Hall error.
         """
-        if elapsed_ticks > 1:
-            return self._update_after_gap(code, v_hint_rad_s, elapsed_ticks)
-        self._tick += 1
-        errs = self._errors
-        while errs and self._tick - errs[0] >= self.error_window_ticks:
-            errs.popleft()
-        self.invalid = self.jump = False
-        s = SECTOR_OF_CODE[code] if 0 <= code <= 7 else -1
+        s = self._sample(code, elapsed_ticks)
         if s < 0:
-            self.invalid = True
-            self.invalid_count += 1
-            self._error()
             return 0
         d = (s - self.sector) % 6
         if d == 0:
             return 0
-        if d == 1 or d == 5:
+        if elapsed_ticks > 1:   # sectors passed while the driver was late: motion, not an error
+            step = (0, 1, 2, 3 if v_hint_rad_s > 0.0 else -3 if v_hint_rad_s < 0.0 else 0, -2, -1)[d]
+            self.gap_steps += abs(step)
+        elif d == 1 or d == 5:
             step = 1 if d == 1 else -1
         else:
             step = 2 if d == 2 else -2
@@ -131,8 +124,9 @@ class HallDecoder:
         self.count += step
         return step
 
-
-    def _update_after_gap(self, code: int, v_hint_rad_s: float, elapsed_ticks: int) -> int:
+    def _sample(self, code: int, elapsed_ticks: int) -> int:
+        """Advance the error window by the ticks elapsed; the code's sector, -1 (flagged and
+        counted) for an invalid code."""
         self._tick += elapsed_ticks
         errs = self._errors
         while errs and self._tick - errs[0] >= self.error_window_ticks:
@@ -143,15 +137,7 @@ class HallDecoder:
             self.invalid = True
             self.invalid_count += 1
             self._error()
-            return 0
-        d = (s - self.sector) % 6
-        step = (0, 1, 2, 0, -2, -1)[d]
-        if d == 3:
-            step = 3 if v_hint_rad_s > 0.0 else -3 if v_hint_rad_s < 0.0 else 0
-        self.gap_steps += abs(step)
-        self.sector = s
-        self.count += step
-        return step
+        return s
 
 
 class EdgeVelocity:
