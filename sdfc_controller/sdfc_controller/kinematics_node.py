@@ -18,7 +18,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray, Header
 
@@ -55,10 +54,9 @@ class KinematicsNode(Node):
         self._compute_us: list[float] = []  # since the last diagnostics message
         self._max_us = 0.0
         self._last_tick: int | None = None
-        # transient local: a driver that matches late (a held lock-step graph) still gets dynamics(k)
-        self._pub_dynamics = self.create_publisher(Float64MultiArray, bus.TOPIC_DYNAMICS, QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._pub_dynamics = self.create_publisher(Float64MultiArray, bus.TOPIC_DYNAMICS, 10)
+        self._last_dynamics = None   # re-sent when the same grid tick's /joint_states comes again
+        self._last_sent = 0.0
         self._pub_compute = self.create_publisher(Float64, "~/compute_time_us", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(JointState, "/joint_states", self._on_joint_state, 50)
@@ -90,7 +88,12 @@ class KinematicsNode(Node):
         if tick is None or tick % self._period:
             return
         if self._last_tick is not None and tick == self._last_tick:
-            return  # this grid tick is done already
+            # done already; a repeat means a held graph whose drivers may have matched late: answer again
+            now = time.monotonic()
+            if self._last_dynamics is not None and now - self._last_sent > 0.1:
+                self._last_sent = now
+                self._pub_dynamics.publish(self._last_dynamics)
+            return
         q = self._pose(msg)
         if q is None:
             return
@@ -98,7 +101,9 @@ class KinematicsNode(Node):
         M_k, G_k = self._kinematics(q)  # eq. (7), (8), normalised with P_M, P_G (section 4.1)
         compute_us = (time.perf_counter() - t0) * 1e6
         self._last_tick = tick
-        self._pub_dynamics.publish(bus_array("dynamics", bus.pack_dynamics(tick, M_k, G_k, q)))
+        self._last_dynamics = bus_array("dynamics", bus.pack_dynamics(tick, M_k, G_k, q))
+        self._last_sent = time.monotonic()
+        self._pub_dynamics.publish(self._last_dynamics)
         self._pub_compute.publish(Float64(data=compute_us))
         self._updates += 1
         self._compute_us.append(compute_us)

@@ -237,9 +237,7 @@ class DriverNode(Node):
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_plan_ack = self.create_publisher(Float64MultiArray, plan.TOPIC_ACK, qos)
         self.create_subscription(Float64MultiArray, plan.TOPIC, self._on_plan, plan_qos)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, QoSProfile(
-            depth=g("queue_depth").value, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))   # the kinematics' last dynamics, also when matched late
+        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
         self._last_state = None      # the newest driver_state, repeated while the sim holds (see _shm_loop)
         self._last_state_sent = 0.0
         self.harness_driver = None
@@ -285,6 +283,12 @@ class DriverNode(Node):
                 while (k - 1) not in self._dyn and not self._stop.is_set():
                     if not self._dyn_cv.wait(0.05):
                         waited += 0.05
+                        if self._last_state is not None and int(self._last_state[0]) == k - 1 and \
+                                round(waited / 0.05) % 2 == 0:
+                            # every 0.1 s: our state of k-1 again, for a joint_state or kinematics node
+                            # that matched late (they answer a repeat with their last message again)
+                            self._outbox.append(("state", self._last_state))
+                            self._outbox_guard.trigger()
                         if waited >= self._lockstep_warn_s:
                             self._outbox.append(("warn", f"tick {k}: still waiting for dynamics({k - 1}) from "
                                                  f"the kinematics node after {waited:.1f} s"))

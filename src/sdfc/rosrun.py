@@ -188,8 +188,8 @@ class _Orchestrator(Node):
                 Float64MultiArray, TOPIC_SIM_TELEMETRY, lambda msg: recorder.on_sim_telemetry(msg.data), kept)
             self.subs["driver_telemetry"] = self.create_subscription(
                 Float64MultiArray, TOPIC_DRIVER_TELEMETRY, lambda msg: recorder.on_driver_telemetry(msg.data), kept)
-            self.subs["dynamics"] = self.create_subscription(   # kinematics' history too (transient local)
-                Float64MultiArray, TOPIC_OF["dynamics"], lambda msg: recorder.on_array("dynamics", msg.data), kept)
+            self.subs["dynamics"] = self.create_subscription(   # (a held graph repeats its last dynamics)
+                Float64MultiArray, TOPIC_OF["dynamics"], lambda msg: recorder.on_array("dynamics", msg.data), deep)
         self.status_cond = threading.Condition()
         self.statuses: list[dict] = []
         self.plan_acks = [0] * len(JOINTS)   # per joint: the newest plan id its driver took (wiring shm)
