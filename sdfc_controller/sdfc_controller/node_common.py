@@ -16,6 +16,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from sdfc import bus
 from sdfc.errors import SdfcError
+from sdfc.process_guard import bounded_teardown
 
 NS_PER_TICK = 1_000_000  # one bus tick = 1 ms
 
@@ -38,9 +39,10 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         code = 1
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with bounded_teardown(code):   # (a hung middleware teardown: leave, do not wait for SIGKILL)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

@@ -37,6 +37,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 from std_srvs.srv import Trigger
 
 from sdfc import bus, description, plan, wiring
+from sdfc.process_guard import bounded_teardown
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
 from sdfc.firmware import config as fw_config
@@ -820,10 +821,11 @@ def main(args=None) -> int:
         print(f"driver_node: {exc}", file=sys.stderr)   # e.g. a bad value or type of a parameter
         rc = 1
     finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        with bounded_teardown(rc):   # (a hung middleware teardown: leave, do not wait for SIGKILL)
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
     return rc
 
 

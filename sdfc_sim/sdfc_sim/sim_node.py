@@ -68,6 +68,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from sdfc import bus, wiring
 from sdfc.description import JOINTS, read_yaml
+from sdfc.process_guard import bounded_teardown
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import ROS_NODE_KEY, default_config_path
@@ -759,9 +760,10 @@ def main(args=None) -> int:
         print(f"sim_node: error: {exc}", file=sys.stderr)
         code = 1
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with bounded_teardown(code):   # (a hung middleware teardown: leave, do not wait for SIGKILL)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return code
 
 

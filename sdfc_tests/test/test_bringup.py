@@ -202,12 +202,16 @@ def _pids(log_dir):
     return {i["name"]: i["pid"] for i in json.loads((log_dir / "graph.json").read_text())}
 
 
-def _gone(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
+def _gone(pid, wait_s=5.0):
+    """The process has ended (a zombie counts: killed, only waiting for a parent to reap it)."""
+    from sdfc.wiring import _pid_alive
+
+    end = time.monotonic() + wait_s
+    while _pid_alive(pid):
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.05)
+    return True
 
 
 @pytest.mark.ros

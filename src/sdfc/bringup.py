@@ -139,6 +139,7 @@ class GraphOptions:
     hold_at_tick: int | None = None
     wiring: str = "shm"
     wiring_name: str | None = None
+    robot_state: bool = True
     extra: dict = field(default_factory=dict)
 
     def wires(self) -> str:
@@ -185,7 +186,8 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         specs.append(node("sdfc_controller", "bag_recorder", ctl_cfg, "bag_recorder",
                           _p("path", opts.record_dir) + _p("storage", opts.storage), RANK_RECORDER))
     specs.append(node("sdfc_controller", "joint_state_node", ctl_cfg, "joint_state_node", []))
-    specs.append(node("sdfc_controller", "robot_state_node", ctl_cfg, "robot_state_node", []))
+    if opts.robot_state:   # /tf for RViz; the ROS-mode experiments leave it out (not on their path)
+        specs.append(node("sdfc_controller", "robot_state_node", ctl_cfg, "robot_state_node", []))
     specs.append(node("sdfc_controller", "kinematics_node", ctl_cfg, "kinematics_node", []))
     traj_args = _p("initial_posture", opts.keyframe)
     if opts.wires() == "dds":   # tick k on sensor_frames(k), setpoints(k) per tick for the drivers

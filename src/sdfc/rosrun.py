@@ -537,7 +537,7 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     gains = str(gains_path) if gains_path else bringup.default_gains()
     limits = tj.JointLimits.from_description()
     opts = bringup.GraphOptions(
-        driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring,
+        driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring, robot_state=False,
         sdfc_enabled=compensator == "sdfc", model_feedforward=compensator == "model",
         record_dir=str(record_dir) if record_dir else None, storage=storage,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
