@@ -721,6 +721,19 @@ class SimNode(Node):
                               values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])
         self._pub_diag.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st]))
 
+    def _log_timing_totals(self) -> None:
+        """At exit, the run's timing-fault totals (ticks) per kind and the joints they hit: the one line
+        to read after a run, whether or not a periodic report caught the last faults."""
+        timing = self.timing_faults()
+        kinds = ("late", "missing", "lost")
+        if not any(timing[key] for key in kinds):
+            self.get_logger().info(f"no timing faults in {self.plant.tick} ticks")
+            return
+        hit = [f"{name} ({' '.join(f'{key}={c.get(key + '_ticks', 0)}' for key in kinds)})"
+               for name, c in zip(JOINTS, timing["per_joint"]) if any(c.get(key + "_ticks", 0) for key in kinds)]
+        self.get_logger().warning(f"timing faults over the run ({self.plant.tick} ticks): "
+                                  + ", ".join(f"{key} {timing[key]}" for key in kinds) + "; " + ", ".join(hit))
+
     def timing_faults(self) -> dict:
         """wiring: shm: the harness's timing-fault counters, summed and per joint (sdfc.wiring)."""
         per = self.harness.counters()
@@ -736,6 +749,7 @@ class SimNode(Node):
         if self._rt_thread is not None and self._rt_thread.is_alive():
             self._rt_thread.join(timeout=2.0)
         if self.wiring == "shm":
+            self._log_timing_totals()
             self.harness.close()
         return super().destroy_node()
 

@@ -93,7 +93,11 @@ def test_a_killed_driver_brings_its_joints_to_the_safe_state_within_hold_ticks()
         _stop(drv)
         code, out = _stop(sim)
     assert code == 0, out
-    assert "timing faults" in out                    # the sim said so in its log, not only /diagnostics
+    # the sim said so in its log at exit, not only in /diagnostics (whose 1 s report may come after the stop)
+    m = re.search(r"timing faults over the run \((\d+) ticks\): late (\d+), missing (\d+), lost (\d+); (.*)", out)
+    assert m, out
+    assert int(m.group(3)) + int(m.group(4)) > 0, m.group(0)
+    assert all(name in m.group(5) for name in JOINTS), m.group(0)     # every joint's driver was killed
 
 
 def test_a_slow_driver_gives_counted_timing_faults_not_hall_faults():
