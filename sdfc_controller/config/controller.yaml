@@ -5,6 +5,7 @@ trajectory_node:
   ros__parameters:
     use_sim_time: true
     initial_posture: home          # keyframe of sdfc_description config/postures.yaml, held until the first goal
+    join_tolerance_rad: 0.005      # first /joint_states farther from initial_posture: joined a running arm, hold it
     speed_fraction: 1.0            # untimed goals: fraction of nominal_speed_deg_s (experiment 1: 0.2 .. 1.0)
     nominal_speed_deg_s: 60.0      # section 6.1
     ramp: times                    # times: accel/decel durations; limits: max_acceleration_rad_s2

@@ -11,7 +11,8 @@ J1..J7, header.stamp = tick * 1 ms):
   total current command of the servo plus the SDFC).
 
 Also publishes ``/robot_description`` (std_msgs/String, transient local) with the URDF text of
-sdfc_description, once, for RViz and other ROS 2 tools, and ``/diagnostics`` every second
+sdfc_description, once, for RViz and other ROS 2 tools. /joint_states is transient local (depth
+10): a driver restarted while the arm stands still re-homes on the last one. Also ``/diagnostics`` every second
 (last tick published, messages published, ticks dropped incomplete, bad frames; WARN when no
 tick completed in the last second although driver states came, or on bad frames).
 """
@@ -78,7 +79,10 @@ class JointStateNode(Node):
         self._received = 0   # driver_state messages since the last diagnostics
         self._completed = 0  # ticks completed since the last diagnostics
         self._bad_reported = 0
-        self._pub = self.create_publisher(JointState, "/joint_states", 10)
+        # transient local (compatible with every volatile subscriber): a driver restarted while the
+        # arm stands still gets the last measured state to re-home on (sdfc_driver, rejoin_wait_s)
+        self._pub = self.create_publisher(JointState, "/joint_states", QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE, self._on_driver_state, 50)

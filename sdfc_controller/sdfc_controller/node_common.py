@@ -35,6 +35,11 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while the executor was taking a message: rclpy raises from
+        # the take ("Unable to convert call argument"); that is the signalled exit, not a failure
     except (SdfcError, ParameterException, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         code = 1

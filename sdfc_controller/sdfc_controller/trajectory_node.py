@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 from action_msgs.msg import GoalStatus
 from builtin_interfaces.msg import Duration
@@ -83,6 +84,10 @@ PARAMETERS = (
     ("initial_posture", "home", param(
         _P.PARAMETER_STRING, "Named posture (sdfc_description config/postures.yaml) held until the first goal",
         read_only=True)),
+    ("join_tolerance_rad", 0.005, double_param(
+        "At start, a first /joint_states farther than this from initial_posture on any joint [rad] means the "
+        "node joined a running arm (it was restarted): it holds the measured posture, as "
+        "joint_trajectory_controller holds the current position on activation", 0.0, 10.0, read_only=True)),
     ("speed_fraction", 1.0, double_param(
         "Speed of untimed goals as a fraction of the nominal speed (section 6.1.1: 0.2 .. 1.0)", 0.01, 1.0)),
     ("nominal_speed_deg_s", 60.0, double_param(
@@ -232,7 +237,11 @@ class TrajectoryNode(Node):
         self._last_status_key = None
         # plans: what the drivers sample; the same buffer gives the desired state at a /joint_states stamp
         self._epoch = 0
-        self._next_plan_id = 1
+        # plan ids start at the node's start time [us since the Unix epoch], so that the plans of a
+        # restarted trajectory_node are newer than its predecessor's (the drivers take only newer ids)
+        self._first_plan_id = time.time_ns() // 1000
+        self._next_plan_id = self._first_plan_id
+        self._started = False   # the first /joint_states came: the hold plan is out (see _start)
         self._plans = sdfc_plan.PlanBuffer(q0)
         self._published: list[Trajectory] = []   # the newest trajectories already sent as plans
         self._publish_setpoints = self.get_parameter("publish_setpoints").value
@@ -255,10 +264,7 @@ class TrajectoryNode(Node):
         self._pub_state = self.create_publisher(JointTrajectoryControllerState, "~/controller_state", 10)
         self._state_msg = JointTrajectoryControllerState(joint_names=list(JOINTS), speed_scaling_factor=1.0)
         self.create_subscription(JointState, TOPIC_JOINT_STATES, self._on_joint_states, 10)
-        self._action_server = ActionServer(
-            self, FollowJointTrajectory, self.get_parameter("action_name").value,
-            execute_callback=self._action_result, goal_callback=self._action_goal,
-            handle_accepted_callback=self._action_accepted, cancel_callback=self._action_cancel)
+        self._action_server = None   # served from the first /joint_states on (_start): goals need the state
         self.create_subscription(JointTrajectory, TOPIC_JOINT_TRAJECTORY, self._on_joint_trajectory, 10)
         if self.get_parameter("target_msg_type").value == "JointState":
             self.create_subscription(JointState, TOPIC_TARGET, self._on_target_joint_state, 10)
@@ -272,12 +278,12 @@ class TrajectoryNode(Node):
         self.create_service(Trigger, "~/hold", self._on_hold)
         self.create_timer(1.0 / self.get_parameter("status_rate_hz").value, self._publish_status)
         self.create_timer(1.0, self._publish_diagnostics)
-        self._publish_plan()
-        self.get_logger().info(f"holding posture '{self.get_parameter('initial_posture').value}' until the first goal; "
-                               f"FollowJointTrajectory on {self._action_server_name()}")
+        self.get_logger().info(f"waiting for {TOPIC_JOINT_STATES} to hold posture "
+                               f"'{self.get_parameter('initial_posture').value}' and serve FollowJointTrajectory")
 
     def destroy_node(self):
-        self._action_server.destroy()
+        if self._action_server is not None:
+            self._action_server.destroy()
         super().destroy_node()
 
     # --- parameters ----------------------------------------------------------------------------
@@ -490,9 +496,6 @@ class TrajectoryNode(Node):
             raise TrajectoryError(f"Joints on incoming trajectory don't match the controller joints: it names "
                                   f"{', '.join(names)}; a goal must name all {len(JOINTS)} "
                                   f"(allow_partial_joints_goal is false).")
-        if self._actual is None:
-            raise TrajectoryError(f"no {TOPIC_JOINT_STATES} received yet: the action needs the measured state "
-                                  f"for its tolerances and feedback")
         points = list(msg.points)
         for i, pt in enumerate(points):
             for field, allow_empty in (("positions", False), ("velocities", True), ("accelerations", True)):
@@ -661,6 +664,9 @@ class TrajectoryNode(Node):
                                       throttle_duration_sec=5.0)
             return
         s_ns = stamp_ns(msg.header.stamp)
+        if not self._started and (self.get_parameter("lockstep").value or
+                                  self.get_clock().now().nanoseconds + RESTART_TICKS * NS_PER_TICK >= s_ns):
+            self._start(s_ns, q)   # (free-running: once the node's clock has the sim's time, goals start right)
         if self._actual is not None and s_ns < self._actual[0]:  # time went back (a reset): rates restart
             self._last_state_ns = None
             for ag in self._actions.values():
@@ -683,6 +689,30 @@ class TrajectoryNode(Node):
             m.feedback.positions, m.feedback.velocities = q, qd or []
             m.error.positions, m.error.velocities = err_q, err_qd or []
             self._pub_state.publish(m)
+
+    def _start(self, s_ns: int, q: list[float]) -> None:
+        """The first /joint_states: send the hold plan. A fresh arm holds initial_posture (the drivers
+        homed on it); an arm farther than join_tolerance_rad from it is a running one this node
+        joined after a restart: hold where it is, from the state's stamp on, so nothing jumps."""
+        self._started = True
+        self._action_server = ActionServer(
+            self, FollowJointTrajectory, self.get_parameter("action_name").value,
+            execute_callback=self._action_result, goal_callback=self._action_goal,
+            handle_accepted_callback=self._action_accepted, cancel_callback=self._action_cancel)
+        self.get_logger().info(f"FollowJointTrajectory on {self._action_server_name()}")
+        if self._goal_id is not None or self._pending is not None:
+            return   # a goal came first: its plan is out
+        t = (s_ns // NS_PER_TICK) * TICK_S
+        far = max(abs(a - b) for a, b in zip(q, self._q_initial))
+        name = self.get_parameter("initial_posture").value
+        if far > self.get_parameter("join_tolerance_rad").value:
+            self._traj = Trajectory(q, t)
+            self.get_logger().warning(f"joined a running arm at t = {t:.3f} s, {math.degrees(far):.2f} deg from "
+                                      f"'{name}': holding the measured posture until the first goal")
+        else:
+            self._traj = Trajectory(self._q_initial, t)
+            self.get_logger().info(f"holding posture '{name}' until the first goal")
+        self._publish_plan()
 
     def _publish_feedback(self, ag: _ActionGoal, stamp, s: float, s_ns: int, desired, actual, error) -> None:
         period_ns = round(1e9 / self.get_parameter("action_monitor_rate_hz").value)

@@ -73,7 +73,6 @@ class Arm:
                                             self.states.append, 100)
         self.client = ActionClient(p, FollowJointTrajectory, ACTION)
         rig.wait_matched(self.pub_frames, self.pub_js, self.sub_sp, self.sub_st, self.sub_cs)
-        rig.spin_until(self.client.server_is_ready, 10.0, "action server")
 
     def _on_sp(self, msg):
         k, q, qd, qdd = bus.unpack_setpoints(msg.data)
@@ -97,6 +96,7 @@ class Arm:
         """Ticks k0 .. k1-1 and the first /joint_states at the node (the server wants the robot's state)."""
         self.run(k0, k1)
         self.rig.spin_until(lambda: self.states, 5.0, "controller_state")
+        self.rig.spin_until(self.client.server_is_ready, 10.0, "action server")
 
     def wait_status(self, pred, what):
         self.rig.spin_until(lambda: any(pred(s) for s in self.status), 5.0, what)
@@ -290,9 +290,8 @@ def test_invalid_goals_are_rejected_with_a_reason_and_nothing_moves(rig):
     d = Arm(rig, echo=False)
     d.run(0, 21)
     ok = [1 * DEG] * 7
-    h, _ = d.send(JOINTS, [ok], [0.5])
-    assert not h.accepted
-    assert "no /joint_states received yet" in d.wait_status(lambda s: s["last_rejection"], "r")["last_rejection"]["reason"]
+    d.rig.spin_for(0.5)
+    assert not d.client.server_is_ready()   # no /joint_states yet: no server (the controller is not active)
     d.echo = True
     d.start(21, 41)
     nan, far = [float("nan")] + ok[1:], [ok[0], 40 * DEG] + ok[2:]

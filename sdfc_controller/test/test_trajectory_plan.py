@@ -10,6 +10,7 @@ pytestmark = pytest.mark.ros
 from builtin_interfaces.msg import Duration  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
@@ -41,7 +42,12 @@ def test_the_plan_samples_the_published_setpoints_to_the_bit(rig):
                                      PLAN_QOS)
     pub_frames = p.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, 10)
     pub_traj = p.create_publisher(JointTrajectory, "/sdfc/trajectory/joint_trajectory", 10)
-    rig.wait_matched(pub_frames, pub_traj, sub_plan)
+    pub_js = p.create_publisher(JointState, "/joint_states", 10)
+    rig.wait_matched(pub_frames, pub_traj, sub_plan, pub_js)
+    rig.spin_for(0.3)
+    assert not plans                        # no hold plan before the node knows the arm's state
+    p1 = description.load_postures()["P1"]
+    pub_js.publish(JointState(name=list(description.JOINTS), position=list(p1)))   # stamp 0: the fresh arm at P1
     rig.spin_until(lambda: plans, 5.0, "the initial plan (transient local)")
 
     def run(k0, k1):
@@ -74,7 +80,7 @@ def test_the_plan_samples_the_published_setpoints_to_the_bit(rig):
     call("hold")
     run(470, 520)
     rig.spin_until(lambda: len(plans) == 6, 5.0, "six plans")
-    assert [(i, e) for i, e, _ in plans] == [(i, 0) for i in range(1, 7)]  # start-up, goal, replacement, stop, goal, hold
+    assert [(i - plans[0][0], e) for i, e, _ in plans] == [(i, 0) for i in range(6)]  # start-up, goal, replacement, stop, goal, hold
     assert [t.t_begin for _, _, t in plans] == [k * 0.001 for k in (0, 5, 120, 300, 420, 470)]
     buf = plan.PlanBuffer(p1)  # as a driver: plans in id order, tick k from the newest with t_begin <= k ms
     for plan_id, _, traj in plans:
@@ -86,5 +92,5 @@ def test_the_plan_samples_the_published_setpoints_to_the_bit(rig):
     late = []
     sub = p.create_subscription(Float64MultiArray, plan.TOPIC, lambda m: late.append(plan.unpack(m.data)[0]), PLAN_QOS)
     rig.spin_until(lambda: len(late) == 6, 5.0, "latched plans")
-    assert late == [1, 2, 3, 4, 5, 6]
+    assert late == [i for i, _, _ in plans]
     p.destroy_subscription(sub)

@@ -22,7 +22,6 @@ import math
 import sys
 import threading
 import time
-import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -33,6 +32,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
 
@@ -169,6 +169,7 @@ class DriverNode(Node):
                              feedforward_hold_ticks=g("feedforward_hold_ticks").value)
         self._ff_missing_reported = 0
         self._q0 = self._initial_positions()
+        self._home_ref = self._q0            # what the next homing takes as the joints' angles [rad]
         self._pending_dynamics = None
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -222,6 +223,15 @@ class DriverNode(Node):
         self._debug_delay_s = g("debug_tick_delay_us").value * 1e-6
         self._lockstep_warn_s = g("lockstep_timeout_s").value
         self.plans = plan.PlanBuffer(self._q0)
+        self._rejoin_wait_s = g("rejoin_wait_s").value
+        self._epoch_first_tick = 0           # the first tick this driver ran in the current epoch
+        self._last_joint_states = None       # (tick, {name: position rad}) of the newest /joint_states
+        self._joint_states_seen = threading.Event()
+        self._plan_seen = threading.Event()
+        # transient local: the controller's last joint state reaches a driver restarted while nothing moves
+        self.create_subscription(JointState, "/joint_states", self._on_joint_states, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._plans_lock = threading.Lock()
         self.plans_rejected = 0
         self._dyn: dict[int, tuple] = {}           # tick -> (M_k, G_k), from the executor thread
@@ -258,6 +268,7 @@ class DriverNode(Node):
             return
         with self._plans_lock:
             self.plans.add(plan_id, traj)
+        self._plan_seen.set()
         self.pub_plan_ack.publish(Float64MultiArray(data=[float(plan_id)] + [float(j) for j in self.backend.joint_indices]))
 
     def _on_dynamics_shm(self, msg: Float64MultiArray) -> None:
@@ -277,7 +288,10 @@ class DriverNode(Node):
         """Lock-step: dynamics(k-1) when (k-1) is on the 20-tick grid, waited for (a warning names the
         tick every lockstep_timeout_s); else (and in real time) the newest not applied yet, or None."""
         period = bus.KINEMATICS_PERIOD_TICKS
-        need = lockstep and self.gate.wait_for_dynamics and k >= 1 and (k - 1) % period == 0
+        # (only for a tick this driver ran itself: a driver restarted mid-run never sent the state that
+        # dynamics(k-1) answers, so it takes the next dynamics that come)
+        need = lockstep and self.gate.wait_for_dynamics and k >= 1 and (k - 1) % period == 0 and \
+            k - 1 >= self._epoch_first_tick
         with self._dyn_cv:
             if need:
                 waited = 0.0
@@ -380,12 +394,50 @@ class DriverNode(Node):
             if drv is not None:
                 drv.close()
 
+    def _on_joint_states(self, msg: JointState) -> None:
+        tick = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
+        if len(msg.position) == len(msg.name):
+            self._last_joint_states = (tick, dict(zip(msg.name, msg.position)))
+            self._joint_states_seen.set()
+
+    def _rejoin_reference(self, k: int):
+        """A driver started while the arm runs (its first frame is tick ``k`` > 0 of the epoch): the
+        joints' angles [rad, arm-wide] from the newest /joint_states at or before tick ``k`` (what the
+        previous driver last measured), after waiting up to ``rejoin_wait_s`` for it and for the
+        plans; None when none came. A driver has only Hall sensors: this is how it learns where its
+        joints are without going back to the start posture."""
+        end = time.monotonic() + self._rejoin_wait_s
+        self._joint_states_seen.wait(self._rejoin_wait_s)
+        self._plan_seen.wait(max(0.0, end - time.monotonic()))
+        js = self._last_joint_states
+        if js is None or js[0] > k or not all(n in js[1] for n in self.joint_names):
+            return None
+        q = list(self._q0)
+        for j, n in zip(self.backend.joint_indices, self.joint_names):
+            q[j] = float(js[1][n])
+        return q if all(math.isfinite(v) for v in q) else None
+
     def _new_epoch(self, epoch: int, k: int) -> None:
-        """First frame after attaching, or the sim was reset: re-home, forget plans and dynamics."""
+        """First frame after attaching, or the sim was reset: re-home, forget plans and dynamics.
+        Attached mid-run where a driver was before (a restart, tick ``k`` > 0): re-home on the last measured joint
+        state and keep the plans that came (the trajectory node's transient-local history)."""
         with self._backend_lock:
             self.backend.homed = False
+        self._epoch_first_tick = k
+        joined = k > 0 and not self.epochs_seen and getattr(self.harness_driver, "rejoined", False)
+        ref = self._rejoin_reference(k) if joined else None
+        self._home_ref = ref if ref is not None else self._q0
         with self._plans_lock:
-            self.plans.reset()
+            if ref is None:
+                self.plans.reset()
+            elif not self.plans.plans_received:   # no plan (yet): hold where the joints are
+                self.plans = plan.PlanBuffer(ref)
+        if joined:
+            where = (f"re-homing on /joint_states of tick {self._last_joint_states[0]}" if ref is not None else
+                     f"no /joint_states within {self._rejoin_wait_s} s: homing on initial_keyframe")
+            self._outbox.append(("warn", f"joined a running arm at tick {k} (driver restarted): {where}; "
+                                         f"{self.plans.plans_received} plan(s) held"))
+            self._outbox_guard.trigger()
         with self._dyn_cv:
             self._dyn.clear()
             self._dyn_applied = -1
@@ -499,6 +551,10 @@ class DriverNode(Node):
         self.declare_parameter("lockstep_timeout_s", 2.0, ro(
             "wiring shm, lock-step: warn (and keep waiting) when dynamics(k-1) takes longer [s]", D,
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
+        self.declare_parameter("rejoin_wait_s", 3.0, ro(
+            "wiring shm: a driver whose first frame is mid-run (it was restarted) waits this long for the last "
+            "/joint_states and the trajectory plans before it re-homes on them [s]; without them it homes on "
+            "initial_keyframe", D, floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)]))
         self.declare_parameter("debug_tick_delay_us", 0.0, ro(
             "test only: sleep this long in every tick before answering, to make a deliberately slow driver [us]", D,
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
@@ -678,7 +734,7 @@ class DriverNode(Node):
         ``elapsed_ticks`` > 1: ticks were missed since the last one (a late emulated driver)."""
         if not self.backend.homed:
             try:
-                self.backend.home(self._q0, halls)
+                self.backend.home(self._home_ref, halls)
             except SdfcError as exc:
                 self.get_logger().error(f"homing at tick {k} failed: {exc}", throttle_duration_sec=1.0)
             elapsed_ticks = 1
@@ -817,6 +873,9 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise   # (else: SIGINT shut the context down during a take; the signalled exit, see node_common)
     except (ConfigError, TransportError, DescriptionError, ParameterException) as exc:
         print(f"driver_node: {exc}", file=sys.stderr)   # e.g. a bad value or type of a parameter
         rc = 1

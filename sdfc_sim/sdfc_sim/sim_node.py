@@ -770,6 +770,9 @@ def main(args=None) -> int:
                 executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise   # (else: SIGINT shut the context down during a take; the signalled exit, see node_common)
     except (SdfcError, ValueError) as exc:
         print(f"sim_node: error: {exc}", file=sys.stderr)
         code = 1

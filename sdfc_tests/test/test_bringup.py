@@ -241,7 +241,9 @@ def test_lockstep_graph_runs_and_a_killed_child_stops_it(tmp_path):
             assert proc.poll() is None, proc.communicate()[0]
             assert time.monotonic() < deadline, f"no progress: clock {clock[-1:]}, {len(stamps)} joint states"
             ex.spin_once(timeout_sec=0.05)
-        assert all(b > a for a, b in zip(stamps, stamps[1:]))         # sim time advances in /joint_states
+        # sim time never goes back in /joint_states (a state repeated while the lock-step graph waits
+        # for the dynamics chain has the same stamp) and advances
+        assert all(b >= a for a, b in zip(stamps, stamps[1:])), stamps
         assert stamps[-1] - stamps[0] >= 0.04
         print(f"lock-step graph reached {clock[-1]:.2f} s of sim time")
     finally:

@@ -269,14 +269,14 @@ class Exit:
 
 
 class _Child:
-    def __init__(self, spec: ProcessSpec, log_path: pathlib.Path, env: dict, echo):
+    def __init__(self, spec: ProcessSpec, log_path: pathlib.Path, env: dict, echo, restarted: bool = False):
         self.spec = spec
         self.log_path = log_path
         self.tail: collections.deque[str] = collections.deque(maxlen=TAIL_LINES)
         self.ready = threading.Event()   # set on the first line of output (the node is built)
         self._echo = echo
-        self._log = open(log_path, "w", buffering=1)
-        self._log.write("$ " + " ".join(spec.argv) + "\n")
+        self._log = open(log_path, "a" if restarted else "w", buffering=1)
+        self._log.write(("--- restarted ---\n" if restarted else "") + "$ " + " ".join(spec.argv) + "\n")
         self.proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, env=env, start_new_session=True,
                                      text=True, errors="replace", bufsize=1)
@@ -374,6 +374,23 @@ class Supervisor:
             if c.spec.name == name:
                 return c
         raise KeyError(name)
+
+    def restart(self, name: str, sig=signal.SIGINT, timeout_s: float = 10.0) -> Exit:
+        """Stop child ``name`` with ``sig`` (SIGKILL after ``timeout_s``) and start it again with the
+        same command line, its output appended to the same log; the old run's Exit."""
+        old = self.child(name)
+        old.signal(sig)
+        try:
+            old.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            old.signal(signal.SIGKILL)
+            old.proc.wait()
+        old.finish()
+        ex = Exit(name, old.proc.returncode, old.log_path, list(old.tail))
+        self.children[self.children.index(old)] = _Child(old.spec, old.log_path, self.env, self.echo, restarted=True)
+        self.exits.pop(name, None)
+        self._write_graph()
+        return ex
 
     def poll(self) -> Exit | None:
         """The first child found ended since the last call (recorded in ``exits``), else None."""

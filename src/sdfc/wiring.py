@@ -998,6 +998,7 @@ class HarnessDriver:
                 m.close()
                 who = "another driver in this process" if mine else f"the driver with pid {pid}"
                 raise WiringError(f"wiring harness {self.name!r}: {JOINTS[j]} is already driven by {who}")
+        self.rejoined = False   # another driver had these wires before (since the harness was created)
         for j in idx:
             r = driver_record(j, n)
             si = (r + D_SEQ) // 8
@@ -1010,6 +1011,8 @@ class HarnessDriver:
             q[(r + D_HEARTBEAT) // 8] = now
             u[(r + D_WAKE) // 4] = min(idx)
             u[(r + D_ATTACHES) // 4] = (u[(r + D_ATTACHES) // 4] + 1) & _U32
+            if u[(r + D_ATTACHES) // 4] != 1:
+                self.rejoined = True
             u[(r + D_PID) // 4] = self._pid
             _CLAIMED.add((self.name, inst, j))
         self._m, self._n_joints, self._idx, self._wake, self._done = m, n, idx, wake, done

@@ -214,6 +214,18 @@ def test_driver_before_sim_and_driver_restart_mid_run(name, procs):
         assert wiring.inspect(name)["joints"][1]["attaches"] == 2
 
 
+def test_a_driver_knows_whether_another_had_its_wires_before(name):
+    """``rejoined``: the first driver of a joint on a harness is fresh; one attaching after it (a
+    restart) is not, and re-homes on the last joint state instead of the start posture."""
+    with wiring.HarnessSim.create(name, n_joints=3):
+        with wiring.HarnessDriver.attach(name, ["J1", "J2"], 2) as first:
+            assert not first.rejoined
+        with wiring.HarnessDriver.attach(name, "J3", 2) as other:
+            assert not other.rejoined               # J3 never had a driver
+        with wiring.HarnessDriver.attach(name, "J2", 2) as again:
+            assert again.rejoined
+
+
 def test_a_new_epoch_ignores_stale_duties_and_the_driver_follows_it(name):
     with wiring.HarnessSim.create(name, n_joints=1) as sim, wiring.HarnessDriver.attach(name, "J1", 2) as drv:
         sim.publish(5, [3], [1.0])

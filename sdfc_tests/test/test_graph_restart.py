@@ -1,0 +1,274 @@
+"""Any single node of the running graph (sdfc.bringup, shared-memory wiring, bus driver) restarted
+mid-run rejoins without freezing the others, in lock-step and in real time (issue 12), and the
+graph is driven through FollowJointTrajectory as MoveIt drives it, before and after.
+
+One graph per mode; in turn joint_state_node, kinematics_node, trajectory_node, the driver and
+the sim are stopped (SIGINT) and started again with the same command line (Supervisor.restart).
+What "rejoins" means, per node, is asserted on what a ROS user sees: /joint_states and the
+dynamics come again with later stamps, the action server takes goals again and the arm ends
+where they say (true position at the link, /sdfc/sim/ground_truth, evaluation only), and a
+restarted driver takes over from the last joint state the controller published instead of
+re-homing to the start posture (the arm does not jump).
+
+And the action on that graph as MoveIt uses it: full, partial, path-tolerance-violating,
+cancelled and preempted goals, each result code and where the arm truly ends.
+"""
+import json
+import math
+import os
+import pathlib
+import time
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("control_msgs")
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+import rclpy  # noqa: E402
+from action_msgs.msg import GoalStatus  # noqa: E402
+from builtin_interfaces.msg import Duration  # noqa: E402
+from control_msgs.action import FollowJointTrajectory  # noqa: E402
+from control_msgs.msg import JointTolerance  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from sdfc import bringup, bus, description  # noqa: E402
+
+DEG = math.pi / 180
+ACTION = "/sdfc_arm_controller/follow_joint_trajectory"
+TOL_DEG = 0.5   # the goal tolerance the goals ask for (checked by the node on the Hall angles) [deg]
+JOINTS = list(description.JOINTS)
+
+
+def _tick(msg) -> int:
+    return (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec) // 1_000_000
+
+
+class Graph:
+    """The supervised graph and a probe node: /joint_states, dynamics, ground truth, an action client."""
+
+    def __init__(self, tmp_path, realtime, extra=None):
+        domain = int(os.environ["ROS_DOMAIN_ID"])
+        opts = bringup.GraphOptions(realtime=realtime, driver_layout="bus", seed=0, robot_state=False,
+                                    extra=extra or {})
+        self.sup = bringup.Supervisor(bringup.graph_specs(opts), tmp_path / "logs",
+                                      env=bringup.child_environment(domain), echo=lambda n, line: None)
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = rclpy.create_node("restart_probe", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.states, self.dynamics, self.truth, self.status = [], [], [], []
+        self.accept_ms = []   # goal sent -> goal response [ms, wall clock]
+        self.node.create_subscription(String, "/sdfc/trajectory/status",
+                                      lambda m: self.status.append(json.loads(m.data)), 100)
+        self.node.create_subscription(JointState, "/joint_states",
+                                      lambda m: self.states.append((_tick(m), list(m.position))), 100)
+        self.node.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS,
+                                      lambda m: self.dynamics.append(int(m.data[0])), 100)
+        self.node.create_subscription(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, self._on_truth, 100)
+        self.client = ActionClient(self.node, FollowJointTrajectory, ACTION)
+
+    def _on_truth(self, msg):
+        tick, q, *_ = bus.unpack_ground_truth(msg.data)
+        self.truth.append((tick, list(q)))
+
+    def spin_until(self, cond, timeout, what):
+        end = time.monotonic() + timeout
+        while not cond():
+            self.ex.spin_once(timeout_sec=0.05)
+            ended = self.sup.poll()
+            if ended is not None:
+                raise AssertionError(f"a process died: {ended.describe()}")
+            if time.monotonic() > end:
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def states_after(self, n, tick, count=1):
+        """Wait for ``count`` /joint_states past index n with a stamp after ``tick``."""
+        self.spin_until(lambda: sum(1 for t, _ in self.states[n:] if t > tick) >= count, 120.0,
+                        f"/joint_states after tick {tick}")
+
+    def send(self, q_goal, names=JOINTS, seconds=2.0, tol=TOL_DEG * DEG, path=()):
+        """A goal as MoveIt's controller handle sends it (``path``: (joint, position tolerance
+        [rad])); the accepted goal handle and its feedback list."""
+        self.spin_until(lambda: self.client.server_is_ready(), 60.0, "the action server")
+        traj = JointTrajectory(joint_names=list(names))
+        traj.points.append(JointTrajectoryPoint(positions=[float(v) for v in q_goal],
+                                                time_from_start=Duration(sec=int(seconds),
+                                                                         nanosec=int((seconds % 1) * 1e9))))
+        goal = FollowJointTrajectory.Goal(trajectory=traj,
+                                          path_tolerance=[JointTolerance(name=n, position=v) for n, v in path],
+                                          goal_tolerance=[JointTolerance(name=n, position=tol) for n in names],
+                                          goal_time_tolerance=Duration(sec=1))
+        feedback = []
+        sent = time.monotonic()
+        fut = self.client.send_goal_async(goal, feedback_callback=feedback.append)
+        self.spin_until(fut.done, 30.0, "the goal response")
+        self.accept_ms.append(1e3 * (time.monotonic() - sent))
+        handle = fut.result()
+        assert handle.accepted
+        return handle, feedback
+
+    def result(self, handle):
+        """(status, error code, error string) of the goal, waited for."""
+        res = handle.get_result_async()
+        self.spin_until(res.done, 120.0, "the goal result")
+        r = res.result()
+        return r.status, r.result.error_code, r.result.error_string
+
+    def move(self, q_goal, seconds=2.0, tol=TOL_DEG * DEG):
+        """A full goal as MoveIt sends it; returns (status, error code); waits for the result."""
+        status, code, _ = self.result(self.send(q_goal, seconds=seconds, tol=tol)[0])
+        return status, code
+
+    def true_q(self):
+        """The arm's true joint angles [rad] of a ground-truth message that came after this call."""
+        n = len(self.truth)
+        self.spin_until(lambda: len(self.truth) > n + 1, 30.0, "ground truth")
+        return self.truth[-1][1]
+
+    def close(self):
+        codes = self.sup.stop()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+        return codes
+
+
+@pytest.mark.parametrize("realtime", [False, True], ids=["lockstep", "realtime"])
+def test_every_node_restarted_mid_run_rejoins(tmp_path, realtime):
+    g = Graph(tmp_path, realtime)
+    home = description.load_postures()["home"]
+    target = list(home)
+    target[0] += 10 * DEG
+    target[3] -= 8 * DEG
+    try:
+        g.sup.start()
+        g.states_after(0, 300)
+        status, code = g.move(target)
+        assert (status, code) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL)
+
+        for name in ("joint_state_node", "kinematics_node"):
+            n, last_state = len(g.states), g.states[-1][0]
+            last_dyn = g.dynamics[-1]
+            g.sup.restart(name)
+            g.states_after(n, last_state, count=5)
+            g.spin_until(lambda: g.dynamics[-1] > last_dyn + 40, 120.0, f"dynamics after restarting {name}")
+
+        g.sup.restart("trajectory_node")
+        target2 = list(target)
+        target2[1] += 5 * DEG
+        status, code = g.move(target2)
+        assert (status, code) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL), \
+            "a goal after restarting trajectory_node"
+        n_truth = len(g.truth)
+        g.spin_until(lambda: len(g.truth) > n_truth + 2, 30.0, "ground truth")
+        q_true = g.truth[-1][1]
+        assert max(abs(a - b) for a, b in zip(q_true, target2)) < 0.5 * DEG, (q_true, target2)
+
+        n, last_state = len(g.states), g.states[-1][0]
+        q_before = g.states[-1][1]
+        g.sup.restart("driver_bus")
+        g.states_after(n, last_state, count=20)
+        q_after = g.states[-1][1]
+        assert max(abs(a - b) for a, b in zip(q_after, q_before)) < 1.0 * DEG, (q_before, q_after)
+        status, code = g.move(target)
+        assert (status, code) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL), \
+            "a goal after restarting the driver"
+
+        n, n_status, old_tick = len(g.states), len(g.status), g.states[-1][0]
+        g.sup.restart("sim_node")            # a new simulated world: the arm starts again at the keyframe
+        g.spin_until(lambda: any(t < 200 for t, _ in g.states[n:]) and g.states[-1][0] > 300, 120.0,
+                     "/joint_states of the restarted sim past tick 300")
+        g.spin_until(lambda: any((s["tick"] or 0) < old_tick for s in g.status[n_status:]), 60.0,
+                     "trajectory_node to follow the restarted sim's clock")
+        status, code = g.move(target2)
+        assert (status, code) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL), \
+            "a goal after restarting the sim"
+    finally:
+        codes = g.close()
+    assert all(c == 0 for c in codes.values()), codes
+    for log in pathlib.Path(tmp_path, "logs").glob("*.log"):
+        assert "Traceback" not in log.read_text(), log
+
+
+def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
+    """As MoveIt drives an arm: full, partial, path-tolerance-violating, cancelled and preempted
+    goals to the lock-step graph; result codes and where the arm truly ends (at the link)."""
+    R = FollowJointTrajectory.Result
+    g = Graph(tmp_path, False, extra={"trajectory_node": {"allow_partial_joints_goal": True}})
+    home = description.load_postures()["home"]
+
+    def at(q, ref, tol_deg, joints=range(7)):
+        return max(abs(q[i] - ref[i]) for i in joints) < tol_deg * DEG
+
+    try:
+        g.sup.start()
+        g.states_after(0, 300)
+        a = list(home)
+        a[0] += 12 * DEG
+        a[3] -= 8 * DEG
+        handle, feedback = g.send(a)
+        assert g.result(handle)[:2] == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL)
+        assert len(feedback) >= 20                              # 20 Hz over a 2 s move
+        q_true = g.true_q()
+        assert at(q_true, a, TOL_DEG), (q_true, a)
+        fb_t = [f.feedback.header.stamp.sec + f.feedback.header.stamp.nanosec * 1e-9 for f in feedback]
+        q_hall = g.states[-1][1]
+        print(f"\n[figures] goal accepted in {g.accept_ms[0]:.1f} ms (wall); feedback "
+              f"{(len(fb_t) - 1) / (fb_t[-1] - fb_t[0]):.1f} Hz (sim time); 2 s move's final error max "
+              f"{max(abs(x - y) for x, y in zip(q_true, a)) / DEG:.3f} deg true, "
+              f"{max(abs(x - y) for x, y in zip(q_hall, a)) / DEG:.3f} deg Hall")
+
+        # partial: J2 only; the others hold where they are
+        before = g.true_q()
+        handle, _ = g.send([home[1] + 6 * DEG], names=["J2"])
+        assert g.result(handle)[:2] == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL)
+        q = g.true_q()
+        assert abs(q[1] - (home[1] + 6 * DEG)) < TOL_DEG * DEG and at(q, before, 0.3, [0, 2, 3, 4, 5, 6]), q
+
+        # a path tolerance the low-gain servo cannot keep in motion: aborted, the arm stops short
+        start = g.true_q()
+        b = list(start)
+        b[0] -= 10 * DEG
+        handle, _ = g.send(b, path=[("J1", 1e-4)])
+        status, code, text = g.result(handle)
+        assert (status, code) == (GoalStatus.STATUS_ABORTED, R.PATH_TOLERANCE_VIOLATED), text
+        g.spin_until(lambda: len(g.truth) > 0, 1.0, "truth")
+        g.states_after(len(g.states), g.states[-1][0] + 1500)   # 1.5 s: decelerated to rest
+        q = g.true_q()
+        assert b[0] < q[0] < start[0] + 0.3 * DEG, (q[0], b[0], start[0])
+
+        # cancelled half way: canceled, at rest between start and goal
+        start = g.true_q()
+        c = list(start)
+        c[0] += 10 * DEG
+        handle, feedback = g.send(c)
+        g.spin_until(lambda: len(feedback) >= 15, 60.0, "feedback of the moving goal")
+        cancel = handle.cancel_goal_async()
+        g.spin_until(cancel.done, 30.0, "the cancel response")
+        assert len(cancel.result().goals_canceling) == 1
+        assert g.result(handle)[:2] == (GoalStatus.STATUS_CANCELED, R.SUCCESSFUL)
+        g.states_after(len(g.states), g.states[-1][0] + 1500)
+        q = g.true_q()
+        assert start[0] + 0.5 * DEG < q[0] < c[0] - 0.5 * DEG, (start[0], q[0], c[0])
+
+        # preempted by a new goal: the first aborts as JTC reports it, the second ends at its target
+        first, second = list(home), list(home)
+        first[0] += 5 * DEG
+        second[3] -= 5 * DEG
+        h1, f1 = g.send(first)
+        g.spin_until(lambda: len(f1) >= 5, 60.0, "feedback of the first goal")
+        h2, _ = g.send(second)
+        assert g.result(h1) == (GoalStatus.STATUS_ABORTED, R.INVALID_GOAL,
+                                "Current goal preempted by new incoming action.")
+        assert g.result(h2)[:2] == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL)
+        assert at(g.true_q(), second, TOL_DEG), (g.true_q(), second)
+        print(f"[figures] goal responses {', '.join(f'{t:.0f}' for t in g.accept_ms)} ms (wall)")
+    finally:
+        codes = g.close()
+    assert all(c == 0 for c in codes.values()), codes
