@@ -13,7 +13,9 @@ Wire layout (:func:`pack`, :func:`unpack`; a list of float64, integers exactly r
     segment = [kind, t_start_s, q_start_rad x 7, delta_rad x 7, decel_1_s2, duration_s, s_end,
                q_end_rad x 7, n_phases, (t0_s, s0, v0_1_s, a_1_s2) x n_phases]
 
-``kind``: 0 move, 1 dwell, 2 stop. ``plan_id`` grows by one per plan a trajectory node sends;
+``kind``: 0 move, 1 dwell, 2 stop. ``plan_id`` grows by one per plan a trajectory node sends,
+from the node's start time in microseconds since the Unix epoch (< 2**53, exact as a float64), so
+that a restarted node's plans are newer than its predecessor's;
 ``epoch`` is the simulator epoch (reset count) the plan belongs to.
 
 Rule of the buffer: a plan replaces everything that starts at or after its ``t_begin`` (a newer
