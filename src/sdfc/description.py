@@ -213,7 +213,8 @@ class SdfcGains:
     k_a: float
     k_a0: float
     # extension beyond eq. (12) (0 = the paper's compensator exactly): a Stribeck term
-    # k_s * sgn(qd_d) * exp(-|qd_d| / v_s) for the breakaway excess at low commanded speed
+    # k_s * sgn(qd_d) * exp(-(v_hall / v_s)^2) for the breakaway excess while the joint is commanded
+    # to move but stands still (v_hall: the Hall edge speed; sdfc.firmware.compensator)
     k_s: float = 0.0   # [A]
     v_s: float = 0.05  # [rad/s]
     # extension: friction direction asymmetry a_f [-]; the friction terms are scaled by

@@ -109,7 +109,7 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("k_v", _F, "A*s/rad", 0.0, 1000.0, "sdfc", "eq. (12) viscous friction gain"),
     FieldSpec("k_g", _F, "A per G_k count", -10.0, 10.0, "sdfc", "eq. (12) gravity gain"),
     FieldSpec("k_s", _F, "A", 0.0, 10.0, "sdfc",
-              "Stribeck extension of eq. (12): breakaway excess k_s*sgn(qd_d)*exp(-|qd_d|/v_s) (0: the paper's eq. 12)"),
+              "Stribeck extension of eq. (12): breakaway excess k_s*sgn(qd_d)*exp(-(v_hall/v_s)^2), v_hall the Hall edge speed (0: the paper's eq. 12)"),
     FieldSpec("v_s", _F, "rad/s", 1e-4, 10.0, "sdfc", "Stribeck extension: decay speed v_s of the breakaway excess"),
     FieldSpec("a_f", _F, "-", -0.5, 0.5, "sdfc",
               "friction asymmetry extension: friction terms x (1 + a_f*sgn(qd_d)) (0: direction-averaged, the paper)"),
