@@ -1,0 +1,109 @@
+"""The README's `ros2 run` lines, run as written (each its own process, as in separate shells),
+give a lock-step graph that runs; the bag its recorder line writes lasts as long as the sim time
+it recorded (no wall-clock stamps mixed in) and the player line plays it to the end at rate 1.0
+(issue 12, defects 2 and 3).
+
+ros2cli is not on PyPI: ``ros2 run PKG EXE`` is ``install/PKG/lib/PKG/EXE``, what ros2 run
+executes. The lines are read from the README itself, so the test follows them when they change.
+"""
+import os
+import pathlib
+import re
+import shlex
+import signal
+import subprocess
+import time
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+from sdfc import bags, bringup  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def _readme_lines(readme: pathlib.Path, section: str) -> list[list[str]]:
+    """argv of every ``ros2 run`` line in the first bash block after heading ``section``."""
+    text = readme.read_text()
+    start = text.index(section)
+    block = re.search(r"```bash\n(.*?)```", text[start:], re.S).group(1)
+    out = []
+    for line in block.splitlines():
+        line = line.strip()
+        if not line.startswith("ros2 run "):
+            continue
+        words = shlex.split(line, comments=True)
+        pkg, exe = words[2], words[3]
+        out.append([str(ROOT / "install" / pkg / "lib" / pkg / exe)] + words[4:])
+    return out
+
+
+def _start(argv, log):
+    env = bringup.child_environment(int(os.environ["ROS_DOMAIN_ID"]))
+    return subprocess.Popen(argv, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def _stop(proc, timeout=15):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
+def test_readme_ros2_run_lines_give_a_running_graph_and_a_bag_that_plays_to_the_end(tmp_path):
+    lines = _readme_lines(ROOT / "README.md", "## Nodes and topics")
+    names = [pathlib.Path(a[0]).name for a in lines]
+    assert names == ["sim_node", "driver_node", "kinematics_node", "trajectory_node", "joint_state_node",
+                     "robot_state_node", "bag_recorder"], names
+    bag = tmp_path / "my_bag"
+    rec_argv = [a.replace("path:=my_bag", f"path:={bag}") for a in lines[-1]]
+    assert rec_argv != lines[-1], "the recorder line no longer writes path:=my_bag"
+    logs = {n: open(tmp_path / f"{n}.log", "w") for n in names}
+    procs = {}
+    try:
+        procs["bag_recorder"] = _start(rec_argv, logs["bag_recorder"])
+        for name, argv in zip(names[:-1], lines[:-1]):
+            procs[name] = _start(argv, logs[name])
+        deadline = time.monotonic() + 120
+        log = ""
+        while "holding posture" not in log:      # trajectory_node holds once /joint_states come
+            time.sleep(0.5)
+            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            assert not dead, (dead, {n: (tmp_path / f"{n}.log").read_text()[-1500:] for n in dead})
+            log = (tmp_path / "trajectory_node.log").read_text()
+            assert time.monotonic() < deadline, log
+        time.sleep(4.0)                          # lock-step runs on: a few seconds of sim time
+        code_rec = _stop(procs.pop("bag_recorder"))
+    finally:
+        codes = {n: _stop(p) for n, p in procs.items()}
+        for f in logs.values():
+            f.close()
+    assert code_rec == 0, (tmp_path / "bag_recorder.log").read_text()
+    assert all(c == 0 for c in codes.values()), codes
+
+    info = bags.bag_info(bag)
+    ticks = list(bags.read_runlog(bag).ticks("driver_state"))    # the drivers' ticks: the sim time recorded
+    sim_span = (ticks[-1] - ticks[0]) * 1e-3
+    duration = (info["end_ns"] - info["start_ns"]) * 1e-9
+    assert sim_span > 0.5, ticks[-5:]
+    assert abs(duration - sim_span) < 1.0, (duration, sim_span, info)    # one time base: sim time
+    assert info["end_ns"] < (ticks[-1] + 1000) * 10**6, info              # no wall-clock stamps mixed in
+
+    player = re.search(r"^ros2 run sdfc_controller bag_player (.*)$",
+                       (ROOT / "sdfc_controller" / "README.md").read_text(), re.M).group(1)
+    play = [str(ROOT / "install/sdfc_controller/lib/sdfc_controller/bag_player")] + \
+        [a.replace("path:=my_bag", f"path:={bag}") for a in shlex.split(player, comments=True)]
+    assert "rate:=1.0" in play
+    out = subprocess.run(play, cwd=ROOT, env=bringup.child_environment(int(os.environ["ROS_DOMAIN_ID"])),
+                         capture_output=True, text=True, timeout=duration + 60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    total = sum(t["count"] for t in info["topics"].values())
+    assert re.search(rf"played {total} messages", out.stdout + out.stderr), (total, out.stderr[-2000:])
+    print(f"\n[figures] README graph: bag {duration:.2f} s for {sim_span:.2f} s of sim time, {total} messages, "
+          f"played to the end at rate 1.0")
