@@ -1,7 +1,8 @@
 """The README's `ros2 run` lines, run as written (each its own process, as in separate shells),
 give a lock-step graph that runs; the bag its recorder line writes lasts as long as the sim time
 it recorded (no wall-clock stamps mixed in) and the player line plays it to the end at rate 1.0
-(issue 12, defects 2 and 3).
+(issue 12, defects 2 and 3), and every topic the graph shows is in the README's topic table
+with its type.
 
 ros2cli is not on PyPI: ``ros2 run PKG EXE`` is ``install/PKG/lib/PKG/EXE``, what ros2 run
 executes. The lines are read from the README itself, so the test follows them when they change.
@@ -38,6 +39,44 @@ def _readme_lines(readme: pathlib.Path, section: str) -> list[list[str]]:
         pkg, exe = words[2], words[3]
         out.append([str(ROOT / "install" / pkg / "lib" / pkg / exe)] + words[4:])
     return out
+
+
+CORE = {"/clock", "/joint_states", "/sdfc/bus/driver_state", "/sdfc/bus/dynamics", "/sdfc/trajectory/plan",
+        "/tf", "/tf_static", "/sdfc/sim/ground_truth", "/sdfc/bus/driver_telemetry", "/diagnostics"}
+
+
+def _graph_topics(timeout_s: float = 30.0, settle_s: float = 1.5) -> dict[str, str]:
+    """Topic name -> type of the running graph, as `ros2 topic list -t` shows them: once discovery
+    has found the core topics and nothing new came for ``settle_s``."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("readme_topic_probe", context=ctx)
+    try:
+        end = time.monotonic() + timeout_s
+        seen, since = {}, time.monotonic()
+        while time.monotonic() < end:
+            now = {name: types[0] for name, types in node.get_topic_names_and_types()}
+            if set(now) != set(seen):
+                seen, since = now, time.monotonic()
+            elif CORE <= set(seen) and time.monotonic() - since > settle_s:
+                break
+            time.sleep(0.1)
+        return seen
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _readme_topic_table(readme: pathlib.Path) -> dict[str, str]:
+    """Topic name -> the type column of the README's topic table."""
+    rows = {}
+    for first, second in re.findall(r"^\| (`/[^|]*) \| ([^|]*) \|", readme.read_text(), re.M):
+        for name in re.findall(r"`(/[^`]+)`", first):
+            rows[name] = second
+    return rows
 
 
 def _start(argv, log):
@@ -78,7 +117,8 @@ def test_readme_ros2_run_lines_give_a_running_graph_and_a_bag_that_plays_to_the_
             assert not dead, (dead, {n: (tmp_path / f"{n}.log").read_text()[-1500:] for n in dead})
             log = (tmp_path / "trajectory_node.log").read_text()
             assert time.monotonic() < deadline, log
-        time.sleep(4.0)                          # lock-step runs on: a few seconds of sim time
+        shown = _graph_topics()                  # what `ros2 topic list -t` shows of the running graph
+        time.sleep(2.0)                          # lock-step runs on: a few seconds of sim time
         code_rec = _stop(procs.pop("bag_recorder"))
     finally:
         codes = {n: _stop(p) for n, p in procs.items()}
@@ -86,6 +126,16 @@ def test_readme_ros2_run_lines_give_a_running_graph_and_a_bag_that_plays_to_the_
             f.close()
     assert code_rec == 0, (tmp_path / "bag_recorder.log").read_text()
     assert all(c == 0 for c in codes.values()), codes
+
+    # the README's topic table names every topic the graph shows, with its type
+    table = _readme_topic_table(ROOT / "README.md")
+    own = {n: t for n, t in shown.items() if n not in ("/rosout", "/parameter_events") and "/_action/" not in n}
+    assert CORE <= set(own), sorted(CORE - set(own))
+    for name, msgtype in own.items():
+        assert name in table, f"{name} ({msgtype}) is on the graph but not in the README's topic table"
+        assert msgtype.split("/")[-1] in table[name], (name, msgtype, table[name])
+    actions = {n.split("/_action/")[0] for n in shown if "/_action/" in n}
+    assert actions == {"/sdfc_arm_controller/follow_joint_trajectory"} and all(a in table for a in actions), actions
 
     info = bags.bag_info(bag)
     ticks = list(bags.read_runlog(bag).ticks("driver_state"))    # the drivers' ticks: the sim time recorded
