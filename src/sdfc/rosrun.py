@@ -56,6 +56,8 @@ TOPIC_GOALS = "/sdfc/trajectory/joint_trajectory"
 TOPIC_SIM_TELEMETRY = "/sdfc/sim/telemetry"            # sim_node, wiring shm
 TOPIC_DRIVER_TELEMETRY = "/sdfc/bus/driver_telemetry"  # driver_node, wiring shm
 TOPIC_STATUS = "/sdfc/trajectory/status"
+SERVICE_RETRY_S = 3.0     # a parameter service call unanswered this long is sent again [s]
+SERVICE_TIMEOUT_S = 60.0  # and given up after this long [s]
 RAMP = tj.RampTimes(0.5, 1.0)   # the in-process Session's ramp (experiment 1: accel 0.5 s, decel 1 s)
 
 
@@ -241,6 +243,7 @@ class RosGraph:
         self.recorder = BusRecorder(self.log)
         self.hold = 0
         self.goals_sent = 0
+        self.retried_service_calls = 0   # parameter calls sent again (a response lost to discovery)
         self._speed_fraction = None
         self.supervisor = None
         self.context = None
@@ -358,11 +361,24 @@ class RosGraph:
         if not client.wait_for_service(timeout_sec=30.0):
             raise BringupError(f"{node_name}: set_parameters service not available")
         req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-        done = threading.Event()
-        future = client.call_async(req)
-        future.add_done_callback(lambda f: done.set())
-        while not done.wait(0.2):
-            self._check_children()
+        # a service whose response writer has not matched our reader yet drops the response ("failed
+        # to send response (timeout)"; wait_for_service sees only the request side): setting a
+        # parameter is idempotent, so ask again after SERVICE_RETRY_S, up to SERVICE_TIMEOUT_S
+        end = time.monotonic() + SERVICE_TIMEOUT_S
+        while True:
+            done = threading.Event()
+            future = client.call_async(req)
+            future.add_done_callback(lambda f: done.set())
+            retry_at = time.monotonic() + SERVICE_RETRY_S
+            while not done.wait(0.2) and time.monotonic() < retry_at:
+                self._check_children()
+            if done.is_set():
+                break
+            client.remove_pending_request(future)
+            if time.monotonic() > end:
+                raise BringupError(f"{node_name}: setting {name} = {value!r}: no answer within "
+                                   f"{SERVICE_TIMEOUT_S:.0f} s")
+            self.retried_service_calls += 1
         result = future.result().results[0]
         if not result.successful:
             raise BringupError(f"{node_name}: setting {name} = {value!r} refused: {result.reason}")
@@ -556,7 +572,7 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
                   "gains": session._log.meta["gains"], "joints": joints,
                   "ros": {"driver_layout": driver_layout, "graph_wall_seconds": t_graph,
                           "real_time_factor": session.tick * TICK_S / t_graph if t_graph > 0 else math.nan,
-                          "log_dir": str(run_dir)}}
+                          "retried_service_calls": graph.retried_service_calls, "log_dir": str(run_dir)}}
         session._log.meta.update({k: v for k, v in report.items() if k != "joints"})
         if record_dir:
             graph.publish_log_info(session._log.meta, session._log.events)
