@@ -253,6 +253,7 @@ class DriverNode(Node):
         self._last_state_sent = 0.0
         self.harness_driver = None
         self.ticks_missed = 0    # real time: ticks this driver never saw (it was late); timing, not sensor
+        self.ticks_from_hall_history = 0   # of those, the ones whose Hall codes it decoded from the history
         self.epoch = 0
         self.epochs_seen = 0
         self.sched = "default scheduler"
@@ -379,8 +380,14 @@ class DriverNode(Node):
                 if elapsed > 1:
                     self.ticks_missed += elapsed - 1
                 last_k = k
+                missed = None
+                if elapsed > 1:                  # late: the ticks missed, from the harness' Hall history
+                    missed = {j: f.missed_hall_codes(i, elapsed) for i, j in enumerate(idx)}
+                    self.ticks_from_hall_history += len(missed[idx[0]])
+                    elapsed -= len(missed[idx[0]])
                 with self._backend_lock:
-                    duties, states = self._tick_core(k, halls, currents, setpoints, dynamics, elapsed_ticks=elapsed)
+                    duties, states = self._tick_core(k, halls, currents, setpoints, dynamics, elapsed_ticks=elapsed,
+                                                     missed_hall_codes=missed)
                 if self._debug_delay_s:
                     time.sleep(self._debug_delay_s)
                 drv.answer(duties)
@@ -729,17 +736,21 @@ class DriverNode(Node):
                                        f"({self.gate.feedforward_missing} ticks so far)", throttle_duration_sec=1.0)
             self._run_tick(k, sensor, setpoints, dynamics, feedforward)
 
-    def _tick_core(self, k, halls, currents, setpoints, dynamics, feedforward=None, elapsed_ticks=1):
+    def _tick_core(self, k, halls, currents, setpoints, dynamics, feedforward=None, elapsed_ticks=1,
+                   missed_hall_codes=None):
         """Home if needed, run the backend's tick k; (duties, states). Both wirings.
-        ``elapsed_ticks`` > 1: ticks were missed since the last one (a late emulated driver)."""
+        ``missed_hall_codes`` (by joint index) / ``elapsed_ticks`` > 1: ticks were missed since the
+        last one (a late emulated driver): their Hall codes from the harness' history, and the
+        ticks before them it did not cover."""
         if not self.backend.homed:
             try:
                 self.backend.home(self._home_ref, halls)
             except SdfcError as exc:
                 self.get_logger().error(f"homing at tick {k} failed: {exc}", throttle_duration_sec=1.0)
-            elapsed_ticks = 1
-        if elapsed_ticks > 1 and isinstance(self.backend, LocalDrivers):
-            duties, states = self.backend.step(k, halls, currents, setpoints, dynamics, elapsed_ticks=elapsed_ticks)
+            elapsed_ticks, missed_hall_codes = 1, None
+        if (elapsed_ticks > 1 or missed_hall_codes) and isinstance(self.backend, LocalDrivers):
+            duties, states = self.backend.step(k, halls, currents, setpoints, dynamics, elapsed_ticks=elapsed_ticks,
+                                               missed_hall_codes=missed_hall_codes)
         elif feedforward is None:
             duties, states = self.backend.step(k, halls, currents, setpoints, dynamics)
         else:
@@ -827,7 +838,7 @@ class DriverNode(Node):
     def _shm_diagnostics(self, j: int) -> dict:
         """wiring shm: harness, epoch, plans, lateness, and the sim's timing-fault counters of joint j."""
         out = {"wiring": f"shm {self._harness_name}", "epoch": self.epoch, "scheduler": self.sched,
-               "ticks_missed": self.ticks_missed,
+               "ticks_missed": self.ticks_missed, "ticks_from_hall_history": self.ticks_from_hall_history,
                "plans_received": self.plans.plans_received, "plans_late": self.plans.plans_late,
                "plans_rejected": self.plans_rejected}
         st = self.lateness.summary()

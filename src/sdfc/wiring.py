@@ -51,7 +51,10 @@ field naturally aligned, size 128 + 128 n bytes (1024 for n = 7 joints)::
    +48 u32 stale_duties
    +52 u32 bad_duties
    +56 u32 lockstep_timeouts
-   +60 u32 reserved
+   +60 u32 hall_history     the Hall codes of the last HALL_HISTORY_TICKS (9) ticks, 3 bits each, this
+                            tick's in bits 0-2, tick k-1's in 3-5, ...; bits 28-31: how many are
+                            known (a reset or a gap in ticks starts over): what an FPGA's edge logic
+                            sees every tick; a late driver decodes the ticks it missed from it
   driver record of joint j, 64 B at 128 + 64 (n + j), written by the driver owning joint j
     +0 u64 duty_seq         seqlock over duty_tick, duty_epoch, duty; odd = writing
     +8 u64 duty_tick        tick of the frame this duty answers
@@ -170,7 +173,7 @@ from sdfc.errors import ConfigError, WiringError, WiringTimeout
 
 # --- layout ---------------------------------------------------------------------------------------
 MAGIC = 0x57464453            # b"SDFW" little-endian
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2   # 2: the sim record's Hall history
 MAX_JOINTS = len(JOINTS)      # 7
 HEADER_BYTES = 128
 RECORD_BYTES = 64
@@ -186,6 +189,9 @@ H_SIM_HEARTBEAT, H_DEADLINE, H_DRIVER_TIMEOUT, H_INSTANCE = 48, 56, 64, 72
 # sim record offsets [bytes] (relative)
 S_FRAME_TICK, S_CURRENT, S_HALL, S_SAFE, S_APPLIED = 0, 8, 16, 20, 24
 S_COUNTERS = 32               # 7 u32 counters, in COUNTERS order
+S_HALL_HIST = 60
+HALL_HISTORY_TICKS = 9        # Hall codes kept per joint (this tick and the 8 before), 27 bits + a 4-bit count
+_HIST_MASK = (1 << 3 * HALL_HISTORY_TICKS) - 1
 # driver record offsets [bytes] (relative)
 D_SEQ, D_TICK, D_EPOCH, D_DUTY, D_HEARTBEAT = 0, 8, 16, 24, 32
 D_PID, D_WAKE, D_ANSWERS, D_SKIPPED, D_ATTACHES, D_TORN = 40, 44, 48, 52, 56, 60
@@ -486,6 +492,10 @@ class HarnessSim:
         self._s_safe = [(sim_record(j) + S_SAFE) // 4 for j in range(n)]
         self._s_applied = [(sim_record(j) + S_APPLIED) // 8 for j in range(n)]
         self._s_counts = [(sim_record(j) + S_COUNTERS) // 4 for j in range(n)]
+        self._s_hist = [(sim_record(j) + S_HALL_HIST) // 4 for j in range(n)]
+        self._hist = [0] * n
+        self._hist_tick = -1
+        self._hist_known = 0
         self._d_seq = [(driver_record(j, n) + D_SEQ) // 8 for j in range(n)]
         self._d_tick = [(driver_record(j, n) + D_TICK) // 8 for j in range(n)]
         self._d_epoch = [(driver_record(j, n) + D_EPOCH) // 8 for j in range(n)]
@@ -635,6 +645,9 @@ class HarnessSim:
         held duties are dropped (joints at 0 until their drivers answer). Publish the new tick next
         (usually 0). Returns the new epoch."""
         self._epoch += 1
+        self._hist = [0] * self.n_joints     # no history across a reset
+        self._hist_tick = -1
+        self._hist_known = 0
         for j in range(self.n_joints):
             self._new_tick[j] = -1
             self._new_duty[j] = 0.0
@@ -673,6 +686,20 @@ class HarnessSim:
             i[hi] = h
             u[fi] = sf
             d[ai] = a
+        hist = self._hist
+        if tick != self._hist_tick:          # a tick published again (lock-step repeat) is not shifted in twice
+            if tick == self._hist_tick + 1:
+                known = min(self._hist_known + 1, HALL_HISTORY_TICKS)
+                for j, h in enumerate(hall_codes):
+                    hist[j] = ((hist[j] << 3) | h) & _HIST_MASK
+            else:                            # the first tick, or a gap: nothing known before it
+                known = 1
+                for j, h in enumerate(hall_codes):
+                    hist[j] = h
+            for a, v in zip(self._s_hist, hist):
+                u[a] = v | known << 28
+            self._hist_known = known
+            self._hist_tick = tick
         if self._counts_dirty:
             for j in range(n):
                 base, c = self._s_counts[j], self._counts[j]
@@ -897,7 +924,8 @@ class Frame:
     """What a driver reads for one tick: its joints' values in the order it attached them.
     One instance per driver, refilled by every :meth:`HarnessDriver.wait_frame`."""
 
-    __slots__ = ("tick", "epoch", "mode", "deadline_ns", "hall_codes", "currents_a", "safe", "new_epoch")
+    __slots__ = ("tick", "epoch", "mode", "deadline_ns", "hall_codes", "currents_a", "safe", "new_epoch",
+                 "hall_history")
 
     def __init__(self, n: int):
         self.tick = -1
@@ -908,6 +936,14 @@ class Frame:
         self.currents_a = [0.0] * n     # [A]
         self.safe = [False] * n         # the sim held the joint at 0 in the step into this tick
         self.new_epoch = True           # first frame after attach, or the sim was reset: re-home
+        self.hall_history = [0] * n     # the sim record's hall_history (module docstring), per joint
+
+    def missed_hall_codes(self, i: int, elapsed_ticks: int) -> list[int]:
+        """Joint ``i``'s Hall codes of the ``elapsed_ticks - 1`` ticks before this frame's, oldest
+        first, as far as the history reaches (at most HALL_HISTORY_TICKS - 1 of them)."""
+        h = self.hall_history[i]
+        n = min(elapsed_ticks - 1, (h >> 28) - 1)
+        return [(h >> 3 * m) & 7 for m in range(n, 0, -1)]
 
 
 class HarnessDriver:
@@ -1029,8 +1065,8 @@ class HarnessDriver:
         self._r_torn = [(driver_record(j, n) + D_TORN) // 4 for j in idx]
         self._r_rec = [(self._r_seq[k], self._r_tick[k], self._r_epoch[k], self._r_duty[k], self._r_hb[k],
                         self._r_answers[k]) for k in range(len(idx))]
-        self._s_rec = [((sim_record(j) + S_HALL) // 4, (sim_record(j) + S_CURRENT) // 8, (sim_record(j) + S_SAFE) // 4)
-                       for j in idx]
+        self._s_rec = [((sim_record(j) + S_HALL) // 4, (sim_record(j) + S_CURRENT) // 8, (sim_record(j) + S_SAFE) // 4,
+                        (sim_record(j) + S_HALL_HIST) // 4) for j in idx]
         self._torn_written = -1
         self._connected = True
         self._last_tick, self._last_epoch = -1, 0
@@ -1103,7 +1139,7 @@ class HarnessDriver:
         m = self._m
         q, d, u, i = m.q, m.d, m.u, m.i
         f = self.frame
-        halls, curs, safe = f.hall_codes, f.currents_a, f.safe
+        halls, curs, safe, hist = f.hall_codes, f.currents_a, f.safe, f.hall_history
         for attempt in range(SEQLOCK_RETRIES):
             s1 = q[1]                         # H_SEQ
             if s1 & 1:
@@ -1118,10 +1154,11 @@ class HarnessDriver:
             mode = u[8]                       # H_MODE
             deadline = q[7]                   # H_DEADLINE
             k = 0
-            for hi, ci, fi in self._s_rec:
+            for hi, ci, fi, yi in self._s_rec:
                 halls[k] = i[hi]
                 curs[k] = d[ci]
                 safe[k] = u[fi] == 1
+                hist[k] = u[yi]
                 k += 1
             if q[1] == s1:
                 break

@@ -181,3 +181,29 @@ def test_speed_interval_bounds_the_true_speed_and_is_zero_at_rest():
     for _ in range(100):
         ev.update(0)
     assert ev.speed_interval_rad_s() == (0.0, 0.0)
+
+
+def test_a_late_driver_decodes_the_missed_ticks_from_the_hall_history_without_losing_counts():
+    """JointFirmware.tick(missed_hall_codes=...): the codes of the ticks a late emulated driver
+    missed are decoded in order before this tick's, as the FPGA's edge logic sees every tick. At
+    one sector per tick a driver that runs every 4th tick keeps the exact count of one that runs
+    every tick; bridging the same gaps by the sectors passed alone aliases (4 sectors look like -2)."""
+    from sdfc.firmware import config as fw_config
+    from sdfc.firmware.joint_firmware import JointFirmware
+
+    def firmware():
+        fw = JointFirmware(fw_config.load("J6"))
+        fw.home(0.0, code_of_count(0))
+        return fw
+
+    every, history, gap = firmware(), firmware(), firmware()
+    counts = [0] * 40 + list(range(1, 121))                      # still (offset calibration), then 1 sector/tick
+    for k, n in enumerate(counts):
+        every.tick(code_of_count(n), 0.0, 0.0, 0.0, 0.0)
+        if k % 4 == 3:
+            missed = [code_of_count(m) for m in counts[k - 3:k]]
+            history.tick(code_of_count(n), 0.0, 0.0, 0.0, 0.0, missed_hall_codes=missed)
+            gap.tick(code_of_count(n), 0.0, 0.0, 0.0, 0.0, elapsed_ticks=4)
+    assert every.hall.count == history.hall.count == 120
+    assert history.hall.jump_count == history.hall.invalid_count == 0 and history.hall.gap_steps == 0
+    assert gap.hall.count != 120                                  # what the history is for

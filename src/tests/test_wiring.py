@@ -134,13 +134,14 @@ def test_layout_round_trip_at_the_documented_offsets(name):
             assert len(raw) == wiring.layout_size(3) == 128 + 128 * 3
             magic, version, n, seq, epoch, tick, mode, state, pid, hold = struct.unpack_from("=IHHQQQIIII", raw, 0)
             assert (magic, version, n, epoch, tick, mode, state, pid, hold) == (
-                wiring.MAGIC, 1, 3, 1, 41, 0, 1, os.getpid(), 7)
+                wiring.MAGIC, wiring.LAYOUT_VERSION, 3, 1, 41, 0, 1, os.getpid(), 7)
             assert raw[:4] == b"SDFW" and seq % 2 == 0
             assert struct.unpack_from("=Q", raw, 64)[0] == 33_000_000
             for j, (h, c) in enumerate([(5, 1.25), (0, -2.5), (7, 1e-300)]):
                 s = wiring.sim_record(j)
                 assert s == 128 + 64 * j
                 assert struct.unpack_from("=QdiI", raw, s) == (41, c, h, 1)   # safe: nothing applied yet
+                assert struct.unpack_from("=I", raw, s + 60)[0] == h | 1 << 28    # Hall history: this tick's code, 1 known
             for j, duty in [(1, -1.0), (2, 0.1 + 0.2)]:
                 r = wiring.driver_record(j, 3)
                 assert r == 128 + 64 * (3 + j)
@@ -212,6 +213,34 @@ def test_driver_before_sim_and_driver_restart_mid_run(name, procs):
             sim.publish(k, [1, 1], [0.0, 0.0])
             assert sim.wait_duties(timeout_s=10)[1] == -0.25
         assert wiring.inspect(name)["joints"][1]["attaches"] == 2
+
+
+def test_the_hall_history_gives_a_late_driver_the_codes_of_the_ticks_it_missed(name):
+    """The sim record keeps each joint's last HALL_HISTORY_TICKS codes; a driver that reads tick k
+    after missing ticks gets theirs, oldest first, as far as the history reaches. A tick published
+    again is not shifted in twice; a jump in ticks or a reset starts the history over."""
+    codes = [1, 3, 2, 6, 4, 5] * 3
+    assert wiring.HALL_HISTORY_TICKS == 9
+    with wiring.HarnessSim.create(name, n_joints=2) as sim, wiring.HarnessDriver.attach(name, ["J1", "J2"], 2) as drv:
+        for k, c in enumerate(codes[:13]):
+            sim.publish(k, [c, 7 - c], [0.0, 0.0])
+        sim.publish(12, [codes[12], 7 - codes[12]], [0.0, 0.0])      # the same tick again (lock-step repeat)
+        f = drv.wait_frame(2)
+        assert f.tick == 12
+        assert f.missed_hall_codes(0, 4) == codes[9:12]               # ticks 9, 10, 11
+        assert f.missed_hall_codes(1, 4) == [7 - c for c in codes[9:12]]
+        n = wiring.HALL_HISTORY_TICKS - 1
+        assert f.missed_hall_codes(0, 50) == codes[12 - n:12]         # no further back than the history
+        assert f.missed_hall_codes(0, 1) == []
+        sim.publish(20, [4, 4], [0.0, 0.0])                           # ticks 13..19 never published
+        f = drv.wait_frame(2)
+        assert f.missed_hall_codes(0, 8) == []                        # nothing known before a gap
+        sim.publish(21, [5, 5], [0.0, 0.0])
+        assert drv.wait_frame(2).missed_hall_codes(0, 3) == [4]
+        sim.reset_epoch()
+        sim.publish(0, [2, 2], [0.0, 0.0])
+        f = drv.wait_frame(2)
+        assert f.missed_hall_codes(0, 5) == [] and f.hall_history[0] & 7 == 2
 
 
 def test_a_driver_knows_whether_another_had_its_wires_before(name):

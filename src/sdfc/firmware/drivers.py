@@ -26,10 +26,14 @@ class LocalDrivers:
             fw.home(q0[j], hall_codes[j])
         self.homed = True
 
-    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics, feedforward=None, elapsed_ticks: int = 1):
+    def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics, feedforward=None, elapsed_ticks: int = 1,
+             missed_hall_codes=None):
         """One tick. ``setpoints`` = (q_d, qd_d, qdd_d) arm-wide lists or None; ``dynamics`` = (M_k, G_k) or None;
         ``feedforward`` = external current feedforward [A] by joint index (a dict or an arm-wide list) or
         None: given, each firmware adds it in place of its SDFC (``JointFirmware.tick(..., i_ff_a=...)``).
+        ``missed_hall_codes`` (by joint index, a dict or an arm-wide list of lists) and ``elapsed_ticks``:
+        the Hall codes of ticks a late driver missed, and the ticks before them no history covered
+        (``JointFirmware.tick``).
 
         Returns (duties: list, states: list of bus.DriverState) in joint_indices order.
         """
@@ -41,11 +45,13 @@ class LocalDrivers:
         for j in self.joint_indices:
             fw = self.firmware[j]
             i_ff = None if feedforward is None else feedforward[j]
+            missed = () if missed_hall_codes is None else missed_hall_codes[j]
             if setpoints is None:
-                o = fw.tick(hall_codes[j], currents_a[j], None, None, None, i_ff_a=i_ff, elapsed_ticks=elapsed_ticks)
+                o = fw.tick(hall_codes[j], currents_a[j], None, None, None, i_ff_a=i_ff, elapsed_ticks=elapsed_ticks,
+                            missed_hall_codes=missed)
             else:
                 o = fw.tick(hall_codes[j], currents_a[j], setpoints[0][j], setpoints[1][j], setpoints[2][j],
-                            i_ff_a=i_ff, elapsed_ticks=elapsed_ticks)
+                            i_ff_a=i_ff, elapsed_ticks=elapsed_ticks, missed_hall_codes=missed)
             duties.append(o.duty)
             states.append(bus.DriverState(j, o.q_hall_rad, o.qd_filtered_rad_s, o.i_servo_a, o.i_sdfc_a,
                                           o.i_total_a, o.i_measured_a, o.duty, int(o.status)))

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 from sdfc.errors import FirmwareError
 from sdfc.firmware.compensator import sdfc_current_a
@@ -252,7 +253,8 @@ class JointFirmware:
 
     # --- the 1 ms interrupt ------------------------------------------------------------------
     def tick(self, hall_code: int, current_a: float, q_d: float | None, qd_d: float | None,
-             qdd_d: float | None, i_ff_a: float | None = None, elapsed_ticks: int = 1) -> TickOutput:
+             qdd_d: float | None, i_ff_a: float | None = None, elapsed_ticks: int = 1,
+             missed_hall_codes: Sequence[int] = ()) -> TickOutput:
         """One interrupt: sensors (Hall code 0..7, current magnitude [A]) and setpoints -> duty.
 
         ``q_d`` [rad], ``qd_d`` [rad/s], ``qdd_d`` [rad/s^2] may be None (no fresh command).
@@ -260,6 +262,10 @@ class JointFirmware:
         ``elapsed_ticks`` > 1: this call follows ticks an emulated driver missed (real time, late):
         the Hall decoder counts the sectors passed meanwhile instead of flagging a jump
         (HallDecoder.update); the real FPGA samples every tick and never passes it.
+        ``missed_hall_codes``: the Hall codes of the missed ticks, oldest first, as the wiring
+        harness keeps them (its Hall history): decoded tick by tick before this tick's code, as the
+        FPGA's edge logic would have seen them, so lateness costs no Hall count; ``elapsed_ticks``
+        then counts the ticks before the first of them that no history covers (1: none).
         """
         cfg = self.cfg
         self.ticks += 1
@@ -272,6 +278,8 @@ class JointFirmware:
             self._cal_sum += current_a
             self._cal_n += 1
             count0 = self.hall.count
+            for code in missed_hall_codes:
+                self.hall.update(code, 0.0)
             self.hall.update(hall_code, 0.0)
             if self.hall.count != count0:
                 self._cal_moved = True
@@ -296,12 +304,21 @@ class JointFirmware:
 
         # 1. Hall position and edge velocity
         hall = self.hall
-        steps = hall.update(hall_code, self.edge_velocity.v_rad_s, elapsed_ticks)
+        ev = self.edge_velocity
+        for code in missed_hall_codes:       # the ticks this driver was late for, from the history
+            steps = hall.update(code, ev.v_rad_s, elapsed_ticks)
+            elapsed_ticks = 1
+            if hall.invalid:
+                status |= _HALL_INVALID
+            elif hall.jump:
+                status |= _HALL_JUMP
+            ev.update(steps)
+        steps = hall.update(hall_code, ev.v_rad_s, elapsed_ticks)
         if hall.invalid:
             status |= _HALL_INVALID
         elif hall.jump:
             status |= _HALL_JUMP
-        v_edge = self.edge_velocity.update(steps)
+        v_edge = ev.update(steps)
         count = hall.count
         q_hall = count * self._res
 
