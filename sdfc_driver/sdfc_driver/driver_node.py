@@ -558,7 +558,7 @@ class DriverNode(Node):
         self.declare_parameter("lockstep_timeout_s", 2.0, ro(
             "wiring shm, lock-step: warn (and keep waiting) when dynamics(k-1) takes longer [s]", D,
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
-        self.declare_parameter("rejoin_wait_s", 3.0, ro(
+        self.declare_parameter("rejoin_wait_s", 10.0, ro(
             "wiring shm: a driver whose first frame is mid-run (it was restarted) waits this long for the last "
             "/joint_states and the trajectory plans before it re-homes on them [s]; without them it homes on "
             "initial_keyframe", D, floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)]))

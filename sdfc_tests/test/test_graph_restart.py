@@ -52,9 +52,9 @@ def _tick(msg) -> int:
 class Graph:
     """The supervised graph and a probe node: /joint_states, dynamics, ground truth, an action client."""
 
-    def __init__(self, tmp_path, realtime, extra=None):
+    def __init__(self, tmp_path, realtime, extra=None, layout="bus"):
         domain = int(os.environ["ROS_DOMAIN_ID"])
-        opts = bringup.GraphOptions(realtime=realtime, driver_layout="bus", seed=0, robot_state=False,
+        opts = bringup.GraphOptions(realtime=realtime, driver_layout=layout, seed=0, robot_state=False,
                                     extra=extra or {})
         self.sup = bringup.Supervisor(bringup.graph_specs(opts), tmp_path / "logs",
                                       env=bringup.child_environment(domain), echo=lambda n, line: None)
@@ -194,6 +194,34 @@ def test_every_node_restarted_mid_run_rejoins(tmp_path, realtime):
     assert all(c == 0 for c in codes.values()), codes
     for log in pathlib.Path(tmp_path, "logs").glob("*.log"):
         assert "Traceback" not in log.read_text(), log
+
+
+def test_one_of_seven_per_joint_drivers_restarted_mid_move_rejoins(tmp_path):
+    """Per-joint layout, lock-step: J2's driver is restarted while the arm stands after a move (the
+    sim waits for its duty meanwhile); it re-homes on the last /joint_states, the others never
+    noticed, and the next goal ends where it says."""
+    g = Graph(tmp_path, False, layout="per-joint")
+    home = description.load_postures()["home"]
+    a = list(home)
+    a[1] += 6 * DEG
+    a[0] += 5 * DEG
+    try:
+        g.sup.start()
+        g.states_after(0, 300)
+        assert g.move(a) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL)
+        n, last, q_before = len(g.states), g.states[-1][0], g.states[-1][1]
+        g.sup.restart("driver_J2")
+        g.states_after(n, last, count=20)
+        assert abs(g.states[-1][1][1] - q_before[1]) < 0.2 * DEG, (q_before[1], g.states[-1][1][1])
+        b = list(home)
+        assert g.move(b) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL)
+        q = g.true_q()
+        assert max(abs(x - y) for x, y in zip(q, b)) < TOL_DEG * DEG, q
+        log = (pathlib.Path(tmp_path) / "logs" / "driver_J2.log").read_text()
+        assert "joined a running arm" in log and "re-homing on /joint_states" in log, log[-1500:]
+    finally:
+        codes = g.close()
+    assert all(c == 0 for c in codes.values()), codes
 
 
 def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
