@@ -65,6 +65,10 @@ class Graph:
         self.ex.add_node(self.node)
         self.states, self.dynamics, self.truth, self.status = [], [], [], []
         self.accept_ms = []   # goal sent -> goal response [ms, wall clock]
+        # (velocity tolerance [rad/s] at the end, goal_time_tolerance [s]): in real time the servo
+        # runs on held duties for a quarter of the ticks on 2 cores (issue 11) and settles slower;
+        # 0 velocity tolerance: the node's stopped_velocity_tolerance (0.01 rad/s)
+        self.goal_slack = (0.2, 5) if realtime else (0.0, 1)
         self.node.create_subscription(String, "/sdfc/trajectory/status",
                                       lambda m: self.status.append(json.loads(m.data)), 100)
         self.node.create_subscription(JointState, "/joint_states",
@@ -94,6 +98,7 @@ class Graph:
                         f"/joint_states after tick {tick}")
 
     def send(self, q_goal, names=JOINTS, seconds=2.0, tol=TOL_DEG * DEG, path=()):
+        tol_v, goal_time = self.goal_slack
         """A goal as MoveIt's controller handle sends it (``path``: (joint, position tolerance
         [rad])); the accepted goal handle and its feedback list."""
         self.spin_until(lambda: self.client.server_is_ready(), 60.0, "the action server")
@@ -103,8 +108,9 @@ class Graph:
                                                                          nanosec=int((seconds % 1) * 1e9))))
         goal = FollowJointTrajectory.Goal(trajectory=traj,
                                           path_tolerance=[JointTolerance(name=n, position=v) for n, v in path],
-                                          goal_tolerance=[JointTolerance(name=n, position=tol) for n in names],
-                                          goal_time_tolerance=Duration(sec=1))
+                                          goal_tolerance=[JointTolerance(name=n, position=tol, velocity=tol_v)
+                                                          for n in names],
+                                          goal_time_tolerance=Duration(sec=goal_time))
         feedback = []
         sent = time.monotonic()
         fut = self.client.send_goal_async(goal, feedback_callback=feedback.append)
