@@ -4,7 +4,9 @@ numbers: the same report.json figures and the same RunLog, bit for bit.
 The full Figure 12 run with the SDFC (J1 0 -> 90 deg at 60 deg/s), a shortened one without it
 (30 deg, another plant seed: the compensator switch and the seed reach the nodes) and a shortened
 one with the full rigid-body model (30 deg, seed 1: model_feedforward_node's current feedforward
-reaches the drivers' firmware, one more hop per tick). Prints the ROS run's wall time and its
+reaches the drivers' firmware, one more hop per tick) and the full run of the paper's system
+(``sdfc-paper``: the paper profile's firmware fields reach the drivers as per-joint parameters and
+the paper gains file as ``sdfc_gains_file``; about 25 s). Prints the ROS run's wall time and its
 real-time factor in lock-step.
 """
 import numpy as np
@@ -21,6 +23,7 @@ from sdfc.runlog import DRIVER_COL, STREAMS  # noqa: E402
     ("sdfc", 0, {}),
     ("none", 3, {"distance_deg": 30.0}),
     ("model", 1, {"distance_deg": 30.0}),
+    ("sdfc-paper", 0, {}),
 ])
 def test_ros_phase_equals_in_process(tmp_path, compensator, seed, kwargs):
     ros, ros_log = rosrun.run_ros("phase", compensator=compensator, seed=seed, log_dir=tmp_path / "logs", **kwargs)
@@ -39,6 +42,8 @@ def test_ros_phase_equals_in_process(tmp_path, compensator, seed, kwargs):
         assert a.shape == b.shape and a.size, stream
         assert np.array_equal(a, b), (stream, np.argwhere(a != b)[:3])
     assert ros_log.events == ref_log.events
+    if compensator == "sdfc-paper":
+        assert ros["gains"].endswith("sdfc_gains_paper.yaml")
     if compensator == "model":   # the node's feedforward is what the firmware added (i_sdfc), not zeros
         i_ff = ros_log.array("driver_state")[:, 1 + DRIVER_COL["i_sdfc_a"]::len(DRIVER_COL)]
         assert i_ff.shape[1] == 7 and np.abs(i_ff).max() > 1e-3

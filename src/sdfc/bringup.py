@@ -16,6 +16,10 @@ processes. The graph (docs/INTERFACES.md):
                                        the SDFC (their current_feedforward: true)
   bag_recorder        sdfc_controller  optional (--record DIR)
 
+Compensators (sdfc.compensators): sdfc (default), none (every joint's sdfc_enabled false),
+model (above), sdfc-paper (the paper's system: the paper profile's firmware fields as per-joint
+parameters ``-p <J>.<field>:=<value>`` and its gains file through ``sdfc_gains_file``).
+
 Each node gets its package's params file (install/<pkg>/share/<pkg>/config/*.yaml, else the
 source tree's config/) with ``--ros-args --params-file``, ``use_sim_time:=true``, and the
 environment with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Lock-step by default (the sim
@@ -51,13 +55,14 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from sdfc import compensators
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError
 
 SOURCE_ROOT = pathlib.Path(__file__).resolve().parents[2]
 WIRINGS = ("shm", "dds")
 LAYOUTS = ("bus", "per-joint")
-COMPENSATORS = ("sdfc", "none", "model")
+COMPENSATORS = compensators.COMPENSATORS
 # stop rank: lower ranks are stopped first and waited for before the next rank is signalled
 RANK_SIM, RANK_NODES, RANK_RECORDER = 0, 1, 2
 IMPORTANT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|Error|error:|exception", re.IGNORECASE)
@@ -116,8 +121,10 @@ class ProcessSpec:
 class GraphOptions:
     """What `sdfc bringup` and the ROS-mode experiments start.
 
-    ``seed`` None keeps sim.yaml's; ``gains_path`` None gives the drivers' default (Table 6 in
-    SI); ``sdfc_enabled`` False switches the SDFC off in every joint (compensator ``none``);
+    ``seed`` None keeps sim.yaml's; ``gains_path`` None gives the drivers' default (the committed
+    tuned gains, else Table 6 in SI; ``"table6"``: Table 6); ``sdfc_enabled`` False switches the
+    SDFC off in every joint (compensator ``none``); ``firmware`` sets firmware fields on every
+    joint, ``-p <J>.<field>:=<value>`` (compensator ``sdfc-paper``: the paper profile);
     ``model_feedforward`` True adds model_feedforward_node and sets the drivers'
     ``current_feedforward: true`` (compensator ``model``, with ``sdfc_enabled`` False);
     ``hold_at_tick`` (lock-step) makes the sim wait at that tick until the parameter is raised;
@@ -133,6 +140,7 @@ class GraphOptions:
     gains_path: str | None = None
     sdfc_enabled: bool = True
     model_feedforward: bool = False
+    firmware: dict = field(default_factory=dict)
     record_dir: str | None = None
     storage: str = "mcap"
     max_ticks: int = 0
@@ -218,8 +226,11 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
             args += _p("current_feedforward", True)
             if opts.realtime:
                 args += _p("wait_for_feedforward", False)  # free-running: hold the newest, then 0 A
-        if not opts.sdfc_enabled:
-            for j in joints:
+        for j in joints:
+            for key, value in opts.firmware.items():
+                if key != "sdfc_enabled":
+                    args += _p(f"{j}.{key}", value)
+            if not opts.sdfc_enabled:
                 args += _p(f"{j}.sdfc_enabled", False)
         specs.append(node("sdfc_driver", "driver_node", drv_cfg, name, args))
     sim_args = _p("mode", "realtime" if opts.realtime else "lockstep") + _p("keyframe", opts.keyframe)
@@ -488,12 +499,14 @@ def default_run_dir(stem: str = "bringup") -> pathlib.Path:
     return pathlib.Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def default_gains() -> str | None:
-    """The committed tuned gains the in-process experiments use, when present (else Table 6)."""
-    from sdfc import description
-
-    path = description.config_path("sdfc_gains_tuned.yaml")
-    return str(path) if path.is_file() else None
+def default_gains(compensator: str = "sdfc") -> str | None:
+    """The gains file the in-process experiments use for ``compensator``, for the drivers'
+    ``sdfc_gains_file``: its committed file when present; else None (the drivers' default) for
+    ``sdfc``, and ``"table6"`` for ``sdfc-paper`` (never the project's tuned gains)."""
+    path = compensators.default_gains_path(compensator)
+    if path is not None:
+        return str(path)
+    return "table6" if compensator == "sdfc-paper" else None
 
 
 def add_arguments(p) -> None:
@@ -508,12 +521,14 @@ def add_arguments(p) -> None:
     p.add_argument("--keyframe", default="home", help="initial posture of the sim, drivers' homing and the "
                    "trajectory's hold (home, P1..P4; default home)")
     p.add_argument("--seed", type=int, default=None, help="plant seed (default: sim.yaml's)")
-    p.add_argument("--gains", default=None, help="SDFC gains YAML (default: the committed tuned gains, "
-                   "else Table 6)")
+    p.add_argument("--gains", default=None, help="SDFC gains YAML (default: the compensator's committed "
+                   "gains, sdfc_gains_tuned.yaml or for sdfc-paper sdfc_gains_paper.yaml, else Table 6)")
     p.add_argument("--compensator", choices=COMPENSATORS, default=None,
-                   help="sdfc: the drivers' SDFC, eq. 12 (default); none: no compensator; model: the full "
-                        "rigid-body model (Pinocchio RNEA, no friction) from model_feedforward_node as the "
-                        "drivers' current feedforward in place of the SDFC")
+                   help="sdfc: the drivers' SDFC, eq. 12 with the project's extensions (default); none: no "
+                        "compensator; model: the full rigid-body model (Pinocchio RNEA, no friction) from "
+                        "model_feedforward_node as the drivers' current feedforward in place of the SDFC; "
+                        "sdfc-paper: the paper's system (eq. 12 exactly, the paper profile's firmware fields, "
+                        "the paper gains)")
     p.add_argument("--no-sdfc", action="store_true", help="switch the SDFC off in every joint "
                    "(the same as --compensator none)")
     p.add_argument("--wiring", choices=WIRINGS, default="shm",
@@ -527,14 +542,21 @@ def add_arguments(p) -> None:
                    "environment's)")
 
 
-def options_from_args(args) -> GraphOptions:
-    gains = args.gains if args.gains is not None else default_gains()
+def compensator_of(args) -> str:
+    """The compensator ``--compensator`` / ``--no-sdfc`` ask for (BringupError if they contradict)."""
     compensator = args.compensator or ("none" if args.no_sdfc else "sdfc")
     if args.no_sdfc and compensator != "none":
         raise BringupError(f"--no-sdfc contradicts --compensator {compensator}")
+    return compensator
+
+
+def options_from_args(args) -> GraphOptions:
+    compensator = compensator_of(args)
+    gains = args.gains if args.gains is not None else default_gains(compensator)
     return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
-                        seed=args.seed, gains_path=gains, sdfc_enabled=compensator == "sdfc",
+                        seed=args.seed, gains_path=gains, sdfc_enabled=compensators.sdfc_enabled(compensator),
                         model_feedforward=compensator == "model",
+                        firmware=compensators.firmware_overrides(compensator),
                         record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks,
                         wiring=args.wiring)
 
@@ -550,7 +572,7 @@ def cmd_bringup(args) -> int:
     sup = Supervisor(specs, run_dir, env=child_environment(args.domain_id),
                      finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset())
     mode = "real time" if opts.realtime else "lock-step"
-    comp = "model" if opts.model_feedforward else ("sdfc" if opts.sdfc_enabled else "none")
+    comp = compensator_of(args)
     print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, wiring {opts.wires()}, "
           f"compensator {comp}, keyframe {opts.keyframe}, "
           f"gains {opts.gains_path or 'Table 6'}; logs in {run_dir}/ (Ctrl-C stops all)", file=sys.stderr)

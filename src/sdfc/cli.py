@@ -143,8 +143,12 @@ def _write_report(out, reports, logs) -> str:
 
 
 def _cmd_experiment(args) -> int:
-    out = _out_dir(args.out, args.name)
+    from sdfc import compensators
+
     comps = args.compensator.split(",")
+    for c in comps:   # every name before any run (a typo at the end of a list costs nothing)
+        compensators.check(c)
+    out = _out_dir(args.out, args.name)
     reports, logs = [], []
     for c in comps:
         r, log = _run_experiment(args.name, c, args, out)
@@ -158,7 +162,8 @@ def _cmd_experiment(args) -> int:
 def _cmd_tune(args) -> int:
     from sdfc import tuning
 
-    tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None)
+    profile = {comp: prof for prof, comp in tuning.PROFILES.items()}[args.compensator]
+    tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None, profile=profile)
     return 0
 
 
@@ -270,12 +275,19 @@ def build_parser() -> argparse.ArgumentParser:
                        "report.md, PNG figures and a bag per run into --out.")
     s.add_argument("name", choices=["phase", "single-axis", "multi-axis", "efficiency"])
     s.add_argument("--compensator", default="sdfc",
-                   help="sdfc | none | model, or a comma list to compare (e.g. sdfc,none,model)")
+                   help="sdfc (eq. 12 + the project's extensions) | none | model | sdfc-paper (the paper's "
+                        "system: eq. 12 exactly, the paper profile's firmware, sdfc_gains_paper.yaml), or a "
+                        "comma list to compare (e.g. sdfc,sdfc-paper,none)")
     common(s)
     s.set_defaults(fn=_cmd_experiment)
 
     s = sub.add_parser("tune", help="section 4.2 tuning: gravity, friction, inertia gains per joint")
-    s.add_argument("--out", default=None, help="gains YAML to write (default: sdfc_description/config/sdfc_gains_tuned.yaml)")
+    s.add_argument("--compensator", choices=["sdfc", "sdfc-paper"], default="sdfc",
+                   help="sdfc: the project's gains with the extensions (k_s, a_f) on the project's firmware "
+                        "(default); sdfc-paper: section 4.2 as the paper describes it, eq. (12) only, with the "
+                        "paper profile's firmware")
+    s.add_argument("--out", default=None, help="gains YAML to write (default: sdfc_description/config/"
+                   "sdfc_gains_tuned.yaml, or sdfc_gains_paper.yaml with --compensator sdfc-paper)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--joints", nargs="*", default=None)
     s.set_defaults(fn=_cmd_tune)

@@ -1,9 +1,11 @@
 """The paper's experiments (section 4.3 and 6) on the simulated arm, in-process (ROS-free).
 
-A :class:`Session` is one simulated arm driven by seven emulated drivers under one compensator:
-``sdfc`` (eq. 12 with the tuned gains), ``none`` (the low-gain servo loops alone, with velocity
-feedforward) or ``model`` (the full rigid-body model, Pinocchio RNEA with the URDF's parameters,
-as a current feedforward in place of the SDFC: what a user would pick instead). Sessions move
+A :class:`Session` is one simulated arm driven by seven emulated drivers under one compensator
+(:mod:`sdfc.compensators`): ``sdfc`` (eq. 12 plus the project's extensions, with the tuned gains),
+``none`` (the low-gain servo loops alone, with velocity feedforward), ``model`` (the full
+rigid-body model, Pinocchio RNEA with the URDF's parameters, as a current feedforward in place of
+the SDFC: what a user would pick instead) or ``sdfc-paper`` (the paper's system exactly: eq. (12),
+the paper profile's firmware and the gains tuned with it). Sessions move
 the arm with the trajectory generator and write ``move`` / ``measure`` events into the RunLog
 from which :mod:`sdfc.metrics` computes the figures.
 
@@ -23,7 +25,7 @@ import random
 import time
 from dataclasses import dataclass, field
 
-from sdfc import bus, description, metrics
+from sdfc import bus, compensators, description, metrics
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
 from sdfc.errors import ConfigError
@@ -31,21 +33,28 @@ from sdfc.harness import Harness, Kinematics
 from sdfc.rigid_body_feedforward import RigidBodyFeedforward
 from sdfc.runlog import RunLog
 
-COMPENSATORS = ("sdfc", "none", "model")
+COMPENSATORS = compensators.COMPENSATORS
 EXPERIMENTS = ("phase", "single-axis", "multi-axis", "efficiency")
 TICK_S = bus.TICK_S
 SETTLE_S = 1.0     # wait after a trajectory ends before measuring the steady state [s]
 MEASURE_S = 0.2    # steady-state window [s]
 
 
-def default_gains_path() -> pathlib.Path:
-    """The committed tuned SDFC gains (SI, Table 6's layout), written by ``sdfc tune``."""
-    return description.config_path("sdfc_gains_tuned.yaml")
+def default_gains_path(compensator: str = "sdfc") -> pathlib.Path:
+    """The committed SDFC gains (SI, Table 6's layout) written by ``sdfc tune``: the tuned ones,
+    or for ``sdfc-paper`` the paper profile's (``sdfc tune --compensator sdfc-paper``)."""
+    return compensators.gains_file(compensator)
 
 
 @dataclass
 class Session:
-    """One simulated arm + drivers + controller, stepped in-process in lock-step."""
+    """One simulated arm + drivers + controller, stepped in-process in lock-step.
+
+    ``gains_path`` None: the compensator's committed gains file when present
+    (:func:`sdfc.compensators.default_gains_path`), else Table 6. ``firmware_overrides``
+    ({joint or "*": {field: value}}) apply on top of the compensator's own firmware fields
+    (:func:`sdfc.compensators.firmware_overrides`, e.g. the paper profile).
+    """
 
     compensator: str = "sdfc"
     seed: int = 0
@@ -61,11 +70,10 @@ class Session:
         from sdfc.plant.arm import ArmPlant
         from sdfc import urdf
 
-        if self.compensator not in COMPENSATORS:
-            raise ConfigError(f"compensator: must be one of {', '.join(COMPENSATORS)}, got {self.compensator!r}")
+        profile = compensators.firmware_overrides(self.compensator)   # ConfigError if unknown
         gains = self.gains_path
-        if gains is None and default_gains_path().is_file():
-            gains = default_gains_path()
+        if gains is None:
+            gains = compensators.default_gains_path(self.compensator)
         self.gains_path = gains
         self.plant = ArmPlant(self.plant_params, seed=self.seed, keyframe=self.keyframe)
         self.motors = description.load_motors()
@@ -73,9 +81,10 @@ class Session:
         frames = self.plant.sensor_frames()
         self.firmwares = []
         for j, name in enumerate(JOINTS):
-            over = dict(self.firmware_overrides.get(name, {}))
+            over = dict(profile)
+            over.update(self.firmware_overrides.get(name, {}))
             over.update(self.firmware_overrides.get("*", {}))
-            if self.compensator != "sdfc":
+            if not compensators.sdfc_enabled(self.compensator):
                 over["sdfc_enabled"] = False
             cfg = fw_config.load(name, overrides=over, gains_path=gains)
             fw = JointFirmware(cfg)

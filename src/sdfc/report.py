@@ -3,7 +3,7 @@
 A report dict (one run, issue 6's schema)::
 
     {"experiment": "phase" | "single-axis" | "multi-axis" | "efficiency", "compensator": "sdfc" |
-     "none" | "model", "mode": ..., "seed": ..., "sim_seconds": ..., "wall_seconds": ...,
+     "none" | "model" | "sdfc-paper", "mode": ..., "seed": ..., "sim_seconds": ..., "wall_seconds": ...,
      "joints": {"J1": {"mae_deg", "sd_deg", "max_abs_deg", "mae_sensed_deg",
                        "max_dynamic_error_deg", "delay_ms",
                        "E_percent": {"I", "II", "III"}, "servo_current_a", "total_current_a"}, ...}}
@@ -17,12 +17,12 @@ from __future__ import annotations
 import functools
 import math
 
-from sdfc import description
+from sdfc import compensators, description
 from sdfc.description import JOINTS
 from sdfc.errors import ReportError
 
 EXPERIMENT_ORDER = ("phase", "single-axis", "multi-axis", "efficiency")
-COMPENSATOR_ORDER = ("sdfc", "none", "model")
+COMPENSATOR_ORDER = compensators.COMPENSATORS
 PAPER_EXPERIMENT = {"single-axis": "experiment1", "multi-axis": "experiment2"}
 TITLES = {
     "phase": "Phase compensation (Figure 12: J1 at 60°/s)",
@@ -163,7 +163,7 @@ def table9(eff: dict) -> str:
     return _table(header, rows)
 
 
-PAPER_PHASE = {"none": "> 10° lag, 50 ms delay", "sdfc": "< 1°"}
+PAPER_PHASE = {"none": "> 10° lag, 50 ms delay", "sdfc": "< 1°", "sdfc-paper": "< 1°"}
 
 
 def phase_table(runs: dict[str, dict]) -> str:

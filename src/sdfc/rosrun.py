@@ -22,7 +22,9 @@ gains file, same homing (keyframe ``home``), so in lock-step the report's number
 in-process ones. Compensator ``model`` adds model_feedforward_node (the in-process
 ``RigidBodyFeedforward`` on the drivers' Hall positions of tick k-1 and the setpoints of tick k)
 and the drivers take its current feedforward (``current_feedforward: true``): one more hop per
-tick. Not available in ROS mode: moves with a custom ramp.
+tick. Compensator ``sdfc-paper`` gives the drivers the paper profile's firmware fields as
+per-joint parameters and the paper gains file (``sdfc.compensators``), as the in-process
+Session builds its firmware. Not available in ROS mode: moves with a custom ramp.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ from std_msgs.msg import Float64MultiArray, Header, String
 from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from sdfc import bags, bringup, bus, description, experiments, plan
+from sdfc import bags, bringup, bus, compensators, description, experiments, plan
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError, ConfigError, TrajectoryError
@@ -462,7 +464,7 @@ class RosSession:
         self._tick = 0
         self._log = graph.log
         self._log.meta.update({"compensator": compensator, "seed": seed, "keyframe": keyframe,
-                               "gains": description.display_path(gains) if gains else "table6"})
+                               "gains": description.display_path(gains) if gains not in (None, "table6") else "table6"})
 
     @property
     def tick(self) -> int:
@@ -550,11 +552,12 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     if compensator not in experiments.COMPENSATORS:
         raise ConfigError(f"compensator {compensator!r} is not one of {', '.join(experiments.COMPENSATORS)}")
     t0 = time.perf_counter()
-    gains = str(gains_path) if gains_path else bringup.default_gains()
+    gains = str(gains_path) if gains_path else bringup.default_gains(compensator)
     limits = tj.JointLimits.from_description()
     opts = bringup.GraphOptions(
         driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring, robot_state=False,
-        sdfc_enabled=compensator == "sdfc", model_feedforward=compensator == "model",
+        sdfc_enabled=compensators.sdfc_enabled(compensator), model_feedforward=compensator == "model",
+        firmware=compensators.firmware_overrides(compensator),
         record_dir=str(record_dir) if record_dir else None, storage=storage,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
                                    "max_acceleration_rad_s2": list(limits.qdd_max)}})

@@ -25,6 +25,18 @@ simulator's ground truth.
     paper's "numerical approximation", done as a fixed-point iteration of a few moves).
 
 Gains are in SI (see sdfc.description.SdfcGains); the result is written in Table 6's layout.
+
+Two profiles (``tune_all(profile=...)``; ``sdfc tune --compensator sdfc | sdfc-paper``):
+
+``sdfc``   the project's gains (``sdfc_gains_tuned.yaml``) on the project's firmware: the
+           procedures above plus the extensions (the breakaway k_s of the Stribeck term, a last
+           gravity pass corrected for the friction asymmetry, the asymmetry a_f);
+``paper``  the paper's system (``sdfc_gains_paper.yaml``, compensator ``sdfc-paper``): the
+           sessions run the paper profile's firmware (:data:`sdfc.compensators.PAPER_PROFILE`),
+           the gains are eq. (12)'s only (k_s = a_f = 0), and (a) is as the paper describes it:
+           the stable holding current at rest at the maximum-gravity posture
+           (:func:`tune_gravity_holding`), whatever static friction leaves in it. (b) and (c) as
+           above, in the same two rounds ("this process was repeated for further adjustment").
 """
 from __future__ import annotations
 
@@ -34,26 +46,30 @@ from dataclasses import asdict, replace
 import numpy as np
 import yaml
 
-from sdfc import description, metrics, model, urdf
+from sdfc import compensators, description, metrics, model, urdf
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS, SdfcGains
+from sdfc.errors import ConfigError
 from sdfc.experiments import Session
 
 TICK_S = 0.001
 FRICTION_SPEEDS_DEG_S = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
 STRIBECK_V_S = 0.02  # [rad/s] fading speed of the breakaway term (about 1 deg/s at the joint)
+PROFILES = {"sdfc": "sdfc", "paper": "sdfc-paper"}   # tuning profile -> the compensator it tunes
 
 
-def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, extra: dict | None = None) -> Session:
-    """A Session with ``gains`` for every joint and ``joint_gains`` for ``joint``, powered up at
-    home (where the drivers calibrate their current sensors at rest, as on the real arm) and
-    then moved to ``pose`` and settled."""
+def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, extra: dict | None = None,
+             compensator: str = "sdfc") -> Session:
+    """A Session of ``compensator`` (``sdfc`` or ``sdfc-paper``: its firmware profile) with
+    ``gains`` for every joint and ``joint_gains`` for ``joint``, powered up at home (where the
+    project's drivers calibrate their current sensors at rest, as on the real arm) and then
+    moved to ``pose`` and settled."""
     over = {}
     for j in JOINTS:
         g = joint_gains if j == joint else gains[j]
         over[j] = asdict(g)
     over[joint].update(extra or {})
-    s = Session(compensator="sdfc", seed=seed, keyframe="home", firmware_overrides=over)
+    s = Session(compensator=compensator, seed=seed, keyframe="home", firmware_overrides=over)
     s.run_for(0.1)
     s.move(list(pose), 0.5, None)
     s.run_for(0.5)
@@ -76,7 +92,8 @@ SWEEP_RAMP = tj.RampTimes(0.2, 0.2)  # short ramps: the sweeps are about their c
 
 
 def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float = 6.0,
-                 speed_deg_s: float = 6.0, margin_deg: float = 12.0, passes: int = 1, asym_fit=None) -> tuple[float, dict]:
+                 speed_deg_s: float = 6.0, margin_deg: float = 12.0, passes: int = 1, asym_fit=None,
+                 compensator: str = "sdfc") -> tuple[float, dict]:
     """(a) k_g, in ``passes`` rounds (each starts from the last round's k_g, so the low-gain
     servo's sag under a wrong guess shrinks); the sweep stays ``margin_deg`` inside the work
     range, because maximum-gravity postures lie on its edge and a sagging joint resting on its
@@ -87,13 +104,14 @@ def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float 
     for p in range(passes):
         g[joint] = replace(gains[joint], k_g=k_g)
         k_g, data[f"pass{p + 1}"] = _gravity_pass(joint, g, pose, seed, sweep_deg, speed_deg_s, margin_deg,
-                                                  asym_fit)
+                                                  asym_fit, compensator)
         if data[f"pass{p + 1}"].get("note"):
             break
     return k_g, data
 
 
-def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, asym_fit=None) -> tuple[float, dict]:
+def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, asym_fit=None,
+                  compensator: str = "sdfc") -> tuple[float, dict]:
     """(a) k_g [A per G_k count] from slow sweeps through ``pose`` in both directions."""
     j = JOINTS.index(joint)
     g0 = gains[joint]
@@ -105,7 +123,7 @@ def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, 
     lo[j] = a
     hi = list(pose)
     hi[j] = a + span
-    s = _session(gains, lo, seed, joint, g0)
+    s = _session(gains, lo, seed, joint, g0, compensator=compensator)
     s.run_for(2.0)
     frac = speed_deg_s / 60.0
     currents, g_ks = [], []
@@ -133,8 +151,42 @@ def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, 
     return i_g / G_k, {"i_g_a": i_g, "G_k": G_k, "sweep_currents_a": currents, "asymmetry_a": asym}
 
 
+def tune_gravity_holding(joint: str, gains: dict, pose, seed: int = 0, margin_deg: float = 12.0,
+                         settle_s: float = 3.0, window_s: float = 1.0,
+                         compensator: str = "sdfc-paper") -> tuple[float, dict]:
+    """(a) as the paper describes it: k_g [A per G_k count] = i_g / G_k, eq. (13), from the
+    stable motor current i_g [A] (mean I_total, servo + SDFC, over ``window_s`` [s] after
+    ``settle_s`` [s] at rest) at the joint's maximum-gravity posture, ``margin_deg`` inside its
+    work range (as the sweep: a sagging joint must not rest on its end stop).
+
+    At rest static friction can carry any part of the load up to breakaway, so i_g is the
+    gravity current give or take what the servo had not yet pushed through friction: the
+    paper's method, kept so (the project's profile sweeps instead, :func:`tune_gravity`)."""
+    j = JOINTS.index(joint)
+    r_lo, r_hi = description.load_work_ranges()[joint]
+    m = math.radians(margin_deg)
+    hold = list(pose)
+    hold[j] = min(max(pose[j], r_lo + m), r_hi - m)
+    s = _session(gains, hold, seed, joint, gains[joint], compensator=compensator)
+    s.run_for(settle_s)
+    k0 = s.tick
+    s.run_for(window_s)
+    i_g = _window_mean(s.log, lambda: s.log.driver(j, "i_total_a"), k0, s.tick)
+    dyn = s.log.array("dynamics")
+    sel = (dyn[:, 0] >= k0) & (dyn[:, 0] < s.tick)
+    G_k = float(np.mean(dyn[sel, 1 + 7 + j]))
+    ticks = s.log.ticks("driver_state")
+    i0, i1 = np.searchsorted(ticks, [k0, s.tick - 1])
+    q_h = s.log.driver(j, "q_hall_rad")
+    moved_deg = math.degrees(abs(float(q_h[i1]) - float(q_h[i0])))
+    if abs(G_k) < 1.0:
+        return 0.0, {"i_g_a": i_g, "G_k": G_k, "note": "no gravity torque on this joint"}
+    return i_g / G_k, {"i_g_a": i_g, "G_k": G_k, "pose_deg": math.degrees(hold[j]),
+                       "moved_in_window_deg": moved_deg}
+
+
 def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float = 80.0,
-                  speeds_deg_s=FRICTION_SPEEDS_DEG_S) -> tuple[tuple[float, float], dict]:
+                  speeds_deg_s=FRICTION_SPEEDS_DEG_S, compensator: str = "sdfc") -> tuple[tuple[float, float], dict]:
     """(b) (k_v0 [A], k_v [A*s/rad]) by regression of the constant-speed servo current (eq. 14)."""
     j = JOINTS.index(joint)
     g0 = gains[joint]
@@ -145,7 +197,7 @@ def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float 
     a[j] = mid - math.radians(span_deg / 2)
     b = list(pose)
     b[j] = mid + math.radians(span_deg / 2)
-    s = _session(gains, a, seed, joint, g0)
+    s = _session(gains, a, seed, joint, g0, compensator=compensator)
     s.run_for(1.0)
     pts = {+1: ([], []), -1: ([], [])}
     for v in speeds_deg_s:
@@ -229,7 +281,7 @@ def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: f
 
 
 def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, seed: int,
-                      distance_deg: float, lag_ticks: int = 100) -> tuple[float, float]:
+                      distance_deg: float, lag_ticks: int = 100, compensator: str = "sdfc") -> tuple[float, float]:
     """One move of ``joint`` from ``pose``: (missing inertia gain [A*s^2/rad], mean |I_servo| [A]).
 
     The servo current supplies what eq. (15) misses: + (k_true - k) qdd in the acceleration
@@ -245,7 +297,7 @@ def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, see
         target[j] = pose[j] + math.radians(distance_deg)
     else:
         target[j] = pose[j] - math.radians(distance_deg)
-    s = _session(gains, pose, seed, joint, joint_gains)
+    s = _session(gains, pose, seed, joint, joint_gains, compensator=compensator)
     s.run_for(0.3)
     ev = s.move(target, 1.0, joint)
     s.run_for(0.3)
@@ -261,7 +313,8 @@ def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, see
 
 
 def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_high: float,
-                 seed: int = 0, iters: int = 3, distance_deg: float = 60.0) -> tuple[tuple[float, float], dict]:
+                 seed: int = 0, iters: int = 3, distance_deg: float = 60.0,
+                 compensator: str = "sdfc") -> tuple[tuple[float, float], dict]:
     """(c) k_a0 at the low-inertia pose, then k_a at the high-inertia pose (eq. 15), each by
     reducing the servo current in the acceleration and deceleration intervals: ``iters`` moves,
     each correcting the gain by the inertia the servo current still supplies."""
@@ -269,13 +322,14 @@ def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_h
     k_a0, k_a = g.k_a0, g.k_a
     trace0, trace1 = [], []
     for _ in range(iters):  # low inertia: the constant part (k_a M_low kept as it is)
-        dk, cost = _inertia_residual(joint, gains, pose_low, replace(g, k_a0=k_a0, k_a=k_a), seed, distance_deg)
+        dk, cost = _inertia_residual(joint, gains, pose_low, replace(g, k_a0=k_a0, k_a=k_a), seed, distance_deg,
+                                     compensator=compensator)
         trace0.append((k_a0, cost))
         k_a0 = max(0.0, k_a0 + dk)
     if M_high - M_low >= 5.0:
         for _ in range(iters):  # high inertia: the dynamic part
             dk, cost = _inertia_residual(joint, gains, pose_high, replace(g, k_a0=k_a0, k_a=k_a), seed,
-                                         distance_deg)
+                                         distance_deg, compensator=compensator)
             trace1.append((k_a0 + k_a * M_high, cost))
             k_a = max(0.0, k_a + dk / M_high)
     return (k_a0, k_a), {"trace_k_a0": trace0, "trace_k_a_total": trace1, "M_low": M_low, "M_high": M_high}
@@ -319,9 +373,13 @@ def _min_inertia_pose(chain, ranges, joint: str, pose_max):
 
 
 def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress=print,
-             rounds: int = 2) -> tuple[dict, dict]:
+             rounds: int = 2, profile: str = "sdfc") -> tuple[dict, dict]:
     """Section 4.2 for every joint, ``rounds`` times ("this process was repeated for further
     adjustment"): returns (gains per joint, fit data per joint and round).
+
+    ``profile``: ``sdfc`` (the project's gains, with the extensions) or ``paper`` (compensator
+    ``sdfc-paper``: its firmware in every session, (a) from the holding current, no k_s, no a_f,
+    no corrected last gravity pass); see the module docstring.
 
     Why more than one round: on most joints static friction exceeds gravity, so with untuned
     friction gains the low-gain servo cannot move the joint through the gravity sweep at all.
@@ -330,6 +388,8 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
     gravity sweep runs with working friction feedforward. Inertia is tuned in the last round,
     when gravity and friction are in place.
     """
+    comp = _compensator_of(profile)
+    paper = profile == "paper"
     chain = urdf.load_chain(description.urdf_path())
     ranges = description.load_work_ranges()
     P = description.load_normalisers()
@@ -343,26 +403,36 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
             j = JOINTS.index(joint)
             P_M, P_G = P[joint]
             d = data[joint][f"round{rnd}"] = {}
-            if P_G > 0:
-                k_g, d["gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed)
-            else:
+            if P_G <= 0:
                 k_g, d["gravity"] = 0.0, {"note": "P_G = 0: no gravity torque on this joint (Table 5)"}
+            elif paper:
+                k_g, d["gravity"] = tune_gravity_holding(joint, gains, ext[joint]["G_k_pose"], seed,
+                                                         compensator=comp)
+            else:
+                k_g, d["gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed)
             gains[joint] = replace(gains[joint], k_g=k_g)
-            (k_v0, k_v), d["friction"] = tune_friction(joint, gains, home, seed)
+            (k_v0, k_v), d["friction"] = tune_friction(joint, gains, home, seed, compensator=comp)
             gains[joint] = replace(gains[joint], k_v0=k_v0, k_v=k_v)
-            k_s, d["breakaway"] = tune_breakaway(joint, gains, home, seed)
-            gains[joint] = replace(gains[joint], k_s=k_s, v_s=STRIBECK_V_S)
             msg = (f"tune round {rnd} {joint}: k_g = {k_g:.5g} A/count, k_v0 = {k_v0:.4g} A, "
-                   f"k_v = {k_v:.4g} A*s/rad, k_s = {k_s:.4g} A")
+                   f"k_v = {k_v:.4g} A*s/rad")
+            if not paper:   # extension: the breakaway excess of the Stribeck term
+                k_s, d["breakaway"] = tune_breakaway(joint, gains, home, seed)
+                gains[joint] = replace(gains[joint], k_s=k_s, v_s=STRIBECK_V_S)
+                msg += f", k_s = {k_s:.4g} A"
             if last:
                 pose_hi = ext[joint]["M_k_pose"]
                 pose_lo = _min_inertia_pose(chain, ranges, joint, pose_hi)
                 M_lo = model.normalise([model.mk_gk(chain, pose_lo)[0][j]], [P_M])[0]
                 M_hi = model.normalise([model.mk_gk(chain, pose_hi)[0][j]], [P_M])[0]
-                (k_a0, k_a), d["inertia"] = tune_inertia(joint, gains, pose_lo, pose_hi, M_lo, M_hi, seed)
+                (k_a0, k_a), d["inertia"] = tune_inertia(joint, gains, pose_lo, pose_hi, M_lo, M_hi, seed,
+                                                         compensator=comp)
                 gains[joint] = replace(gains[joint], k_a0=k_a0, k_a=k_a)
                 msg += f", k_a0 = {k_a0:.4g} A*s^2/rad, k_a = {k_a:.4g} A*s^2/rad/count"
             progress(msg)
+    if paper:   # eq. (12) exactly: the extension columns stay 0 (section 4.2 ends here)
+        for joint in joints:
+            gains[joint] = replace(gains[joint], k_s=0.0, a_f=0.0)
+        return gains, data
     # a last gravity pass with every other term tuned: the friction feedforward now moves the
     # sweeps cleanly, and the friction fits of both directions correct the sweeps' asymmetry
     for joint in joints:
@@ -387,18 +457,34 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
     return gains, data
 
 
-def main_tune(out_path=None, seed: int = 0, joints=None) -> dict:
-    """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10."""
+def _compensator_of(profile: str) -> str:
+    """The compensator a tuning ``profile`` (``sdfc`` | ``paper``) tunes; ConfigError otherwise."""
+    if profile not in PROFILES:
+        raise ConfigError(f"tuning profile: must be one of {', '.join(PROFILES)}, got {profile!r}")
+    return PROFILES[profile]
+
+
+def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc") -> dict:
+    """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10.
+
+    ``profile`` ``sdfc``: default file ``sdfc_gains_tuned.yaml``; ``paper`` (``sdfc tune
+    --compensator sdfc-paper``): default file ``sdfc_gains_paper.yaml``."""
     import json
     import pathlib
+    import time
 
-    from sdfc.experiments import default_gains_path
-
-    out_path = pathlib.Path(out_path or default_gains_path())
+    comp = _compensator_of(profile)
+    out_path = pathlib.Path(out_path or compensators.gains_file(comp))
     joints = tuple(joints or JOINTS)
     initial = description.gains_from_table6()  # always from Table 6: the result depends on nothing else
-    gains, data = tune_all(seed, joints, initial)
-    write_gains(out_path, gains, provenance=f"sdfc tune --seed {seed} (section 4.2 procedures on the simulated arm)")
+    t0 = time.perf_counter()
+    gains, data = tune_all(seed, joints, initial, profile=profile)
+    if profile == "paper":
+        provenance = (f"sdfc tune --compensator sdfc-paper --seed {seed} (section 4.2 as the paper describes "
+                      f"it, eq. (12) only: k_s = a_f = 0, the paper profile firmware, on the simulated arm)")
+    else:
+        provenance = f"sdfc tune --seed {seed} (section 4.2 procedures on the simulated arm)"
+    write_gains(out_path, gains, provenance=provenance)
     fit_path = out_path.with_suffix(".fits.json")
     fit_path.write_text(json.dumps(data, indent=1, default=float))
     try:
@@ -411,7 +497,7 @@ def main_tune(out_path=None, seed: int = 0, joints=None) -> dict:
                              for j, f in last.items()}, out_path.with_suffix(".figure10.png"))
     except Exception as exc:  # noqa: BLE001
         print(f"tune: Figure 10 not drawn: {exc}")
-    print(f"tune: gains written to {out_path}; fits to {fit_path}")
+    print(f"tune: gains written to {out_path}; fits to {fit_path} ({time.perf_counter() - t0:.0f} s wall)")
     return gains
 
 
