@@ -27,9 +27,10 @@ from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, Header, String
+from sdfc_msgs.msg import DriverState
+from std_msgs.msg import Header, String
 
-from sdfc import bus, description
+from sdfc import bus, bus_messages, description
 from sdfc.errors import ConfigError, DescriptionError, FrameError
 from sdfc_controller.node_common import int_param, param, run_node, stamp_of_tick
 
@@ -85,7 +86,7 @@ class JointStateNode(Node):
             depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE, self._on_driver_state, 50)
+        self.create_subscription(DriverState, bus.TOPIC_DRIVER_STATE, self._on_driver_state, 50)
         if self.get_parameter("publish_robot_description").value:
             path = pathlib.Path(self.get_parameter("urdf_path").value or description.urdf_path())
             if not path.is_file():
@@ -110,9 +111,9 @@ class JointStateNode(Node):
                 self._every = p.value
         return SetParametersResult(successful=True)
 
-    def _on_driver_state(self, msg: Float64MultiArray) -> None:
+    def _on_driver_state(self, msg: DriverState) -> None:
         try:
-            tick, states = bus.unpack_driver_state(msg.data)
+            tick, states = bus.unpack_driver_state(bus_messages.array_of_msg("driver_state", msg))
         except FrameError as exc:
             self.bad_frames += 1
             self.get_logger().warning(f"ignoring a driver_state frame: {exc}", throttle_duration_sec=1.0)

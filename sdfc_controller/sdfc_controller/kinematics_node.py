@@ -19,10 +19,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType, SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, Header
+from sdfc_msgs.msg import Dynamics
+from std_msgs.msg import Float64, Header
 
-from sdfc import bus, description
-from sdfc_controller.node_common import bus_array, int_param, param, run_node, tick_of_stamp
+from sdfc import bus, bus_messages, description
+from sdfc_controller.node_common import int_param, param, run_node, tick_of_stamp
 
 _P = ParameterType
 PARAMETERS = (
@@ -54,7 +55,7 @@ class KinematicsNode(Node):
         self._compute_us: list[float] = []  # since the last diagnostics message
         self._max_us = 0.0
         self._last_tick: int | None = None
-        self._pub_dynamics = self.create_publisher(Float64MultiArray, bus.TOPIC_DYNAMICS, 10)
+        self._pub_dynamics = self.create_publisher(Dynamics, bus.TOPIC_DYNAMICS, 10)
         self._last_dynamics = None   # re-sent when the same grid tick's /joint_states comes again
         self._last_sent = 0.0
         self._pub_compute = self.create_publisher(Float64, "~/compute_time_us", 10)
@@ -101,7 +102,7 @@ class KinematicsNode(Node):
         M_k, G_k = self._kinematics(q)  # eq. (7), (8), normalised with P_M, P_G (section 4.1)
         compute_us = (time.perf_counter() - t0) * 1e6
         self._last_tick = tick
-        self._last_dynamics = bus_array("dynamics", bus.pack_dynamics(tick, M_k, G_k, q))
+        self._last_dynamics = bus_messages.msg_of_array("dynamics", bus.pack_dynamics(tick, M_k, G_k, q), Dynamics)
         self._last_sent = time.monotonic()
         self._pub_dynamics.publish(self._last_dynamics)
         self._pub_compute.publish(Float64(data=compute_us))

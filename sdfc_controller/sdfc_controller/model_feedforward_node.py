@@ -33,9 +33,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sdfc_msgs.msg import DriverState
 from std_msgs.msg import Float64MultiArray, Header
 
-from sdfc import bus, description
+from sdfc import bus, bus_messages, description
 from sdfc.errors import ConfigError, FrameError
 from sdfc_controller.node_common import bus_array, double_param, int_param, param, run_node
 
@@ -89,7 +90,7 @@ class ModelFeedforwardNode(Node):
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         self._pub = self.create_publisher(Float64MultiArray, bus.TOPIC_FEEDFORWARD, qos)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE, self._on_driver_state, qos)
+        self.create_subscription(DriverState, bus.TOPIC_DRIVER_STATE, self._on_driver_state, qos)
         self.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, self._on_setpoints, qos)
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics)
         self.get_logger().info(f"rigid-body current feedforward (Pinocchio RNEA, {description.urdf_path().name}) "
@@ -100,9 +101,9 @@ class ModelFeedforwardNode(Node):
         self.get_logger().warning(f"dropped a bus message: {exc}", throttle_duration_sec=1.0)
 
     # --- inputs ----------------------------------------------------------------------------------
-    def _on_driver_state(self, msg: Float64MultiArray) -> None:
+    def _on_driver_state(self, msg: DriverState) -> None:
         try:
-            tick, states = bus.unpack_driver_state(msg.data)
+            tick, states = bus.unpack_driver_state(bus_messages.array_of_msg("driver_state", msg))
         except FrameError as exc:
             self._bad(exc)
             return

@@ -6,9 +6,10 @@ pytestmark = pytest.mark.ros
 
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from sdfc_msgs.msg import DriverState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 
-from sdfc import bus, description  # noqa: E402
+from sdfc import bus, bus_messages, description  # noqa: E402
 from sdfc.errors import ConfigError  # noqa: E402
 
 URDF_TEXT = '<?xml version="1.0"?>\n<robot name="test_arm"><link name="base"/></robot>\n'
@@ -29,7 +30,7 @@ def setup(rig, tmp_path):
         Parameter("urdf_path", value=str(urdf)), Parameter("publish_every_ticks", value=10)]))
     p = rig.probe
     got, desc = [], []
-    pub_a = p.create_publisher(Float64MultiArray, bus.TOPIC_DRIVER_STATE, 50)
+    pub_a = p.create_publisher(DriverState, bus.TOPIC_DRIVER_STATE, 50)
     sub = p.create_subscription(JointState, "/joint_states", got.append, 50)
     # a late joiner still gets the description (transient local)
     sub_d = p.create_subscription(String, "/robot_description", desc.append, robot_description_qos())
@@ -38,7 +39,8 @@ def setup(rig, tmp_path):
 
 
 def send(pub, tick, joints):
-    pub.publish(Float64MultiArray(data=bus.pack_driver_state(tick, [state(j, tick) for j in joints])))
+    pub.publish(bus_messages.msg_of_array("driver_state", bus.pack_driver_state(tick, [state(j, tick) for j in joints]),
+                                          DriverState))
 
 
 def test_aggregates_two_drivers_per_tick_and_publishes_every_n(rig, setup):
@@ -97,7 +99,7 @@ def test_publishes_diagnostics_every_second(rig, setup):
     for k in range(0, 21):
         send(pub, k, range(7))
         rig.spin_for(0.005)
-    pub.publish(Float64MultiArray(data=[21.0, 1.0]))  # malformed: counted
+    pub.publish(DriverState(tick=21, joint_index=[1]))  # malformed (no q_hall etc.): counted
     rig.spin_until(lambda: diags and dict((kv.key, kv.value) for kv in diags[-1].values)["bad_frames"] == "1",
                    3.0, "/diagnostics of joint_state_node")
     values = dict((kv.key, kv.value) for kv in diags[-1].values)

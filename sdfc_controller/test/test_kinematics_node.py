@@ -9,9 +9,10 @@ pytestmark = pytest.mark.ros
 
 from builtin_interfaces.msg import Time  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64, Float64MultiArray, Header  # noqa: E402
+from sdfc_msgs.msg import Dynamics  # noqa: E402
+from std_msgs.msg import Float64, Header  # noqa: E402
 
-from sdfc import bus, description  # noqa: E402
+from sdfc import bus, bus_messages, description  # noqa: E402
 
 model = pytest.importorskip("sdfc.model")
 urdf = pytest.importorskip("sdfc.urdf")
@@ -49,7 +50,8 @@ def test_dynamics_equal_the_core_on_the_grid_only(rig):
     got, compute = [], []
     p = rig.probe
     pub = p.create_publisher(JointState, "/joint_states", 50)
-    sub = p.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, lambda m: got.append(list(m.data)), 50)
+    sub = p.create_subscription(Dynamics, bus.TOPIC_DYNAMICS,
+                                lambda m: got.append(bus_messages.array_of_msg("dynamics", m)), 50)
     sub_c = p.create_subscription(Float64, "/kinematics_node/compute_time_us", lambda m: compute.append(m.data), 50)
     rig.wait_matched(pub, sub, sub_c)
     poses = recorded_poses()
@@ -80,7 +82,7 @@ def test_incomplete_joint_states_are_skipped(rig):
     rig.add(KinematicsNode(context=rig.context))
     got = []
     pub = rig.probe.create_publisher(JointState, "/joint_states", 10)
-    sub = rig.probe.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, lambda m: got.append(m), 10)
+    sub = rig.probe.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, lambda m: got.append(m), 10)
     rig.wait_matched(pub, sub)
     rng = random.Random(1)
     msg = joint_state([0.0] * 7, 20_000_000, rng)
@@ -91,4 +93,4 @@ def test_incomplete_joint_states_are_skipped(rig):
     pub.publish(joint_state([0.0] * 7, 60_000_000, rng))
     rig.spin_until(lambda: got, 5.0, "dynamics")
     rig.spin_for(0.1)
-    assert [bus.unpack_dynamics(m.data)[0] for m in got] == [60]
+    assert [m.tick for m in got] == [60]

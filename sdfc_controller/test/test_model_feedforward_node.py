@@ -8,9 +8,10 @@ pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros
 
 from rclpy.parameter import Parameter  # noqa: E402
+from sdfc_msgs.msg import DriverState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from sdfc import bus, description  # noqa: E402
+from sdfc import bus, bus_messages, description  # noqa: E402
 from sdfc.errors import ConfigError  # noqa: E402
 
 N = len(description.JOINTS)
@@ -37,15 +38,16 @@ def graph(rig):
     rig.add(ModelFeedforwardNode(context=rig.context))
     p = rig.probe
     got = []
-    pub_state = p.create_publisher(Float64MultiArray, bus.TOPIC_DRIVER_STATE, 100)
+    pub_state = p.create_publisher(DriverState, bus.TOPIC_DRIVER_STATE, 100)
     pub_sp = p.create_publisher(Float64MultiArray, bus.TOPIC_SETPOINTS, 100)
     sub = p.create_subscription(Float64MultiArray, bus.TOPIC_FEEDFORWARD, lambda m: got.append(list(m.data)), 100)
     rig.wait_matched(pub_state, pub_sp, sub)
 
-    def send(pub, data):
-        pub.publish(Float64MultiArray(data=data))
+    def send(pub, msg):
+        pub.publish(msg)
         rig.spin_for(0.02)
-    return rig, got, lambda d: send(pub_state, d), lambda d: send(pub_sp, d)
+    return (rig, got, lambda d: send(pub_state, bus_messages.msg_of_array("driver_state", d, DriverState)),
+            lambda d: send(pub_sp, Float64MultiArray(data=d)))
 
 
 def test_feedforward_of_tick_k_uses_driver_state_k_minus_1_and_setpoints_k(graph):

@@ -33,10 +33,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from sdfc_msgs.msg import DriverState, Dynamics, PlanAck
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
 
-from sdfc import bus, description, plan, wiring
+from sdfc import bus, bus_messages, description, plan, wiring
 from sdfc.process_guard import bounded_teardown
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
@@ -178,15 +179,14 @@ class DriverNode(Node):
         qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
         n = len(self.joint_names)
         self._duty_layout = _layout("duty", n)
-        self._state_layout = _layout("driver_state", n)
         self.pub_duty = self.create_publisher(Float64MultiArray, bus.TOPIC_DUTY, qos)
-        self.pub_state = self.create_publisher(Float64MultiArray, bus.TOPIC_DRIVER_STATE, qos)
+        self.pub_state = self.create_publisher(DriverState, bus.TOPIC_DRIVER_STATE, qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         if self.wiring == "dds":
             if self.backend_name != "spi":
                 self.create_subscription(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, self._on_sensor_frames, qos)
             self.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, self._on_setpoints, qos)
-            self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics, qos)
+            self.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, self._on_dynamics, qos)
         if self.current_feedforward:
             self.create_subscription(Float64MultiArray, bus.TOPIC_FEEDFORWARD, self._on_feedforward, qos)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
@@ -246,9 +246,9 @@ class DriverNode(Node):
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         plan_qos = QoSProfile(depth=8, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_plan_ack = self.create_publisher(Float64MultiArray, plan.TOPIC_ACK, qos)
+        self.pub_plan_ack = self.create_publisher(PlanAck, plan.TOPIC_ACK, qos)
         self.create_subscription(Float64MultiArray, plan.TOPIC, self._on_plan, plan_qos)
-        self.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
+        self.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
         self._last_state = None      # the newest driver_state, repeated while the sim holds (see _shm_loop)
         self._last_state_sent = 0.0
         self.harness_driver = None
@@ -270,11 +270,11 @@ class DriverNode(Node):
         with self._plans_lock:
             self.plans.add(plan_id, traj)
         self._plan_seen.set()
-        self.pub_plan_ack.publish(Float64MultiArray(data=[float(plan_id)] + [float(j) for j in self.backend.joint_indices]))
+        self.pub_plan_ack.publish(PlanAck(plan_id=plan_id, joint_index=list(self.backend.joint_indices)))
 
-    def _on_dynamics_shm(self, msg: Float64MultiArray) -> None:
+    def _on_dynamics_shm(self, msg: Dynamics) -> None:
         try:
-            tick, M_k, G_k, _q = bus.unpack_dynamics(msg.data)
+            tick, M_k, G_k, _q = bus.unpack_dynamics(bus_messages.array_of_msg("dynamics", msg))
         except FrameError as exc:
             self._bad(exc)
             return
@@ -483,7 +483,7 @@ class DriverNode(Node):
         while box:
             kind, payload = box.popleft()
             if kind == "state":
-                self.pub_state.publish(Float64MultiArray(layout=self._state_layout, data=payload))
+                self.pub_state.publish(bus_messages.msg_of_array("driver_state", payload, DriverState))
             elif kind == "telemetry":
                 self.pub_telemetry.publish(Float64MultiArray(data=bus.pack_batch(payload)))
             elif kind == "log":
@@ -696,9 +696,9 @@ class DriverNode(Node):
                 f"rejected setpoints for tick {tick}: {reason}; {then} ({self.rejected_setpoints[kind]} "
                 f"{kind.replace('_', '-')} rejections so far" + (f", {held_back} not logged" if held_back else "") + ")")
 
-    def _on_dynamics(self, msg: Float64MultiArray) -> None:
+    def _on_dynamics(self, msg: Dynamics) -> None:
         try:
-            tick, M_k, G_k, _q = bus.unpack_dynamics(msg.data)
+            tick, M_k, G_k, _q = bus.unpack_dynamics(bus_messages.array_of_msg("dynamics", msg))
         except FrameError as exc:
             self._bad(exc)
             return
@@ -768,7 +768,7 @@ class DriverNode(Node):
             msg = Float64MultiArray(layout=self._duty_layout,
                                     data=bus.pack_duty(k, [s.joint_index for s in states], duties))
             self.pub_duty.publish(msg)
-        self.pub_state.publish(Float64MultiArray(layout=self._state_layout, data=bus.pack_driver_state(k, states)))
+        self.pub_state.publish(bus_messages.msg_of_array("driver_state", bus.pack_driver_state(k, states), DriverState))
 
     def _track_faults(self, k: int, states) -> None:
         """One error line per fault latch (rate-limited per joint and fault kind)."""

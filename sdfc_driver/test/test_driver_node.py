@@ -19,10 +19,11 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from sdfc_msgs.msg import Dynamics, DriverState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from sdfc import bus, description  # noqa: E402
+from sdfc import bus, bus_messages, description  # noqa: E402
 from sdfc.firmware.hall import code_of_count  # noqa: E402
 from sdfc.firmware.status import Status  # noqa: E402
 from sdfc_driver.driver_node import DriverNode  # noqa: E402
@@ -53,11 +54,11 @@ class Graph:
         h = self.helper
         self.pub_sensor = h.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, qos)
         self.pub_sp = h.create_publisher(Float64MultiArray, bus.TOPIC_SETPOINTS, qos)
-        self.pub_dyn = h.create_publisher(Float64MultiArray, bus.TOPIC_DYNAMICS, qos)
+        self.pub_dyn = h.create_publisher(Dynamics, bus.TOPIC_DYNAMICS, qos)
         self.duty, self.state, self.diag = [], [], []
         h.create_subscription(Float64MultiArray, bus.TOPIC_DUTY, lambda m: self.duty.append(bus.unpack_duty(m.data)), qos)
-        h.create_subscription(Float64MultiArray, bus.TOPIC_DRIVER_STATE,
-                              lambda m: self.state.append(bus.unpack_driver_state(m.data)), qos)
+        h.create_subscription(DriverState, bus.TOPIC_DRIVER_STATE, lambda m: self.state.append(
+            bus.unpack_driver_state(bus_messages.array_of_msg("driver_state", m))), qos)
         h.create_subscription(DiagnosticArray, "/diagnostics", self.diag.append, 10)
         self.logs = []  # this driver's lines on /rosout
         h.create_subscription(Log, "/rosout", lambda m: self.logs.append(m.msg) if m.name == name else None, 100)
@@ -92,7 +93,8 @@ class Graph:
         return dict((kv.key, kv.value) for kv in self.diag[-1].status[0].values) if self.diag else {}
 
     def dynamics(self, k, G=40):
-        self.pub_dyn.publish(Float64MultiArray(data=bus.pack_dynamics(k, [10] * N, [G] * N, [0.0] * N)))
+        self.pub_dyn.publish(bus_messages.msg_of_array("dynamics", bus.pack_dynamics(k, [10] * N, [G] * N, [0.0] * N),
+                                                      Dynamics))
 
     def call(self, srv_type, name, request, timeout=5.0):
         cli = self.helper.create_client(srv_type, name)

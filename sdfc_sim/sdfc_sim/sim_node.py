@@ -63,10 +63,11 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sdfc_msgs.msg import GroundTruth
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import SetBool, Trigger
 
-from sdfc import bus, wiring
+from sdfc import bus, bus_messages, wiring
 from sdfc.description import JOINTS, read_yaml
 from sdfc.process_guard import bounded_teardown
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
@@ -250,10 +251,9 @@ class SimNode(Node):
         self._last_publish_wall = time.monotonic()
         self._diag_last = (time.monotonic(), 0)
         self._layout_frames = _layout("sensor_frames")
-        self._layout_truth = _layout("ground_truth")
 
         self._pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
-        self._pub_truth = self.create_publisher(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, 10)
+        self._pub_truth = self.create_publisher(GroundTruth, bus.TOPIC_GROUND_TRUTH, 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
@@ -364,7 +364,7 @@ class SimNode(Node):
             elif kind == "telemetry":
                 self._pub_telemetry.publish(Float64MultiArray(data=bus.pack_batch(payload)))
             elif kind == "truth":
-                self._pub_truth.publish(Float64MultiArray(layout=self._layout_truth, data=payload))
+                self._pub_truth.publish(bus_messages.msg_of_array("ground_truth", payload, GroundTruth))
             elif kind == "log":
                 self.get_logger().info(payload)
             elif kind == "warn":
@@ -547,8 +547,8 @@ class SimNode(Node):
         every = self.get_parameter("ground_truth_every_ticks").value
         if every and k % every == 0:
             t = self.plant.truth()
-            self._pub_truth.publish(Float64MultiArray(layout=self._layout_truth, data=bus.pack_ground_truth(
-                k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)))
+            self._pub_truth.publish(bus_messages.msg_of_array("ground_truth", bus.pack_ground_truth(
+                k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm), GroundTruth))
         self._last_publish_wall = time.monotonic()
 
     def _republish_if_waiting(self) -> None:

@@ -16,11 +16,12 @@ pytestmark = pytest.mark.ros
 
 from rclpy.parameter import Parameter  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from sdfc_msgs.msg import GroundTruth  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 
-from sdfc import bus, wiring  # noqa: E402
+from sdfc import bus, bus_messages, wiring  # noqa: E402
 from sdfc.description import JOINTS  # noqa: E402
 from sdfc.plant import ArmPlant, PlantParams  # noqa: E402
 
@@ -65,7 +66,7 @@ class DutyStandIn:
         self.pub = node.create_publisher(Float64MultiArray, bus.TOPIC_DUTY, 50)
         self.sub_f = node.create_subscription(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, self.on_frames, 50)
         self.sub_c = node.create_subscription(Clock, "/clock", self.on_clock, 50)
-        self.sub_t = node.create_subscription(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, self.on_truth, 50)
+        self.sub_t = node.create_subscription(GroundTruth, bus.TOPIC_GROUND_TRUTH, self.on_truth, 50)
 
     def on_frames(self, msg):
         tick, _, _ = bus.unpack_sensor_frames(msg.data)
@@ -84,7 +85,7 @@ class DutyStandIn:
         self.clock_ns.append(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
 
     def on_truth(self, msg):
-        self.truth.setdefault(int(msg.data[0]), list(msg.data))
+        self.truth.setdefault(int(msg.tick), bus_messages.array_of_msg("ground_truth", msg))
 
     @property
     def last_tick(self):

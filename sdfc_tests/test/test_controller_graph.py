@@ -29,10 +29,11 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+from sdfc_msgs.msg import Dynamics  # noqa: E402
 from std_msgs.msg import Float64, Float64MultiArray, Header, String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from sdfc import bus, description  # noqa: E402
+from sdfc import bus, bus_messages, description  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SIM_TICKS = 2101          # ticks 0..2100: dynamics at 0, 20, .., 2100 span 2.1 s of sim time
@@ -95,11 +96,11 @@ def test_dynamics_at_50_hz_in_sim_time_and_goal_moves_setpoints(graph):
             setpoints[k] = (q, qd)
 
         def on_dyn(m):
-            k, M_k, G_k, q = bus.unpack_dynamics(m.data)
+            k, M_k, G_k, q = bus.unpack_dynamics(bus_messages.array_of_msg("dynamics", m))
             dynamics[k] = (M_k, G_k, q)
 
         subs = [node.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, on_sp, 10),
-                node.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, on_dyn, 10),
+                node.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, on_dyn, 10),
                 node.create_subscription(String, "/sdfc/trajectory/status",
                                          lambda m: status.append(json.loads(m.data)), 10),
                 node.create_subscription(Float64, "/kinematics_node/compute_time_us",

@@ -15,7 +15,7 @@ import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
+from sdfc_msgs.msg import Dynamics  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from sdfc import bringup, bus  # noqa: E402
@@ -38,7 +38,7 @@ def test_the_graph_runs_on_after_a_simulator_reset(tmp_path, realtime):
     ex.add_node(node)
     states, dynamics = [], []
     node.create_subscription(JointState, "/joint_states", lambda m: states.append(_tick(m)), 100)
-    node.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS, lambda m: dynamics.append(int(m.data[0])), 100)
+    node.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, lambda m: dynamics.append(int(m.tick)), 100)
     reset = node.create_client(Trigger, "/sim_node/reset")
 
     def spin_until(cond, timeout, what):

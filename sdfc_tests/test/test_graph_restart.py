@@ -34,7 +34,8 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray, String  # noqa: E402
+from sdfc_msgs.msg import Dynamics, GroundTruth  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from sdfc import bringup, bus, description  # noqa: E402
@@ -73,14 +74,12 @@ class Graph:
                                       lambda m: self.status.append(json.loads(m.data)), 100)
         self.node.create_subscription(JointState, "/joint_states",
                                       lambda m: self.states.append((_tick(m), list(m.position))), 100)
-        self.node.create_subscription(Float64MultiArray, bus.TOPIC_DYNAMICS,
-                                      lambda m: self.dynamics.append(int(m.data[0])), 100)
-        self.node.create_subscription(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, self._on_truth, 100)
+        self.node.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, lambda m: self.dynamics.append(int(m.tick)), 100)
+        self.node.create_subscription(GroundTruth, bus.TOPIC_GROUND_TRUTH, self._on_truth, 100)
         self.client = ActionClient(self.node, FollowJointTrajectory, ACTION)
 
     def _on_truth(self, msg):
-        tick, q, *_ = bus.unpack_ground_truth(msg.data)
-        self.truth.append((tick, list(q)))
+        self.truth.append((int(msg.tick), list(msg.q)))
 
     def spin_until(self, cond, timeout, what):
         end = time.monotonic() + timeout

@@ -4,9 +4,12 @@ Uses the ``rosbags`` library (pure Python) with the ROS 2 Jazzy type store, so a
 here plays in ``ros2 bag`` on a full ROS install and a bag recorded there reads back here.
 
 What a run's bag holds (docs/INTERFACES.md, sdfc.runlog):
-  - every RunLog stream as ``std_msgs/msg/Float64MultiArray`` on its bus topic
-    (``runlog.TOPIC_OF``) with a labelled ``MultiArrayLayout`` (``sdfc.bus.layout_dims``),
-    stamped t = tick * 1 ms;
+  - every RunLog stream on its bus topic (``runlog.TOPIC_OF``), stamped t = tick * 1 ms: driver
+    state, dynamics and ground truth as the typed ``sdfc_msgs/msg/DriverState``, ``Dynamics``,
+    ``GroundTruth`` (what the graph publishes; :mod:`sdfc.bus_messages`), sensor frames and
+    setpoints as ``std_msgs/msg/Float64MultiArray`` with a labelled ``MultiArrayLayout``
+    (``sdfc.bus.layout_dims``). Bags written before the typed messages hold all streams as
+    labelled arrays; both read back alike;
   - ``/clock`` (``rosgraph_msgs/msg/Clock``) once per recorded tick;
   - the experiment's events as ``std_msgs/msg/String`` JSON on ``runlog.TOPIC_EVENTS``;
   - the run's meta (a dict) as one latched ``std_msgs/msg/String`` JSON on ``TOPIC_META``
@@ -26,6 +29,7 @@ import math
 import shutil
 import sqlite3
 import struct
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -37,10 +41,10 @@ import yaml
 from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import (CompressionFormat, CompressionMode, Reader, ReaderError, StoragePlugin, Writer,
                              WriterError)
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from sdfc import bus, runlog
-from sdfc.errors import BagError
+from sdfc import bus, bus_messages, runlog
+from sdfc.errors import BagError, FrameError
 from sdfc.runlog import RunLog
 
 TOPIC_CLOCK = "/clock"
@@ -73,10 +77,26 @@ QOS_LATCHED = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurabilit
                   QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
 
 
+def _sdfc_msgs_dir() -> Path | None:
+    """interfaces/sdfc_msgs/msg of this checkout, else the installed share/sdfc_msgs/msg."""
+    for d in (Path(__file__).resolve().parents[2] / "interfaces" / "sdfc_msgs" / "msg",
+              Path(sys.prefix) / "share" / "sdfc_msgs" / "msg"):
+        if d.is_dir():
+            return d
+    return None
+
+
 @functools.cache
 def typestore():
-    """The ROS 2 Jazzy message type store (loaded once)."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """The ROS 2 Jazzy message type store with the project's sdfc_msgs (loaded once)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    d = _sdfc_msgs_dir()
+    if d is not None:
+        types = {}
+        for f in sorted(d.glob("*.msg")):
+            types.update(get_types_from_msg(f.read_text(), f"sdfc_msgs/msg/{f.stem}"))
+        store.register(types)
+    return store
 
 
 def tick_ns(tick) -> int:
@@ -116,6 +136,22 @@ def array_msg(data, topic: str | None = None):
         layout = layout_t(dim=[dim_t(label=lab, size=size, stride=stride)
                                for lab, size, stride in bus.layout_dims(kind, n_records)], data_offset=1)
     return ts.types[T_ARRAY](layout=layout, data=values)
+
+
+_DTYPE_OF_FIELD = {"joint_index": np.uint8, "status": np.uint32, "m_k": np.int32, "g_k": np.int32}
+
+
+def typed_msg(data, kind: str):
+    """The type store's sdfc_msgs message of bus array ``data`` of ``kind`` (driver_state,
+    dynamics, ground_truth), its header stamped tick * 1 ms."""
+    ts = typestore()
+    fields = bus_messages.fields_of_array(kind, [float(v) for v in data])
+    sec, nanosec = bus_messages.stamp_of_tick(fields["tick"])
+    header = ts.types["std_msgs/msg/Header"](stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+                                             frame_id="")
+    values = {k: (v if k in ("tick", "name") else np.asarray(v, dtype=_DTYPE_OF_FIELD.get(k, np.float64)))
+              for k, v in fields.items()}
+    return ts.types[bus_messages.TYPE_OF_KIND[kind]](header=header, **values)
 
 
 def string_msg(text: str):
@@ -173,6 +209,8 @@ def serialize(topic: str, msgtype: str, msg) -> bytes:
         return bytes(msg)
     if msgtype == T_ARRAY and isinstance(msg, (list, tuple, np.ndarray)):
         msg = array_msg(msg, topic)
+    elif msgtype in bus_messages.KIND_OF_TYPE and isinstance(msg, (list, tuple, np.ndarray)):
+        msg = typed_msg(msg, bus_messages.KIND_OF_TYPE[msgtype])
     elif msgtype == T_STRING and isinstance(msg, str):
         msg = string_msg(msg)
     else:
@@ -322,8 +360,9 @@ def write_runlog(path, log: RunLog, storage: str = "mcap", compression: str = "n
 
     def stream_rows(order, stream, a):
         topic = runlog.TOPIC_OF[stream]
+        msgtype = bus_messages.TYPE_OF_TOPIC.get(topic, T_ARRAY)
         for row in a:
-            yield int(row[0]), order, topic, T_ARRAY, row
+            yield int(row[0]), order, topic, msgtype, row
 
     def event_rows():
         for i, ev in sorted(enumerate(log.events), key=lambda p: (p[1]["tick"], p[0])):
@@ -625,8 +664,13 @@ def read_runlog(path) -> RunLog:
     seen: dict[str, set] = {}
     for topic, msgtype, t_ns, raw in src.messages():
         stream = STREAM_OF_TOPIC.get(topic)
-        if stream is not None and msgtype == T_ARRAY:
-            data = ts.deserialize_cdr(raw, T_ARRAY).data
+        typed = stream is not None and bus_messages.KIND_OF_TYPE.get(msgtype) == stream
+        if typed or (stream is not None and msgtype == T_ARRAY):
+            try:
+                data = (np.asarray(bus_messages.array_of_msg(stream, ts.deserialize_cdr(raw, msgtype))) if typed
+                        else ts.deserialize_cdr(raw, T_ARRAY).data)
+            except FrameError as exc:
+                raise BagError(f"{src.file}: {topic} at t = {t_ns} ns: {exc}") from exc
             if data.size == 0:
                 raise BagError(f"{src.file}: empty array on {topic} at t = {t_ns} ns")
             if stream != "driver_state":

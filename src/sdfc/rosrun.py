@@ -41,11 +41,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sdfc_msgs.msg import DriverState, Dynamics, GroundTruth, PlanAck
 from std_msgs.msg import Float64MultiArray, Header, String
 from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from sdfc import bags, bringup, bus, compensators, description, experiments, plan
+from sdfc import bags, bringup, bus, bus_messages, compensators, description, experiments, plan
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError, ConfigError, TrajectoryError
@@ -183,8 +184,7 @@ class _Orchestrator(Node):
         self.subs = {}
         if wires == "dds":
             for stream in (*PER_TICK, "dynamics"):
-                self.subs[stream] = self.create_subscription(
-                    Float64MultiArray, TOPIC_OF[stream], lambda msg, s=stream: recorder.on_array(s, msg.data), deep)
+                self.subs[stream] = self._bus_subscription(stream, deep)
         else:   # every tick's data comes in batches at controller rates (transient local: none is missed)
             kept = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -192,12 +192,11 @@ class _Orchestrator(Node):
                 Float64MultiArray, TOPIC_SIM_TELEMETRY, lambda msg: recorder.on_sim_telemetry(msg.data), kept)
             self.subs["driver_telemetry"] = self.create_subscription(
                 Float64MultiArray, TOPIC_DRIVER_TELEMETRY, lambda msg: recorder.on_driver_telemetry(msg.data), kept)
-            self.subs["dynamics"] = self.create_subscription(   # (a held graph repeats its last dynamics)
-                Float64MultiArray, TOPIC_OF["dynamics"], lambda msg: recorder.on_array("dynamics", msg.data), deep)
+            self.subs["dynamics"] = self._bus_subscription("dynamics", deep)  # (a held graph repeats its last)
         self.status_cond = threading.Condition()
         self.statuses: list[dict] = []
         self.plan_acks = [0] * len(JOINTS)   # per joint: the newest plan id its driver took (wiring shm)
-        self.create_subscription(Float64MultiArray, plan.TOPIC_ACK, self._on_plan_ack, 100)
+        self.create_subscription(PlanAck, plan.TOPIC_ACK, self._on_plan_ack, 100)
         self.create_subscription(String, TOPIC_STATUS, self._on_status, 100)
         self.pub_goal = self.create_publisher(JointTrajectory, TOPIC_GOALS, 10)
         self.pub_events = self.create_publisher(String, bags.TOPIC_EVENTS, 10)
@@ -207,12 +206,21 @@ class _Orchestrator(Node):
         self.clients_ = {n: self.create_client(SetParameters, f"/{n}/set_parameters")
                          for n in ("sim_node", "trajectory_node")}
 
-    def _on_plan_ack(self, msg: Float64MultiArray) -> None:
-        if len(msg.data) < 2:
-            return
-        pid = int(msg.data[0])
+    def _bus_subscription(self, stream: str, qos):
+        """Subscribe ``stream``'s bus topic: typed (sdfc_msgs) for driver state, dynamics and ground
+        truth, Float64MultiArray for the per-tick wires of ``wiring: dds``; rows go to the recorder."""
+        kind_type = {"driver_state": DriverState, "dynamics": Dynamics, "ground_truth": GroundTruth}.get(stream)
+        rec = self.recorder
+        if kind_type is None:
+            return self.create_subscription(Float64MultiArray, TOPIC_OF[stream],
+                                            lambda msg: rec.on_array(stream, msg.data), qos)
+        return self.create_subscription(
+            kind_type, TOPIC_OF[stream], lambda msg: rec.on_array(stream, bus_messages.array_of_msg(stream, msg)), qos)
+
+    def _on_plan_ack(self, msg: PlanAck) -> None:
+        pid = int(msg.plan_id)
         with self.status_cond:
-            for j in msg.data[1:]:
+            for j in msg.joint_index:
                 j = int(j)
                 if 0 <= j < len(self.plan_acks) and pid > self.plan_acks[j]:
                     self.plan_acks[j] = pid

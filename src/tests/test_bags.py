@@ -17,7 +17,7 @@ import pytest
 from rosbags.interfaces import QosDurability
 from rosbags.rosbag2 import Reader
 
-from sdfc import bags, bus, runlog
+from sdfc import bags, bus, description, runlog
 from sdfc.errors import BagError, ConfigError
 from sdfc.runlog import RunLog
 
@@ -51,6 +51,68 @@ def assert_same_runlog(a: RunLog, b: RunLog) -> None:
 
 
 # --- round trip ---------------------------------------------------------------------------------
+def test_bags_hold_the_typed_bus_messages_with_headers(tmp_path):
+    """Driver state, dynamics and ground truth go in as sdfc_msgs types, stamped with their tick."""
+    log = make_runlog(n_ticks=45)
+    bags.write_runlog(tmp_path / "bag", log)
+    topics = bags.bag_info(tmp_path / "bag")["topics"]
+    assert topics[bus.TOPIC_DRIVER_STATE]["type"] == "sdfc_msgs/msg/DriverState"
+    assert topics[bus.TOPIC_DYNAMICS]["type"] == "sdfc_msgs/msg/Dynamics"
+    assert topics[bus.TOPIC_GROUND_TRUTH]["type"] == "sdfc_msgs/msg/GroundTruth"
+    assert topics[bus.TOPIC_SENSOR_FRAMES]["type"] == bags.T_ARRAY
+    ts = bags.typestore()
+    with Reader(tmp_path / "bag") as r:
+        conn = next(c for c in r.connections if c.topic == bus.TOPIC_DRIVER_STATE)
+        t, raw = next((t, raw) for _, t, raw in r.messages(connections=[conn]))
+        assert "float64[] q_hall" in conn.msgdef.data   # the definition travels with the bag
+    msg = ts.deserialize_cdr(raw, "sdfc_msgs/msg/DriverState")
+    row = log.array("driver_state")[0]
+    assert msg.tick == 0 and t == 0 and (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
+    assert list(msg.name) == list(description.JOINTS) and list(msg.joint_index) == list(range(7))
+    assert list(msg.q_hall) == list(row[2::9]) and list(msg.status) == [3] * 7
+
+
+def test_bags_with_the_old_array_layout_read_the_same(tmp_path):
+    """A bag whose bus topics are all Float64MultiArray (written before sdfc_msgs) reads back to the
+    same RunLog as the typed one."""
+    log = make_runlog(n_ticks=45)
+    bags.write_runlog(tmp_path / "typed", log)
+    with bags.BagRecorder(tmp_path / "arrays", flush_interval_s=None) as rec:
+        rec.write(bags.TOPIC_META, bags.T_STRING, 0, bags.to_json(log.meta), latched=True)
+        for k in range(45):
+            for stream in runlog.STREAMS:
+                a = log.array(stream)
+                rows = a[a[:, 0] == k]
+                if rows.size:
+                    rec.write(runlog.TOPIC_OF[stream], bags.T_ARRAY, k * 10**6, rows[0])
+        for ev in log.events:
+            rec.write(bags.TOPIC_EVENTS, bags.T_STRING, ev["tick"] * 10**6, bags.to_json(ev))
+    assert bags.bag_info(tmp_path / "arrays")["topics"][bus.TOPIC_DRIVER_STATE]["type"] == bags.T_ARRAY
+    assert_same_runlog(bags.read_runlog(tmp_path / "arrays"), bags.read_runlog(tmp_path / "typed"))
+
+
+def test_the_committed_sample_bags_still_read():
+    """bags/ holds recordings in the array layout: the reader takes them."""
+    root = Path(__file__).resolve().parents[2] / "bags"
+    found = sorted(root.rglob("*.bag"))
+    assert found, root
+    for bag in found:
+        log = bags.read_runlog(bag)
+        assert log.array("driver_state").shape[1] == 1 + 7 * len(bus.DRIVER_STATE_FIELDS), bag
+        assert log.ticks("ground_truth").size > 1000 and log.meta, bag
+
+
+def test_a_typed_message_with_unequal_arrays_is_a_bag_error(tmp_path):
+    ts = bags.typestore()
+    good = bags.typed_msg(make_runlog(n_ticks=1).array("ground_truth")[0], "ground_truth")
+    bad = ts.types["sdfc_msgs/msg/GroundTruth"](header=good.header, tick=3, name=list(good.name), q=good.q,
+                                                 qd=good.qd[:3], i_motor=good.i_motor, tau_motor=good.tau_motor)
+    with bags.BagRecorder(tmp_path / "bag", flush_interval_s=None) as rec:
+        rec.write(bus.TOPIC_GROUND_TRUTH, "sdfc_msgs/msg/GroundTruth", 3 * 10**6, bad)
+    with pytest.raises(BagError, match=r"ground_truth.*different lengths.*qd 3"):
+        bags.read_runlog(tmp_path / "bag")
+
+
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_write_read_roundtrip_is_exact(tmp_path, storage):
     log = make_runlog()
@@ -79,8 +141,13 @@ def test_bag_layout_timestamps_clock_and_latched_meta(tmp_path):
         for conn, t_ns, raw in r.messages():
             msg = ts.deserialize_cdr(raw, conn.msgtype)
             seen.setdefault(conn.topic, []).append((t_ns, msg))
-    # every stream message stamped tick * 1 ms, labelled like sdfc.bus says
+    # every stream message stamped tick * 1 ms; typed ones carry it in tick and header, arrays
+    # are labelled like sdfc.bus says
     for stream, topic in runlog.TOPIC_OF.items():
+        if conns[topic].msgtype != bags.T_ARRAY:
+            for t_ns, msg in seen[topic]:
+                assert t_ns == msg.tick * 1_000_000 == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            continue
         for t_ns, msg in seen[topic]:
             assert t_ns == int(msg.data[0]) * 1_000_000
         kind_dims = bus.layout_dims(stream, 7)
@@ -415,7 +482,10 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from sdfc_msgs.msg import DriverState
     from std_msgs.msg import Float64MultiArray, String
+
+    from sdfc import bus_messages
 
     bag = tmp_path / "live"
     proc = subprocess.Popen([sys.executable, "-m", "sdfc_controller.tools.recorder_node", "--ros-args",
@@ -428,7 +498,7 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         pub_sf = node.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, reliable)
-        pub_ds = node.create_publisher(Float64MultiArray, bus.TOPIC_DRIVER_STATE, reliable)
+        pub_ds = node.create_publisher(DriverState, bus.TOPIC_DRIVER_STATE, reliable)
         pub_clock = node.create_publisher(Clock, "/clock", reliable)
         pub_js = node.create_publisher(JointState, "/joint_states", reliable)
         pub_meta = node.create_publisher(String, bags.TOPIC_META, latched)
@@ -446,7 +516,8 @@ def test_recorder_node_records_published_topics_and_closes_on_signal(tmp_path, s
             pub_sf.publish(Float64MultiArray(data=[float(k)] + [1.0, 0.5] * 7))
             for part in (range(0, 4), range(4, 7)):
                 recs = [v for j in part for v in (j, 0.01 * j, 0, 0, 0, 0, 0, 0, 0)]
-                pub_ds.publish(Float64MultiArray(data=[float(k)] + [float(v) for v in recs]))
+                pub_ds.publish(bus_messages.msg_of_array("driver_state", [float(k)] + [float(v) for v in recs],
+                                                         DriverState))
             pub_js.publish(JointState(name=["J1"], position=[0.1 * k]))
             time.sleep(0.02)
         time.sleep(0.5)

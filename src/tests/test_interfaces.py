@@ -1,6 +1,6 @@
 """The interface packages generated at set-up from interfaces/ (tools/build_interfaces.py):
 control_msgs (FollowJointTrajectory and what it needs, JointTrajectoryControllerState) and
-tf2_msgs (TFMessage). Their types, an action round trip and a /tf-like round trip over DDS
+tf2_msgs (TFMessage) and the project's sdfc_msgs (the bus messages). Their types, an action round trip and a /tf-like round trip over DDS
 (marked ``ros``), and the builder's cache, tried on a throw-away package in a temporary prefix."""
 from __future__ import annotations
 
@@ -187,6 +187,44 @@ def test_tf_message_round_trip(rig):
     rig.spin_until(lambda: got, what="the TFMessage")
     assert got[0] == msg
     assert [t.child_frame_id for t in got[0].transforms] == ["link1", "link2"]
+
+
+# ---- sdfc_msgs: the project's bus messages ------------------------------------------------------
+def test_driver_state_status_constants_are_the_firmware_status_bits():
+    from sdfc_msgs.msg import DriverState
+
+    from sdfc.firmware.status import Status
+
+    for bit in Status:
+        assert getattr(DriverState, bit.name) == int(bit), bit.name
+    assert set(DriverState.get_fields_and_field_types()).isdisjoint(Status.__members__)
+    assert len([n for n in dir(DriverState) if n.isupper() and n != "SLOT_TYPES"]) == len(Status)
+
+
+def test_bus_arrays_and_typed_messages_convert_both_ways():
+    from sdfc_msgs.msg import DriverState, Dynamics, GroundTruth
+
+    from sdfc import bus, bus_messages
+    from sdfc.errors import FrameError
+
+    states = [bus.DriverState(j, 0.1 * j, -0.2, 0.03, 0.4, 0.43, 0.41, -0.5, 1 << 9) for j in (2, 5)]
+    data = bus.pack_driver_state(12345, states)
+    msg = bus_messages.msg_of_array("driver_state", data, DriverState)
+    assert (msg.tick, msg.header.stamp.sec, msg.header.stamp.nanosec) == (12345, 12, 345_000_000)
+    assert list(msg.name) == ["J3", "J6"] and list(msg.joint_index) == [2, 5]
+    assert list(msg.status) == [DriverState.HOLDING] * 2 and list(msg.q_hall) == [0.2, 0.5]
+    assert bus_messages.array_of_msg("driver_state", msg) == data
+    dyn = bus.pack_dynamics(40, [3, 1, 2, 1, 1, 1, 1], [0, -70, 5, -20, 0, 1, 0], [0.1] * 7)
+    assert bus_messages.array_of_msg("dynamics", bus_messages.msg_of_array("dynamics", dyn, Dynamics)) == dyn
+    truth = bus.pack_ground_truth(7, [0.5] * 7, [0.1] * 7, [1.5] * 7, [-2.0] * 7)
+    assert bus_messages.array_of_msg("ground_truth", bus_messages.msg_of_array("ground_truth", truth,
+                                                                              GroundTruth)) == truth
+    with pytest.raises(FrameError, match="different lengths"):
+        bus_messages.array_of_msg("driver_state", DriverState(tick=1, joint_index=[0], q_hall=[0.0]))
+    with pytest.raises(FrameError, match="3 joints, expected 7"):
+        bus_messages.array_of_msg("dynamics", Dynamics(tick=1, m_k=[1] * 3, g_k=[1] * 3, q=[0.0] * 3))
+    with pytest.raises(FrameError, match="joint index 9 out of range"):
+        bus_messages.fields_of_array("driver_state", [1.0, 9.0] + [0.0] * 8)
 
 
 # ---- the builder's cache, on a throw-away package in a temporary prefix (the venv is not touched)

@@ -10,7 +10,7 @@ subscribed when a publisher appears, with the type the graph reports.
 Timestamps come from one time base for the whole bag (``time_source``), never mixed:
 
 * ``sim`` (default): simulated time, whatever ``use_sim_time`` says. /clock is stamped with
-  its value, bus arrays with their own tick (tick * 1 ms), everything else with the newest
+  its value, bus messages and arrays with their own tick (tick * 1 ms), everything else with the newest
   /clock received (the newest bus tick while no /clock has come). Messages that arrive before
   any sim time is known (typically the latched /robot_description and experiment meta) are
   held, up to ``queue_depth`` of them (later ones are dropped and counted), and written at the
@@ -36,7 +36,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from sdfc import bags, bus
+from sdfc import bags, bus, bus_messages
 from sdfc.errors import BagError, ConfigError
 from sdfc_controller.tools import check_number, declare_parameters, message_class, number_param, stop_on_signals
 
@@ -45,9 +45,9 @@ KNOWN_TYPES = {
     bus.TOPIC_SENSOR_FRAMES: bags.T_ARRAY,
     bus.TOPIC_DUTY: bags.T_ARRAY,
     bus.TOPIC_SETPOINTS: bags.T_ARRAY,
-    bus.TOPIC_DYNAMICS: bags.T_ARRAY,
-    bus.TOPIC_DRIVER_STATE: bags.T_ARRAY,
-    bus.TOPIC_GROUND_TRUTH: bags.T_ARRAY,
+    bus.TOPIC_DYNAMICS: bus_messages.T_DYNAMICS,
+    bus.TOPIC_DRIVER_STATE: bus_messages.T_DRIVER_STATE,
+    bus.TOPIC_GROUND_TRUTH: bus_messages.T_GROUND_TRUTH,
     bus.TOPIC_FEEDFORWARD: bags.T_ARRAY,   # only on a graph with model_feedforward_node
     "/joint_states": "sensor_msgs/msg/JointState",
     bags.TOPIC_EVENTS: bags.T_STRING,
@@ -171,6 +171,9 @@ class BagRecorderNode(Node):
             c = bags.typestore().deserialize_cdr(raw, bags.T_CLOCK).clock
             self._last_clock_ns = c.sec * 1_000_000_000 + c.nanosec
             return self._last_clock_ns
+        if msgtype in bus_messages.KIND_OF_TYPE:      # typed bus messages carry their tick
+            self._last_tick_ns = bags.tick_ns(bags.typestore().deserialize_cdr(raw, msgtype).tick)
+            return self._last_tick_ns
         if msgtype == bags.T_ARRAY and topic in bags.KIND_OF_TOPIC:
             data = bags.typestore().deserialize_cdr(raw, bags.T_ARRAY).data
             if data.size and math.isfinite(data[0]) and data[0] >= 0:

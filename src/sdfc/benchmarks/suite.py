@@ -159,7 +159,8 @@ class Probe:
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import Float64MultiArray, String
+        from sdfc_msgs.msg import GroundTruth
+        from std_msgs.msg import String
         from trajectory_msgs.msg import JointTrajectory
 
         from sdfc import bus
@@ -174,10 +175,9 @@ class Probe:
         n = self.node
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         n.create_subscription(Clock, "/clock", self._on_clock, 50)
-        n.create_subscription(Float64MultiArray, bus.TOPIC_GROUND_TRUTH, self._on_truth, 50)
+        n.create_subscription(GroundTruth, bus.TOPIC_GROUND_TRUTH, self._on_truth, 50)
         n.create_subscription(String, "/sdfc/trajectory/status", self._on_status, 20)
         self._pub_traj = n.create_publisher(JointTrajectory, "/sdfc/trajectory/joint_trajectory", 10)
-        self._unpack_truth = bus.unpack_ground_truth
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="bench_probe", daemon=True)
         self._thread.start()
@@ -221,7 +221,7 @@ class Probe:
 
     def _on_truth(self, msg) -> None:
         try:
-            tick, q, *_ = self._unpack_truth(msg.data)
+            tick, q = int(msg.tick), list(msg.q)
         except Exception:  # noqa: BLE001 - a malformed message is not a benchmark failure
             return
         self.truth.append((time.monotonic(), int(tick), list(q)))
