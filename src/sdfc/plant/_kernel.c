@@ -17,6 +17,13 @@
  * (NaN duty, log domain, sin of inf, round of NaN), state attributes of an unexpected type.
  * Callbacks into the plant's own Python methods: _contact_free (outside the contact-free ball),
  * _draw_noise_block and _draw_glitches (at the tick boundary, as step() does).
+ *
+ * Issue-13 effects (sdfc/plant/effects.py; cogging, harmonic-drive friction, LuGre, cable harness,
+ * Hall phase offset): when the plant has any of them on (ArmPlant._effects_on) the kernel gets their
+ * constants and runs effects_joint() per joint, the same expressions as effects.joint_tick in the
+ * same order, after (M1) and with (M2) at the offset motor angle, as ArmPlant._step_effects does;
+ * it writes the tick's dof_frictionloss / dof_damping into both models and keeps the effect state
+ * (_gear_dtemp_k, _lugre_z, _cable_h, _tau_cable, _damping) where the Python path keeps it.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -33,7 +40,16 @@ static const int SECTOR_CODES[6] = {1, 3, 2, 6, 4, 5};   /* hall.SECTOR_CODES */
 /* interned attribute names of the plant's state */
 static PyObject *s_tick, *s_i, *s_i_avg, *s_tau_motor, *s_tau_fric, *s_faults_on, *s_tau_ext_nonzero,
     *s_guard_q, *s_guard_radius, *s_q_geom, *s_qd_prev, *s_glitch_pending, *s_frames_tick, *s_frames,
-    *s_plain_frames, *s_noise_scaled, *s_hall_cache, *s_contact_free, *s_draw_noise_block, *s_draw_glitches;
+    *s_plain_frames, *s_noise_scaled, *s_hall_cache, *s_contact_free, *s_draw_noise_block, *s_draw_glitches,
+    *s_gear_dtemp, *s_lugre_z, *s_cable_h, *s_tau_cable, *s_damping;
+
+/* one joint's effect constants: effects.EffectConsts, in its field order */
+#define NFX 24
+typedef struct {
+    double delta_m, cog_gain, cog_k, wg_amp, wg_phase, temp_coeff, th_decay, th_in, load_coeff, motor_coulomb,
+        gear_breakaway, gear_coulomb, asymmetry, motor_viscous, gear_viscous, inv_vs, lugre, sigma0, sigma1,
+        cable_k, cable_q0, cable_h, cable_kh, dt;
+} Effects;
 static PyObject *math_dist;          /* math.dist: the exact guard decision near a tie */
 static PyTypeObject *np_float64;     /* numpy.float64 (a float subclass with float's layout), or NULL */
 
@@ -54,13 +70,15 @@ typedef struct {
     double offset[NJ], lsb[NJ], max_code[NJ];
     PyObject *table[NJ];             /* interned frames: table[code][adc_code] */
     /* Hall sensors (HallSensor.sector_bounds) */
-    double inv_res[NJ], hres[NJ];
+    double inv_res[NJ], hres[NJ], phase[NJ];   /* phase: HallSensor.phase_offset [sector] */
     long edges[NJ];
     double *errs[NJ];
     PyObject *sector_bounds[NJ];     /* the Python method, for arguments it cannot take in C */
     PyObject *frame_type;            /* SensorFrame */
     PyObject *noise_obj;             /* the plant's _noise_scaled array whose buffer is held ... */
     Py_buffer noise_view;            /* ... here (its rows are read in place) */
+    int fx_on;                       /* issue-13 effects on (ArmPlant._effects_on) */
+    Effects fx[NJ];
     unsigned long long n_step, n_step_py, n_free, n_full, n_frames, n_frames_py;
 } Kernel;
 
@@ -183,14 +201,16 @@ static void *mj_pointer(PyObject *obj) {
     return p;
 }
 
-/* Kernel(plant, model, model_nocontact, data, step_consts, taus, sensor_consts, halls, frame_type)
+/* Kernel(plant, model, model_nocontact, data, step_consts, taus, sensor_consts, halls, frame_type[, effects])
  *   step_consts: ArmPlant._step_consts (7 tuples of 18); taus: 7 BldcMotor._tau;
  *   sensor_consts: ArmPlant._sensor_consts (7 tuples (offset, lsb, max_code, table));
- *   halls: 7 tuples (inv_res, resolution, edges_per_rev, edge_errors, sector_bounds method). */
+ *   halls: 7 tuples (inv_res, resolution, edges_per_rev, edge_errors, sector_bounds method, phase_offset);
+ *   effects: None (all off) or 7 effects.EffectConsts (24 numbers each). */
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
-    PyObject *plant, *model, *model_free, *data, *step_consts, *taus, *sensor_consts, *halls, *frame_type;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOO:Kernel", &plant, &model, &model_free, &data, &step_consts, &taus,
-                          &sensor_consts, &halls, &frame_type))
+    PyObject *plant, *model, *model_free, *data, *step_consts, *taus, *sensor_consts, *halls, *frame_type,
+        *effects = Py_None;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOO|O:Kernel", &plant, &model, &model_free, &data, &step_consts, &taus,
+                          &sensor_consts, &halls, &frame_type, &effects))
         return -1;
     if (self->plant_ref != NULL) {
         PyErr_SetString(PyExc_RuntimeError, "kernel: already initialised");
@@ -270,8 +290,9 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
         c = PySequence_GetItem(halls, j);
         if (c == NULL) return -1;
         double edges;
-        ok = PySequence_Size(c) == 5 && get_double_item(c, 0, &self->inv_res[j], "halls")
-             && get_double_item(c, 1, &self->hres[j], "halls") && get_double_item(c, 2, &edges, "halls");
+        ok = PySequence_Size(c) == 6 && get_double_item(c, 0, &self->inv_res[j], "halls")
+             && get_double_item(c, 1, &self->hres[j], "halls") && get_double_item(c, 2, &edges, "halls")
+             && get_double_item(c, 5, &self->phase[j], "halls");
         PyObject *errs = ok ? PySequence_GetItem(c, 3) : NULL;
         if (errs != NULL) {
             self->edges[j] = (long)edges;
@@ -294,6 +315,25 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
         if (!ok) {
             if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "kernel: halls: bad sensor constants");
             return -1;
+        }
+    }
+    self->fx_on = effects != Py_None;
+    if (self->fx_on) {
+        if (PySequence_Size(effects) != NJ) {
+            if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "kernel: effects: need 7 joints");
+            return -1;
+        }
+        for (Py_ssize_t j = 0; j < NJ; j++) {
+            PyObject *c = PySequence_GetItem(effects, j);
+            if (c == NULL) return -1;
+            double *dst = (double *)&self->fx[j];
+            int ok = PySequence_Size(c) == NFX;
+            for (Py_ssize_t i = 0; ok && i < NFX; i++) ok = get_double_item(c, i, &dst[i], "effects");
+            Py_DECREF(c);
+            if (!ok) {
+                if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "kernel: effects: need 24 numbers a joint");
+                return -1;
+            }
         }
     }
     return 0;
@@ -444,6 +484,108 @@ static int inside_guard_ball(PyObject *guard_q, double radius, const double qv[N
     return inside;
 }
 
+/* effects.joint_tick for joint j: the same expressions in the same order. Inputs as there; out:
+ * tm (in: motor torque at the joint with (M2), out: + cogging), tf, tc, frictionloss, damping and
+ * the state dtemp / z / h (in and out). 0: a value Python would raise on (hand the tick back). */
+static int effects_joint(const Effects *c, double q, double v, double theta_m, double w_m, double *tm, double *tf,
+                         double *tc, double *frictionloss, double *damping, double *dtemp, double *z, double *h) {
+    double t = *tm;
+    if (c->cog_gain != 0.0) {   /* (G4) */
+        const double x0 = c->cog_k * theta_m;
+        const double dx = c->cog_k * w_m * c->dt;
+        if (-1e-9 < dx && dx < 1e-9) {
+            if (!isfinite(x0)) return 0;
+            t = t + c->cog_gain * sin(x0);
+        } else {
+            const double x1 = x0 + dx;
+            if (!isfinite(x0) || !isfinite(x1)) return 0;
+            t = t + c->cog_gain * ((cos(x0) - cos(x1)) / dx);
+        }
+    }
+    double f = 1.0;
+    if (c->wg_amp != 0.0) {     /* (H2) */
+        const double arg = 2.0 * theta_m + c->wg_phase;
+        if (!isfinite(arg)) return 0;
+        f = 1.0 + c->wg_amp * cos(arg);
+    }
+    if (c->temp_coeff != 0.0) f = f * exp(-c->temp_coeff * *dtemp);   /* (H3) */
+    const double load = c->load_coeff * fabs(t);                       /* (H1) */
+    const double fb = f * c->gear_breakaway;
+    const double fc = f * c->gear_coulomb;
+    const double ap = 1.0 + c->asymmetry;
+    const double an = 1.0 - c->asymmetry;
+    const double sp = c->motor_coulomb + fb * ap;
+    const double sn = c->motor_coulomb + fb * an;
+    const double cp = c->motor_coulomb + fc * ap;
+    const double cn = c->motor_coulomb + fc * an;
+    const double bg = f * c->gear_viscous;
+    *damping = c->motor_viscous + bg;
+    const double x = v * c->inv_vs;
+    const double e = (-6.0 <= x && x <= 6.0) ? exp(-x * x) : 0.0;
+    const double z0 = *z;
+    double z1;
+    if (c->lugre == 0.0) {
+        *frictionloss = 0.5 * (sp + sn) + load;
+        const double bias = 0.5 * (sn - sp);
+        if (v > 0.0)
+            *tf = bias + (sp - cp) * (1.0 - e);
+        else if (v < 0.0)
+            *tf = bias - (sn - cn) * (1.0 - e);
+        else
+            *tf = bias;
+        z1 = z0;
+    } else {                    /* (L1) */
+        *frictionloss = 0.0;
+        double g;
+        if (v > 0.0)
+            g = cp + (sp - cp) * e + load;
+        else if (v < 0.0)
+            g = cn + (sn - cn) * e + load;
+        else
+            g = 0.0;
+        if (v == 0.0) {
+            z1 = z0;
+        } else if (g > 0.0) {
+            const double zss = v > 0.0 ? g / c->sigma0 : -(g / c->sigma0);
+            z1 = zss + (z0 - zss) * exp(-(c->sigma0 * fabs(v) * c->dt) / g);
+        } else {
+            z1 = 0.0;
+        }
+        *tf = -(c->sigma0 * z1 + c->sigma1 * ((z1 - z0) / c->dt));
+    }
+    double p;
+    if (v > 0.0)
+        p = v * (fc * ap + (fb - fc) * ap * e + load + bg * v);
+    else if (v < 0.0)
+        p = -v * (fc * an + (fb - fc) * an * e + load - bg * v);
+    else
+        p = 0.0;
+    *dtemp = *dtemp * c->th_decay + c->th_in * p;
+    if (c->cable_k != 0.0 || c->cable_h != 0.0) {   /* (K1) */
+        double hh = *h + c->cable_kh * (v * c->dt);
+        if (hh > c->cable_h)
+            hh = c->cable_h;
+        else if (hh < -c->cable_h)
+            hh = -c->cable_h;
+        *h = hh;
+        *tc = -(c->cable_k * (q - c->cable_q0) + hh);
+    } else {
+        *tc = 0.0;
+    }
+    *z = z1;
+    *tm = t;
+    return 1;
+}
+
+/* the 7 doubles of a plant list attribute (exact list of floats / ints), 0: not that */
+static int read_list(PyObject *dict, PyObject *name, double out[NJ]) {
+    PyObject *l = attr(dict, name);
+    if (!exact_list(l)) return 0;
+    for (int j = 0; j < NJ; j++)
+        if (!as_double(PyList_GET_ITEM(l, j), &out[j])) return 0;
+    return 1;
+}
+
 /* Kernel.step for the plant (alive) and its __dict__ */
 static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObject *duty) {
     double u[NJ];
@@ -469,6 +611,12 @@ static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObje
 
     const mjtNum *qpos = self->d->qpos, *qvel = self->d->qvel;
     double q[NJ], qd[NJ], i_new[NJ], i_avg[NJ], tm[NJ], tf[NJ];
+    /* issue-13 effect state (start of the tick, updated to its end) and outputs */
+    double dtemp[NJ], zs[NJ], hs[NJ], tc[NJ], fl[NJ], damp[NJ];
+    const int fx_on = self->fx_on;
+    if (fx_on && (!read_list(dict, s_gear_dtemp, dtemp) || !read_list(dict, s_lugre_z, zs)
+                  || !read_list(dict, s_cable_h, hs)))
+        goto python;
     PyObject *i_obj[NJ], *i_avg_obj[NJ];   /* the limit object stored as the current (chopping), or NULL */
     for (int j = 0; j < NJ; j++) {
         const double qj = q[j] = qpos[j], vj = qd[j] = qvel[j];
@@ -511,6 +659,29 @@ static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObje
                 }
             }
         }
+        if (fx_on) {   /* ArmPlant._step_effects: (M2) at theta_m, then effects.joint_tick */
+            const double theta_m = r * qj + self->fx[j].delta_m;
+            const double a = self->a[j];
+            double rf = 1.0;   /* BldcMotor.ripple_factor(theta_m, w_m) */
+            if (a != 0.0) {
+                const double k = self->k[j];
+                const double x0 = k * theta_m;
+                const double dx = k * w_m * self->dt[j];
+                if (-1e-9 < dx && dx < 1e-9) {
+                    if (!isfinite(x0)) goto python;
+                    rf = 1.0 + a * cos(x0);
+                } else {
+                    const double x1 = x0 + dx;
+                    if (!isfinite(x0) || !isfinite(x1)) goto python;
+                    rf = 1.0 + a * (sin(x1) - sin(x0)) / dx;
+                }
+            }
+            tm[j] = self->gain[j] * i_avg[j] * rf;
+            if (!effects_joint(&self->fx[j], qj, vj, theta_m, w_m, &tm[j], &tf[j], &tc[j], &fl[j], &damp[j],
+                               &dtemp[j], &zs[j], &hs[j]))
+                goto python;
+            continue;
+        }
         /* (M3) with the mean ripple factor of (M2) (BldcMotor.ripple_factor) */
         const double a = self->a[j];
         if (a == 0.0) {
@@ -550,7 +721,20 @@ static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObje
             return NULL;
     }
     mjtNum *qfrc = self->d->qfrc_applied;
-    for (int j = 0; j < NJ; j++) qfrc[j] = tm[j] + tf[j];
+    if (fx_on) {
+        mjModel *mm = (mjModel *)self->m, *mf = (mjModel *)self->m_free;   /* the plant's own models */
+        for (int j = 0; j < NJ; j++) {
+            qfrc[j] = tm[j] + tf[j] + tc[j];
+            mm->dof_frictionloss[j] = mf->dof_frictionloss[j] = fl[j];
+            mm->dof_damping[j] = mf->dof_damping[j] = damp[j];
+        }
+        if (!store_list(dict, s_gear_dtemp, dtemp, NULL) || !store_list(dict, s_lugre_z, zs, NULL)
+            || !store_list(dict, s_cable_h, hs, NULL) || !store_list(dict, s_tau_cable, tc, NULL)
+            || !store_list(dict, s_damping, damp, NULL))
+            return NULL;
+    } else {
+        for (int j = 0; j < NJ; j++) qfrc[j] = tm[j] + tf[j];
+    }
     PyObject *q_list = NULL;   /* made only when Python code needs q as a list */
     int free_of_contact = inside_guard_ball(guard_q, radius, q, &q_list);
     if (free_of_contact == 0) {   /* outside the last contact-free ball: ArmPlant._contact_free(q) */
@@ -605,7 +789,9 @@ python:
 
 /* HallSensor.sector_bounds(q) as the new cache entry (lo, hi, code); NULL on error */
 static PyObject *sector_bounds(Kernel *self, int j, double q) {
-    const double u = q * self->inv_res[j] + 0.5;
+    const double phi = self->phase[j];
+    double u = q * self->inv_res[j] + 0.5;
+    if (phi != 0.0) u = u - phi;   /* HallSensor.phase_offset */
     if (!(fabs(u) < 4503599627370496.0)) {   /* beyond 2^52, or NaN: the Python method (exact, or raises) */
         PyObject *qo = PyFloat_FromDouble(q);
         if (qo == NULL) return NULL;
@@ -627,8 +813,14 @@ static PyObject *sector_bounds(Kernel *self, int j, double q) {
     /* HallSensor.sector_bounds */
     const double res = self->hres[j];
     m = floor_mod(n, e);
-    const double lo = ((double)n - 0.5 + errs[m]) * res;
-    const double hi = ((double)n + 0.5 + errs[(m + 1) % e]) * res;
+    double lo, hi;
+    if (phi != 0.0) {
+        lo = ((double)n - 0.5 + errs[m] + phi) * res;
+        hi = ((double)n + 0.5 + errs[(m + 1) % e] + phi) * res;
+    } else {
+        lo = ((double)n - 0.5 + errs[m]) * res;
+        hi = ((double)n + 0.5 + errs[(m + 1) % e]) * res;
+    }
     PyObject *lo_o = PyFloat_FromDouble(lo), *hi_o = PyFloat_FromDouble(hi),
              *code_o = PyLong_FromLong(SECTOR_CODES[floor_mod(n, 6)]);
     PyObject *t = (lo_o && hi_o && code_o) ? PyTuple_Pack(3, lo_o, hi_o, code_o) : NULL;
@@ -878,6 +1070,11 @@ PyMODINIT_FUNC PyInit__ckernel(void) {
     INTERN(s_contact_free, "_contact_free");
     INTERN(s_draw_noise_block, "_draw_noise_block");
     INTERN(s_draw_glitches, "_draw_glitches");
+    INTERN(s_gear_dtemp, "_gear_dtemp_k");
+    INTERN(s_lugre_z, "_lugre_z");
+    INTERN(s_cable_h, "_cable_h");
+    INTERN(s_tau_cable, "_tau_cable");
+    INTERN(s_damping, "_damping");
 #undef INTERN
     PyObject *math = PyImport_ImportModule("math");
     if (math == NULL) return NULL;

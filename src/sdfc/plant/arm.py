@@ -39,6 +39,7 @@ the plant's attributes, which the kernel updates the same way (see kernel.py).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import struct
 from dataclasses import dataclass
@@ -52,6 +53,7 @@ from sdfc.description import JOINTS, scene_path
 from sdfc.errors import ConfigError, PlantError
 from sdfc.plant.contact_guard import ContactGuard
 from sdfc.plant.current_sensor import CurrentSensor
+from sdfc.plant.effects import any_effect, effect_consts, joint_tick
 from sdfc.plant.friction import JointFriction
 from sdfc.plant.hall import LINE_NAMES, HallSensor
 from sdfc.plant.motor import BldcMotor
@@ -79,7 +81,9 @@ class GroundTruth:
     (signed; ``i_motor_a`` instantaneous at t, ``i_motor_avg_a`` the mean over the last tick),
     torques at the joint [N*m], means over the last tick: ``tau_motor_joint_nm`` (motor through
     the gear), ``tau_friction_nm`` (all friction), ``tau_external_nm`` (faults: obstacle,
-    external torque on a link, as generalised forces).
+    external torque on a link, as generalised forces); issue-13 effects (zero while off):
+    ``tau_cable_nm`` the cable harness torque (K1) over the last tick [N*m], ``gear_temperature_rise_k``
+    the gear's dT of (H3) at t [K].
     """
 
     tick: int
@@ -92,6 +96,8 @@ class GroundTruth:
     tau_motor_joint_nm: list[float]
     tau_friction_nm: list[float]
     tau_external_nm: list[float]
+    tau_cable_nm: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_JOINTS)
+    gear_temperature_rise_k: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_JOINTS)
 
 
 @dataclass
@@ -154,8 +160,12 @@ class ArmPlant:
             self.frictions.append(JointFriction(jp.friction, s.gear_ratio))
             e = jp.hall.hall_edge_error
             errs = hall_rng.uniform(-e, e, 6 * s.pole_pairs).tolist()
-            self.halls.append(HallSensor(s.pole_pairs, s.gear_ratio, errs))
+            self.halls.append(HallSensor(s.pole_pairs, s.gear_ratio, errs, jp.hall.hall_phase_offset))
             self.current_sensors.append(CurrentSensor(jp.current_sensor))
+        # issue-13 effects (effects.py): with all of them off the original loops run, unchanged
+        self._effects_on = any(any_effect(jp) for jp in p.joints)
+        self._effect_consts = [effect_consts(jp, h.resolution_rad) for jp, h in zip(p.joints, self.halls)]
+        self._apply_as_built()
         self._build_tick_constants()
         self._apply_friction_to_model()
         # contact guard: a copy of the finished model with collision detection off, stepped while
@@ -270,12 +280,43 @@ class ArmPlant:
             fr = self.frictions[j]
             m.dof_armature[j] = jp.armature_kgm2          # r^2 * J_rotor
             m.dof_damping[j] = fr.viscous_nms             # b of (F1)
-            m.dof_frictionloss[j] = fr.frictionloss_nm    # F0 of (F1)
+            # F0 of (F1); LuGre (L1) replaces the constraint by its bristle torque
+            m.dof_frictionloss[j] = 0.0 if jp.dynamic_friction.dynamic_friction else fr.frictionloss_nm
             m.dof_solref[j] = (p.friction_timeconst_s, 1.0)
             m.dof_solimp[j] = (p.friction_impedance, p.friction_impedance, 0.001, 0.5, 2.0)
         m.opt.noslip_iterations = p.friction_noslip_iterations
         self._damping = m.dof_damping.tolist()
+        self._base_damping = self._damping[:]
+        self._base_frictionloss = m.dof_frictionloss.tolist()
         self._friction_rows_in_dof_order = bool(np.all(m.dof_frictionloss > 0.0)) and m.ntendon == 0
+
+    def _apply_as_built(self) -> None:
+        """The arm as built (issue 13, item 1): link masses and centres of mass off Table 3 / the
+        MJCF by the seed-drawn tolerances plus the per-link offsets (:class:`AsBuiltParams`), in the
+        MuJoCo model only; a link's rotational inertia scales with its mass. The uniform draws come
+        from ``as_built_seed`` (its own stream: the noise seed does not change the arm)."""
+        p, m = self.params, self.model
+        offsets = [jp.as_built for jp in p.joints]
+        if not (p.link_mass_tolerance or p.link_com_tolerance_m
+                or any(o.link_mass_offset_kg or o.link_com_offset_x_m or o.link_com_offset_y_m or o.link_com_offset_z_m
+                       for o in offsets)):
+            return
+        rng = np.random.default_rng(np.random.SeedSequence(p.as_built_seed, spawn_key=(13,)))
+        u_mass = rng.uniform(-1.0, 1.0, N_JOINTS)
+        u_com = rng.uniform(-1.0, 1.0, (N_JOINTS, 3))
+        for j, o in enumerate(offsets):
+            b = self._body[j]
+            mass = float(m.body_mass[b])
+            new = mass * (1.0 + p.link_mass_tolerance * float(u_mass[j])) + o.link_mass_offset_kg
+            if not new > 0.0:
+                raise ConfigError(f"plant.joints.{JOINTS[j]}.link_mass_offset_kg: the link's mass {mass:.4g} kg "
+                                  f"would become {new:.4g} kg (must stay > 0)")
+            if mass > 0.0:
+                m.body_inertia[b] *= new / mass
+            m.body_mass[b] = new
+            m.body_ipos[b] += p.link_com_tolerance_m * u_com[j] + np.array(
+                [o.link_com_offset_x_m, o.link_com_offset_y_m, o.link_com_offset_z_m])
+        mujoco.mj_setConst(m, mujoco.MjData(m))   # subtree masses, invweights: from the new bodies
 
     # -- state -------------------------------------------------------------------------------------
     def reset(self, keyframe: str | Sequence[float] | None = None, seed: int | None = None) -> None:
@@ -322,6 +363,16 @@ class ArmPlant:
         self._tau_motor = [0.0] * N_JOINTS
         self._tau_applied_friction = [0.0] * N_JOINTS
         self._tau_ext = [0.0] * N_JOINTS
+        # issue-13 effect state (effects.py): gear dT [K], LuGre z [rad], cable hysteresis h [N*m]
+        self._gear_dtemp_k = [jp.harmonic_drive.initial_temperature_rise_k for jp in self.params.joints]
+        self._lugre_z = [0.0] * N_JOINTS
+        self._cable_h = [0.0] * N_JOINTS
+        self._tau_cable = [0.0] * N_JOINTS
+        if self._effects_on:   # the model's friction back to its constructed values
+            self._damping = self._base_damping[:]
+            for model in (m, self._model_nocontact):
+                model.dof_damping[:] = self._base_damping
+                model.dof_frictionloss[:] = self._base_frictionloss
         self._draw_glitches()
 
     def _draw_noise_block(self) -> None:
@@ -410,6 +461,9 @@ class ArmPlant:
         loaded (False from it: nothing was touched, the code below runs the tick)."""
         if self._kernel_step is not None and self._kernel_step(duty):
             return
+        if self._effects_on:
+            self._step_effects(duty)
+            return
         if len(duty) != N_JOINTS:
             raise PlantError(f"step: need {N_JOINTS} duties, got {len(duty)}")
         q = self._qpos.tolist()
@@ -484,6 +538,69 @@ class ArmPlant:
         if self._glitch_pending:
             self._draw_glitches()
 
+    def _step_effects(self, duty: Sequence[float]) -> None:
+        """:meth:`step` with the issue-13 effects (effects.py): per joint (M1) by the motor model,
+        (M2) at the motor angle with the joint-zero offset, then :func:`effects.joint_tick` (cogging,
+        harmonic-drive friction, LuGre, cable); the tick's frictionloss and damping into both
+        models; faults; one ``mj_step``. The reference of the kernel's effects path."""
+        if len(duty) != N_JOINTS:
+            raise PlantError(f"step: need {N_JOINTS} duties, got {len(duty)}")
+        q = self._qpos.tolist()
+        qd = self._qvel.tolist()
+        i_now = self._i
+        i_avg_now = self._i_avg
+        qfrc = [0.0] * N_JOINTS
+        m, m_free = self.model, self._model_nocontact
+        damping = [0.0] * N_JOINTS
+        tau_motor = [0.0] * N_JOINTS
+        tau_fric = [0.0] * N_JOINTS
+        tau_cable = [0.0] * N_JOINTS
+        dtemp, zs, hs = self._gear_dtemp_k[:], self._lugre_z[:], self._cable_h[:]
+        for j, (u, qj, vj, consts, fx) in enumerate(zip(duty, q, qd, self._step_consts, self._effect_consts)):
+            r, gain = consts[0], consts[11]
+            if u > 1.0:
+                u = 1.0
+            elif u < -1.0:
+                u = -1.0
+            if u != u:
+                raise PlantError(f"step: duty of {JOINTS[j]} is NaN")
+            w_m = r * vj
+            mot = self._motors[j]
+            mot.i = i_now[j]
+            i_avg = mot.advance(u, w_m)                                   # (M1)
+            theta_m = r * qj + fx.delta_m
+            tm = gain * i_avg * mot.ripple_factor(theta_m, w_m)          # (M3), (M2)
+            res = joint_tick(fx, qj, vj, theta_m, w_m, tm, dtemp[j], zs[j], hs[j])
+            i_now[j] = mot.i
+            i_avg_now[j] = i_avg
+            tau_motor[j], tau_fric[j], tau_cable[j] = res.tau_motor, res.tau_friction, res.tau_cable
+            dtemp[j], zs[j], hs[j] = res.dtemp, res.z, res.h
+            damping[j] = res.damping
+            qfrc[j] = res.tau_motor + res.tau_friction + res.tau_cable
+            for model in (m, m_free):
+                model.dof_frictionloss[j] = res.frictionloss
+                model.dof_damping[j] = res.damping
+        self._tau_motor, self._tau_applied_friction, self._tau_cable = tau_motor, tau_fric, tau_cable
+        self._gear_dtemp_k, self._lugre_z, self._cable_h = dtemp, zs, hs
+        self._damping = damping
+        if self._faults_on:
+            self._apply_fault_forces(q, qd, qfrc)
+        elif self._tau_ext_nonzero:
+            self._tau_ext = [0.0] * N_JOINTS
+            self._tau_ext_nonzero = False
+        _JOINT_DOUBLES.pack_into(self._qfrc_applied, 0, *qfrc)
+        if dist(q, self._guard_q) < self._guard_radius or self._contact_free(q):
+            mujoco.mj_step(self._model_nocontact, self.data)
+        else:
+            mujoco.mj_step(self.model, self.data)
+        self._q_geom = q
+        self._qd_prev = qd
+        self.tick = tick = self.tick + 1
+        if not tick % _NOISE_BLOCK:
+            self._draw_noise_block()
+        if self._glitch_pending:
+            self._draw_glitches()
+
     def _contact_free(self, q: list[float]) -> bool:
         """Outside the last contact-free ball: bound again around the last stepped configuration."""
         if self._guard_wait:
@@ -518,7 +635,8 @@ class ArmPlant:
         return GroundTruth(
             tick, tick * TICK_S, self._qpos.tolist(), qd,
             [(a - b) / TICK_S for a, b in zip(qd, self._qd_prev)],
-            self._i[:], self._i_avg[:], self._tau_motor[:], fric, self._tau_ext[:])
+            self._i[:], self._i_avg[:], self._tau_motor[:], fric, self._tau_ext[:], self._tau_cable[:],
+            self._gear_dtemp_k[:])
 
     def _friction_constraint_forces(self) -> list[float]:
         """Generalised forces of the frictionloss rows only (limits or contacts are active too)."""

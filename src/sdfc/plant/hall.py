@@ -7,7 +7,11 @@ centre of a sector. In sector units u = q / resolution + 1/2 (resolution = 2*pi 
 
 Each of the 6*p edges of one motor revolution is displaced by a fixed error (uniform within
 +- ``hall_edge_error`` of a sector, drawn once from the plant's seed): sensor placement and
-magnet pole irregularities. Valid codes only; 000 and 111 come from injected faults only
+magnet pole irregularities.
+
+Joint zero (issue 13): with ``phase_offset`` phi (fraction of a sector, [0, 1)) the joint's zero is
+not at a sector centre: every edge moves by phi * resolution, u = q / resolution + 1/2 - phi, and
+the code changes at q = (n + 1/2 + phi + edge error) * resolution. Valid codes only; 000 and 111 come from injected faults only
 (:meth:`HallSensor.code` with a stuck line or a glitch).
 """
 from __future__ import annotations
@@ -25,10 +29,14 @@ class HallSensor:
     """Hall code of one joint from its true angle q [rad]."""
 
     __slots__ = ("resolution_rad", "edges_per_rev", "edge_errors", "_inv_res", "stuck_mask", "stuck_value",
-                 "_lo", "_hi", "_code")
+                 "_lo", "_hi", "_code", "phase_offset")
 
-    def __init__(self, pole_pairs: int, gear_ratio: float, edge_errors: list[float]):
-        """edge_errors: 6*pole_pairs offsets, fraction of a sector, edge k = start of sector k."""
+    def __init__(self, pole_pairs: int, gear_ratio: float, edge_errors: list[float], phase_offset: float = 0.0):
+        """edge_errors: 6*pole_pairs offsets, fraction of a sector, edge k = start of sector k;
+        phase_offset: the sectors' shift against the joint zero, fraction of a sector in [0, 1)."""
+        if not 0.0 <= phase_offset < 1.0:
+            raise ConfigError(f"hall phase offset: must be in [0, 1) of a sector, got {phase_offset!r}")
+        self.phase_offset = phase_offset
         self.edges_per_rev = 6 * pole_pairs
         if len(edge_errors) != self.edges_per_rev:
             raise ConfigError(f"need {self.edges_per_rev} edge errors, got {len(edge_errors)}")
@@ -41,8 +49,11 @@ class HallSensor:
         self._code = 0
 
     def sector_index(self, q: float) -> int:
-        """Unwrapped sector count n (sector n is centred on q = n*resolution, edge errors applied)."""
+        """Unwrapped sector count n (sector n is centred on q = (n + phase_offset)*resolution, edge errors
+        applied)."""
         u = q * self._inv_res + 0.5
+        if self.phase_offset:
+            u = u - self.phase_offset
         n = math.floor(u)
         frac = u - n
         errs = self.edge_errors
@@ -60,6 +71,10 @@ class HallSensor:
         res = self.resolution_rad
         errs = self.edge_errors
         m = n % self.edges_per_rev
+        phi = self.phase_offset
+        if phi:
+            return ((n - 0.5 + errs[m] + phi) * res, (n + 0.5 + errs[(m + 1) % self.edges_per_rev] + phi) * res,
+                    SECTOR_CODES[n % 6])
         return ((n - 0.5 + errs[m]) * res, (n + 0.5 + errs[(m + 1) % self.edges_per_rev]) * res,
                 SECTOR_CODES[n % 6])
 

@@ -14,7 +14,13 @@ What is compiled (``_kernel.c``), per tick:
   choice of model (inside the contact-free ball: the model with collision detection off) and
   ``mj_step``; then the tick count and the calls of the plant's own ``_draw_noise_block`` /
   ``_draw_glitches`` at the tick boundary, as the Python step does.
-* ``sensor_frames`` (no Hall fault, no current drift): Hall sector cache lookup and, on a sector
+* with any issue-13 effect on (``ArmPlant._effects_on``; :mod:`sdfc.plant.effects`): per joint
+  (M2) at the offset motor angle and ``effects_joint`` (cogging, harmonic-drive friction,
+  LuGre, cable harness) as ``ArmPlant._step_effects`` does, the tick's ``dof_frictionloss`` and
+  ``dof_damping`` written into both models before ``mj_step``, the effect state stored where the
+  Python path keeps it.
+* ``sensor_frames`` (no Hall fault, no current drift): Hall sector cache lookup (with the Hall
+  phase offset) and, on a sector
   change, ``HallSensor.sector_bounds``; the ADC code of (C1), rounded half to even like
   Python's ``round()``, clipped; the interned ``SensorFrame`` of that reading.
 
@@ -259,10 +265,11 @@ def attach(plant, kernel: str | None = None):
         return None
     from sdfc.plant.arm import SensorFrame
 
-    halls = [(h._inv_res, h.resolution_rad, h.edges_per_rev, tuple(h.edge_errors), h.sector_bounds)
-             for h in plant.halls]
+    halls = [(h._inv_res, h.resolution_rad, h.edges_per_rev, tuple(h.edge_errors), h.sector_bounds,
+              h.phase_offset) for h in plant.halls]
+    effects = [tuple(c) for c in plant._effect_consts] if plant._effects_on else None
     return module.Kernel(plant, plant.model, plant._model_nocontact, plant.data, plant._step_consts,
-                         [m._tau for m in plant._motors], plant._sensor_consts, halls, SensorFrame)
+                         [m._tau for m in plant._motors], plant._sensor_consts, halls, SensorFrame, effects)
 
 
 def main(argv=None) -> int:

@@ -27,9 +27,20 @@ TICK_S = 0.001
 ROS_NODE_KEY = "sim_node"
 
 
-def _f(desc: str, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Any:
-    """A dataclass field with its schema: description (with unit) and bounds."""
-    return field(metadata={"description": desc, "min": lo, "max": hi, "min_open": lo_open})
+_REQUIRED = object()
+
+
+def _f(desc: str, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False,
+       default: Any = _REQUIRED) -> Any:
+    """A dataclass field with its schema: description (with unit) and bounds.
+
+    Without ``default`` the key is required in sim.yaml. With one (the plant effects of issue 13,
+    every one off at its default) a missing key takes the default, so a parameter file written
+    before the effect existed describes the same plant."""
+    md = {"description": desc, "min": lo, "max": hi, "min_open": lo_open, "max_open": hi_open}
+    if default is _REQUIRED:
+        return field(metadata=md)
+    return field(default=default, metadata=dict(md, optional=True))
 
 
 @dataclass(frozen=True)
@@ -45,6 +56,11 @@ class MotorTypeParams:
     current_limit_enabled: bool = field(metadata={"description": "power-stage current limit on (false: unlimited)"})
     efficiency: float = _f("gear efficiency eta applied to motor torque at the joint [-]", 0.0, 1.0,
                            lo_open=True)
+    # issue 13: cogging (G4), off at 0
+    slot_count: int = _f("stator slots N_s; cogging has lcm(N_s, 2p) periods per motor revolution [-] "
+                         "(0 = unknown; needed when cogging_torque_nm > 0)", 0, 200, default=0)
+    cogging_torque_nm: float = _f("cogging torque amplitude A_cog [N*m at the motor shaft] (0 = off)", 0.0, 1.0,
+                                  default=0.0)
 
 
 @dataclass(frozen=True)
@@ -67,8 +83,87 @@ class FrictionParams:
 
 
 @dataclass(frozen=True)
+class HarmonicDriveParams:
+    """Harmonic-drive friction effects beyond (F1) (issue 13; all off at their defaults).
+
+    (H1) load: a Coulomb term mu_L * |tau_t| added to the static and sliding levels, tau_t the
+    torque the gear transmits (motor torque at the joint, commutation ripple and cogging included).
+    (H2) wave generator: the gear-side levels times c_wg = 1 + A_wg * cos(2 theta_m + phi_wg).
+    (H3) temperature: the gear-side levels times c_T = exp(-k_T * dT), dT the gear's temperature
+    rise over ambient: tau_th d(dT)/dt = R_th * P_gear - dT, P_gear the gear friction power.
+    """
+
+    load_friction_coeff: float = _f("mu_L: Coulomb friction per N*m of transmitted torque [N*m/N*m]", 0.0, 0.5,
+                                    default=0.0)
+    wave_generator_ripple: float = _f("A_wg: gear friction modulation at 2x the motor revolution, amplitude "
+                                      "[fraction of the gear-side levels]", 0.0, 0.5, default=0.0)
+    wave_generator_phase_rad: float = _f("phi_wg: phase of the wave-generator friction ripple [rad of 2 theta_m]",
+                                         0.0, 2.0 * math.pi, default=0.0)
+    thermal_time_constant_s: float = _f("tau_th: gear warm-up time constant [s]", 0.0, 36000.0, lo_open=True,
+                                        default=600.0)
+    thermal_resistance_k_per_w: float = _f("R_th: steady gear temperature rise per W of friction power [K/W]",
+                                           0.0, 20.0, default=0.0)
+    friction_temperature_coeff_per_k: float = _f("k_T: relative fall of gear friction per K of warming "
+                                                 "[1/K] (0 = off)", 0.0, 0.05, default=0.0)
+    initial_temperature_rise_k: float = _f("dT at reset: gear temperature above ambient at tick 0 [K]", 0.0, 80.0,
+                                           default=0.0)
+
+
+@dataclass(frozen=True)
+class DynamicFrictionParams:
+    """LuGre friction (Canudas de Wit et al. 1995) instead of the static map, per joint (issue 13):
+
+        dz/dt = v - sigma_0 |v| z / g(v),   tau_f = -(sigma_0 z + sigma_1 dz/dt) - b v      (L1)
+
+    g(v) the sliding level of (F1) (with H1-H3), b the viscous part (MuJoCo ``dof_damping``)."""
+
+    dynamic_friction: bool = field(default=False, metadata={
+        "description": "LuGre friction (pre-sliding, hysteresis, frictional lag) instead of the static map of (F1)",
+        "optional": True})
+    lugre_stiffness_nm_per_rad: float = _f("sigma_0: bristle (pre-sliding) stiffness [N*m/rad at the joint]",
+                                           0.0, 1.0e7, lo_open=True, default=1.0e4)
+    lugre_damping_nms: float = _f("sigma_1: bristle damping [N*m*s/rad at the joint]", 0.0, 1.0e4, default=20.0)
+
+
+@dataclass(frozen=True)
+class CableParams:
+    """Cable harness across a joint (issue 13; off at 0): a spring about a neutral angle plus one
+    elasto-plastic (Maxwell-slip) element for its hysteresis:
+
+        tau_c = -k_c (q - q_c) - h,   h <- clip(h + (H / q_h) dq, -H, H)                     (K1)"""
+
+    cable_stiffness_nm_per_rad: float = _f("k_c: cable-harness stiffness [N*m/rad at the joint]", 0.0, 100.0,
+                                           default=0.0)
+    cable_neutral_rad: float = _f("q_c: joint angle where the harness is relaxed [rad]", -2.0 * math.pi,
+                                  2.0 * math.pi, default=0.0)
+    cable_hysteresis_nm: float = _f("H: harness hysteresis (slip) torque [N*m at the joint] (0 = none)", 0.0, 20.0,
+                                    default=0.0)
+    cable_hysteresis_angle_rad: float = _f("q_h: joint travel over which the hysteresis torque builds up [rad]",
+                                           0.0, 1.0, lo_open=True, default=0.02)
+
+
+@dataclass(frozen=True)
+class AsBuiltParams:
+    """The arm as built, not Table 3 (issue 13): per-link mass and centre-of-mass offsets applied to
+    the MuJoCo model only (the controller keeps the URDF). Added to the seed-drawn tolerances of
+    :class:`PlantParams` (``link_mass_tolerance``, ``link_com_tolerance_m``)."""
+
+    link_mass_offset_kg: float = _f("mass added to the link this joint moves [kg] (inertia scaled with it)",
+                                    -5.0, 5.0, default=0.0)
+    link_com_offset_x_m: float = _f("centre-of-mass offset of that link, x of its body frame [m]", -0.1, 0.1,
+                                    default=0.0)
+    link_com_offset_y_m: float = _f("centre-of-mass offset of that link, y of its body frame [m]", -0.1, 0.1,
+                                    default=0.0)
+    link_com_offset_z_m: float = _f("centre-of-mass offset of that link, z of its body frame [m]", -0.1, 0.1,
+                                    default=0.0)
+
+
+@dataclass(frozen=True)
 class HallParams:
     hall_edge_error: float = _f("max Hall edge-placement error, fraction of a sector [-]", 0.0, 0.25)
+    hall_phase_offset: float = _f("joint zero to the motor angle: Hall sectors (and the motor-angle effects) "
+                                  "shifted by this fraction of a sector [-], in [0, 1)", 0.0, 1.0, hi_open=True,
+                                  default=0.0)
 
 
 @dataclass(frozen=True)
@@ -81,7 +176,9 @@ class CurrentSensorParams:
 
 
 # flat YAML keys of one joint entry -> the section dataclass that owns them
-_JOINT_SECTIONS = (("friction", FrictionParams), ("hall", HallParams), ("current_sensor", CurrentSensorParams))
+_JOINT_SECTIONS = (("friction", FrictionParams), ("hall", HallParams), ("current_sensor", CurrentSensorParams),
+                   ("harmonic_drive", HarmonicDriveParams), ("dynamic_friction", DynamicFrictionParams),
+                   ("cable", CableParams), ("as_built", AsBuiltParams))
 
 
 @dataclass(frozen=True)
@@ -94,6 +191,10 @@ class JointParams:
     friction: FrictionParams
     hall: HallParams
     current_sensor: CurrentSensorParams
+    harmonic_drive: HarmonicDriveParams = HarmonicDriveParams()
+    dynamic_friction: DynamicFrictionParams = DynamicFrictionParams()
+    cable: CableParams = CableParams()
+    as_built: AsBuiltParams = AsBuiltParams()
 
     @property
     def gear_ratio(self) -> float:
@@ -116,6 +217,13 @@ class PlantParams:
     friction_noslip_iterations: int = _f("MuJoCo noslip iterations (removes creep of stuck joints) [-]", 0, 50)
     model_path: str = ""  # MJCF scene; "" = sdfc_description's scene.xml
     source: str = field(default="", compare=False)  # file the values came from (for messages)
+    # issue 13: the arm as built (AsBuiltParams per joint); off at 0
+    link_mass_tolerance: float = _f("link masses drawn uniformly within +- this fraction of the MJCF's [-]",
+                                    0.0, 0.5, default=0.0)
+    link_com_tolerance_m: float = _f("link centres of mass drawn uniformly within +- this per axis [m]", 0.0, 0.05,
+                                     default=0.0)
+    as_built_seed: int = _f("seed of the as-built draws (one arm instance; independent of the noise seed) [-]",
+                            0, 2 ** 31 - 1, default=0)
 
     # -- loading ---------------------------------------------------------------------------------
     @classmethod
@@ -146,6 +254,8 @@ class PlantParams:
         def section(klass, mapping, where):
             kw = {}
             for f in dataclasses.fields(klass):
+                if f.metadata.get("optional") and isinstance(mapping, Mapping) and f.name not in mapping:
+                    continue   # an effect's field not given: its default (off)
                 kw[f.name] = _coerce(need(mapping, f.name, f"{where}.{f.name}"), f, f"plant.{where}.{f.name}",
                                      source)
             return klass(**kw)
@@ -163,6 +273,8 @@ class PlantParams:
         top = {}
         for f in dataclasses.fields(cls):
             if f.name in ("joints", "model_path", "source"):
+                continue
+            if f.metadata.get("optional") and f.name not in plant:
                 continue
             top[f.name] = _coerce(need(plant, f.name, f.name), f, f"plant.{f.name}", source)
         out = cls(joints=tuple(joints), model_path=str(plant.get("model_path", "") or ""), source=source, **top)
@@ -207,7 +319,7 @@ class PlantParams:
     def schema() -> dict[str, dict]:
         """Field name -> metadata (description, min, max) for every leaf of the YAML layout."""
         out = {}
-        for klass in (PlantParams, MotorTypeParams, FrictionParams, HallParams, CurrentSensorParams):
+        for klass in (PlantParams, MotorTypeParams) + tuple(k for _, k in _JOINT_SECTIONS):
             for f in dataclasses.fields(klass):
                 if f.metadata:
                     out[f.name] = dict(f.metadata)
@@ -227,6 +339,24 @@ class PlantParams:
             if fr.gear_breakaway_nm < fr.gear_coulomb_nm:
                 raise ConfigError(f"{self.source}: plant.joints.{jp.name}.gear_breakaway_nm: "
                                   f"{fr.gear_breakaway_nm} must be >= gear_coulomb_nm {fr.gear_coulomb_nm}")
+            if jp.motor.cogging_torque_nm > 0.0 and jp.motor.slot_count < 3:
+                raise ConfigError(f"{self.source}: plant.motor_types.{jp.spec.motor_type}.slot_count: must be >= 3 "
+                                  f"when cogging_torque_nm > 0, got {jp.motor.slot_count}")
+            dyn = jp.dynamic_friction
+            if dyn.dynamic_friction:
+                # (L1) is integrated with the tick's start speed: the bristle spring and damper act
+                # explicitly on the joint, whose inertia is at least the reflected rotor's r^2 J_rotor.
+                # Stable (and accurate) while omega dt = sqrt(sigma_0 / J) dt <= 1/2, sigma_1 dt / J <= 1/2.
+                arm = jp.armature_kgm2
+                s0_max = 0.25 * arm / TICK_S ** 2
+                s1_max = 0.5 * arm / TICK_S
+                if dyn.lugre_stiffness_nm_per_rad > s0_max:
+                    raise ConfigError(f"{self.source}: plant.joints.{jp.name}.lugre_stiffness_nm_per_rad: must be "
+                                      f"<= {s0_max:.4g} (0.25 r^2 J_rotor / dt^2, explicit at 1 ms), got "
+                                      f"{dyn.lugre_stiffness_nm_per_rad!r}")
+                if dyn.lugre_damping_nms > s1_max:
+                    raise ConfigError(f"{self.source}: plant.joints.{jp.name}.lugre_damping_nms: must be "
+                                      f"<= {s1_max:.4g} (0.5 r^2 J_rotor / dt), got {dyn.lugre_damping_nms!r}")
 
     def with_joint(self, name: str, **sections) -> "PlantParams":
         """Copy with one joint's sections replaced, e.g. ``with_joint("J1", friction=FrictionParams(...))``."""
@@ -238,8 +368,9 @@ class PlantParams:
     def with_all_joints(self, **changes) -> "PlantParams":
         """Copy with fields changed in every joint's sections, e.g. ``with_all_joints(ripple_fraction=0)``.
 
-        Each keyword names a leaf field of MotorTypeParams / FrictionParams / HallParams /
-        CurrentSensorParams.
+        Each keyword names a leaf field of MotorTypeParams or of a joint section (FrictionParams,
+        HallParams, CurrentSensorParams, HarmonicDriveParams, DynamicFrictionParams, CableParams,
+        AsBuiltParams).
         """
         owners = {f.name: sec for sec, klass in (("motor", MotorTypeParams),) + _JOINT_SECTIONS
                   for f in dataclasses.fields(klass)}
@@ -311,8 +442,8 @@ def _check_bounds(obj, prefix: str, source: str) -> None:
             raise ConfigError(f"{source}: {name}: must be a finite number, got {v!r}")
         if lo is not None and (v <= lo if md.get("min_open") else v < lo):
             raise ConfigError(f"{source}: {name}: must be {'>' if md.get('min_open') else '>='} {lo}, got {v!r}")
-        if hi is not None and v > hi:
-            raise ConfigError(f"{source}: {name}: must be <= {hi}, got {v!r}")
+        if hi is not None and (v >= hi if md.get("max_open") else v > hi):
+            raise ConfigError(f"{source}: {name}: must be {'<' if md.get('max_open') else '<='} {hi}, got {v!r}")
 
 
 def _flatten(d: Mapping, prefix: str) -> dict[str, Any]:
