@@ -42,6 +42,11 @@ sim_node:
       friction_timeconst_s: 0.002
       friction_impedance: 0.9999
       friction_noslip_iterations: 3
+      # issue 13, the arm as built (off): link masses / centres of mass drawn uniformly within
+      # these tolerances from as_built_seed (plus the per-joint link_* offsets), MuJoCo model only
+      link_mass_tolerance: 0.0        # +- fraction of each link's mass [-]
+      link_com_tolerance_m: 0.0       # +- per axis [m]
+      as_built_seed: 0
       motor_types:
         # Electrical and rotor data per Table 2 motor type. R is the effective line-to-line
         # resistance incl. the power stage (from Table 2's rated point: (V - k_e*w_rated)/I_rated).
@@ -53,6 +58,8 @@ sim_node:
           current_limit_a: 7.2            # power-stage peak limit (2 x rated), chopping
           current_limit_enabled: true
           efficiency: 1.0                 # gear efficiency on motor torque (losses are in friction)
+          slot_count: 12                  # stator slots (assumed, not in Table 2): cogging lcm(slots, 2p) per rev
+          cogging_torque_nm: 0.0          # (G4) A_cog [N*m at the motor shaft], 0 = off
         type2:
           resistance_ohm: 1.6
           inductance_h: 0.0005
@@ -61,6 +68,8 @@ sim_node:
           current_limit_a: 6.5
           current_limit_enabled: true
           efficiency: 1.0
+          slot_count: 18                  # stator slots (assumed, not in Table 2): cogging lcm(slots, 2p) per rev
+          cogging_torque_nm: 0.0          # (G4) A_cog [N*m at the motor shaft], 0 = off
         type3:
           resistance_ohm: 1.6
           inductance_h: 0.0005
@@ -69,6 +78,8 @@ sim_node:
           current_limit_a: 6.5
           current_limit_enabled: true
           efficiency: 1.0
+          slot_count: 18                  # stator slots (assumed, not in Table 2): cogging lcm(slots, 2p) per rev
+          cogging_torque_nm: 0.0          # (G4) A_cog [N*m at the motor shaft], 0 = off
       joints:
         # friction: motor side [N*m, N*m*s/rad at the motor shaft], gear side [N*m, N*m*s/rad
         # at the joint]; asymmetry a: positive-direction levels x (1 + a), negative x (1 - a).
@@ -87,6 +98,26 @@ sim_node:
           current_noise_a: 0.02
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
         J2:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4
@@ -100,6 +131,26 @@ sim_node:
           current_noise_a: 0.02
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
         J3:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4
@@ -113,6 +164,26 @@ sim_node:
           current_noise_a: 0.02
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
         J4:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4
@@ -126,6 +197,26 @@ sim_node:
           current_noise_a: 0.02
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
         J5:
           motor_coulomb_nm: 0.004
           motor_viscous_nms: 1.5e-5
@@ -139,6 +230,26 @@ sim_node:
           current_noise_a: 0.015
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
         J6:
           motor_coulomb_nm: 0.004
           motor_viscous_nms: 1.5e-5
@@ -152,6 +263,26 @@ sim_node:
           current_noise_a: 0.015
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
         J7:
           motor_coulomb_nm: 0.004
           motor_viscous_nms: 1.5e-5
@@ -165,3 +296,23 @@ sim_node:
           current_noise_a: 0.015
           adc_bits: 12
           adc_full_scale_a: 10.0
+          # issue 13 effects, all off (sdfc_sim/README.md, "Effects beyond eq. (12)": ranges, sources)
+          hall_phase_offset: 0.0              # joint zero vs the sectors, fraction of a sector [0, 1)
+          load_friction_coeff: 0.0            # (H1) mu_L: Coulomb per N*m transmitted [-]
+          wave_generator_ripple: 0.0          # (H2) A_wg: gear friction x (1 + A cos(2 theta_m + phi))
+          wave_generator_phase_rad: 0.0       # (H2) phi_wg [rad]
+          thermal_time_constant_s: 600.0      # (H3) tau_th [s]
+          thermal_resistance_k_per_w: 0.0     # (H3) R_th [K/W]
+          friction_temperature_coeff_per_k: 0.0  # (H3) k_T: gear friction x exp(-k_T dT) [1/K]
+          initial_temperature_rise_k: 0.0     # (H3) dT at reset [K]
+          dynamic_friction: false             # (L1) LuGre instead of the static map
+          lugre_stiffness_nm_per_rad: 10000.0 # (L1) sigma_0 [N*m/rad]
+          lugre_damping_nms: 20.0             # (L1) sigma_1 [N*m*s/rad]
+          cable_stiffness_nm_per_rad: 0.0     # (K1) k_c [N*m/rad]
+          cable_neutral_rad: 0.0              # (K1) q_c [rad]
+          cable_hysteresis_nm: 0.0            # (K1) H [N*m]
+          cable_hysteresis_angle_rad: 0.02    # (K1) q_h [rad]
+          link_mass_offset_kg: 0.0            # as built: mass added to the link [kg]
+          link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
+          link_com_offset_y_m: 0.0
+          link_com_offset_z_m: 0.0
