@@ -16,7 +16,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from sdfc import bus
 from sdfc.errors import SdfcError
-from sdfc.process_guard import bounded_teardown
+from sdfc.process_guard import bounded_teardown, shutting_down
 
 NS_PER_TICK = 1_000_000  # one bus tick = 1 ms
 
@@ -36,7 +36,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        if rclpy.ok():
+        if not shutting_down(rclpy.ok):
             raise
         # SIGINT shut the context down while the executor was taking a message: rclpy raises from
         # the take ("Unable to convert call argument"); that is the signalled exit, not a failure

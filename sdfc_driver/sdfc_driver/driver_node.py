@@ -38,7 +38,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 from std_srvs.srv import Trigger
 
 from sdfc import bus, bus_messages, description, plan, wiring
-from sdfc.process_guard import bounded_teardown
+from sdfc.outbox import Outbox
+from sdfc.process_guard import bounded_teardown, shutting_down
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
 from sdfc.firmware import config as fw_config
@@ -228,10 +229,12 @@ class DriverNode(Node):
         self._last_joint_states = None       # (tick, {name: position rad}) of the newest /joint_states
         self._joint_states_seen = threading.Event()
         self._plan_seen = threading.Event()
-        # transient local: the controller's last joint state reaches a driver restarted while nothing moves
-        self.create_subscription(JointState, "/joint_states", self._on_joint_states, QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        # /joint_states only while a restarted driver rejoins (_rejoin_reference): transient local, so the
+        # controller's last joint state reaches it even when nothing moves; not subscribed otherwise (at
+        # 100 Hz it would cost the executor thread a callback every 10 ms for nothing)
+        self._joint_states_sub = None
+        self._joint_states_wanted = False    # set by the tick thread; the executor applies it (below)
+        self._joint_states_guard = self.create_guard_condition(self._subscribe_joint_states)
         self._plans_lock = threading.Lock()
         self.plans_rejected = 0
         self._dyn: dict[int, tuple] = {}           # tick -> (M_k, G_k), from the executor thread
@@ -239,7 +242,8 @@ class DriverNode(Node):
         self._dyn_cv = threading.Condition()
         self._outbox: collections.deque = collections.deque()
         self._batch: list[list[float]] = []
-        self._outbox_guard = self.create_guard_condition(self._drain_outbox)
+        # drained by a plain thread, not the executor (sdfc.outbox says why)
+        self._outbox_guard = Outbox(self._drain_outbox, "driver_outbox", on_error=self._outbox_failed)
         # transient local: a recorder or orchestrator that matches late still gets the last batches
         self.pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, QoSProfile(
             depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
@@ -401,6 +405,19 @@ class DriverNode(Node):
             if drv is not None:
                 drv.close()
 
+    def _subscribe_joint_states(self) -> None:
+        """(executor thread: a subscription is created or destroyed only between its waits) Subscribe
+        /joint_states (transient local, depth 1) while ``_joint_states_wanted``, else drop it."""
+        on = self._joint_states_wanted
+        if on and self._joint_states_sub is None:
+            self._joint_states_sub = self.create_subscription(
+                JointState, "/joint_states", self._on_joint_states, QoSProfile(
+                    depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        elif not on and self._joint_states_sub is not None:
+            self.destroy_subscription(self._joint_states_sub)
+            self._joint_states_sub = None
+
     def _on_joint_states(self, msg: JointState) -> None:
         tick = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
         if len(msg.position) == len(msg.name):
@@ -414,8 +431,12 @@ class DriverNode(Node):
         plans; None when none came. A driver has only Hall sensors: this is how it learns where its
         joints are without going back to the start posture."""
         end = time.monotonic() + self._rejoin_wait_s
+        self._joint_states_wanted = True                 # the executor subscribes
+        self._joint_states_guard.trigger()
         self._joint_states_seen.wait(self._rejoin_wait_s)
         self._plan_seen.wait(max(0.0, end - time.monotonic()))
+        self._joint_states_wanted = False                # and unsubscribes: rejoined
+        self._joint_states_guard.trigger()
         js = self._last_joint_states
         if js is None or js[0] > k or not all(n in js[1] for n in self.joint_names):
             return None
@@ -478,10 +499,15 @@ class DriverNode(Node):
         if post:
             self._outbox_guard.trigger()
 
+    def _outbox_failed(self, exc: BaseException) -> None:
+        print(f"driver_node: publishing from the tick thread failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+
     def _drain_outbox(self) -> None:
         box = self._outbox
         while box:
             kind, payload = box.popleft()
+            if not self.context.ok():      # shut down (a signal): nothing can be published any more
+                continue
             if kind == "state":
                 self.pub_state.publish(bus_messages.msg_of_array("driver_state", payload, DriverState))
             elif kind == "telemetry":
@@ -546,10 +572,10 @@ class DriverNode(Node):
             additional_constraints="one of: " + ", ".join(WIRINGS)))
         self.declare_parameter("wiring_name", "", ro(
             "wiring shm: the harness name ('' = sdfc_wiring_<ROS_DOMAIN_ID>, as sim_node's default)", S))
-        self.declare_parameter("state_every_ticks", 5, ro(
+        self.declare_parameter("state_every_ticks", 10, ro(
             "wiring shm: publish /sdfc/bus/driver_state every this many ticks, and on every 20-tick kinematics "
             "tick [ticks]", I, integer_range=[IntegerRange(from_value=1, to_value=1000, step=1)]))
-        self.declare_parameter("telemetry_batch_ticks", 10, ro(
+        self.declare_parameter("telemetry_batch_ticks", 50, ro(
             "wiring shm: ticks per /sdfc/bus/driver_telemetry batch (every tick's state and setpoints, for "
             "recorders; 0 = off) [ticks]", I, integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
         self.declare_parameter("realtime_priority", 50, ro(
@@ -858,6 +884,8 @@ class DriverNode(Node):
             with self._dyn_cv:
                 self._dyn_cv.notify_all()
             self._tick_thread.join(timeout=2.0)
+        if getattr(self, "_outbox_guard", None) is not None:
+            self._outbox_guard.stop()
         return super().destroy_node()
 
 
@@ -885,7 +913,7 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        if rclpy.ok():
+        if not shutting_down(rclpy.ok):
             raise   # (else: SIGINT shut the context down during a take; the signalled exit, see node_common)
     except (ConfigError, TransportError, DescriptionError, ParameterException) as exc:
         print(f"driver_node: {exc}", file=sys.stderr)   # e.g. a bad value or type of a parameter

@@ -19,7 +19,7 @@ sim_node:
     wiring: shm               # shm: the motors' wires in shared memory (sdfc.wiring) | dds: a topic per tick
     wiring_name: ""           # shm harness name; "" = sdfc_wiring_<ROS_DOMAIN_ID> (drivers use the same)
     clock_every_ticks: 10     # wiring shm: /clock at 100 Hz (sim time advances in 10 ms steps on DDS)
-    telemetry_batch_ticks: 10 # wiring shm: every tick's frames + ground truth, 10 ticks a message (0 = off)
+    telemetry_batch_ticks: 50 # wiring shm: every tick's frames + ground truth, 50 ticks a message (20 Hz; 0 = off)
     hold_ticks: 10            # realtime: a late duty is held at most 10 ticks, then 0 (safe state)
     driver_timeout_ms: 20.0   # realtime: a driver silent for 20 ms is lost: its joints at duty 0 at once
     lockstep_timeout_s: 2.0   # lockstep: warn (and keep waiting) when a tick's duties take longer

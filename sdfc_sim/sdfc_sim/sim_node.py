@@ -68,8 +68,9 @@ from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiAr
 from std_srvs.srv import SetBool, Trigger
 
 from sdfc import bus, bus_messages, wiring
+from sdfc.outbox import Outbox
 from sdfc.description import JOINTS, read_yaml
-from sdfc.process_guard import bounded_teardown
+from sdfc.process_guard import bounded_teardown, shutting_down
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import ROS_NODE_KEY, default_config_path
@@ -294,10 +295,13 @@ class SimNode(Node):
         self._outbox: collections.deque = collections.deque()   # (kind, payload) for the executor
         self._batch: list[list[float]] = []
         self._last_row_tick = -1
-        self._outbox_guard = self.create_guard_condition(self._drain_outbox)
+        # drained by a plain thread, not the executor (sdfc.outbox says why)
+        self._outbox_guard = Outbox(self._drain_outbox, "sim_outbox", on_error=self._outbox_failed)
         self._reset_request = False
         self._timing_reported = (0, 0, 0)
-        self._first_tick_wall = None
+        self._first_tick_wall = None     # wall time [s, monotonic] of the first step, and its tick
+        self._first_tick = 0
+        self._last_tick_wall = None      # of the newest step
         self._started_wall = time.monotonic()
         loop = self._shm_lockstep_loop if mode == "lockstep" else self._shm_realtime_loop
         self._rt_thread = threading.Thread(target=loop, name="sim_wiring", daemon=True)
@@ -334,8 +338,11 @@ class SimNode(Node):
     def _shm_step(self, duties) -> None:
         """The plant's step from tick k into k+1 with the drivers' duties; /clock (lock held)."""
         self.plant.step(duties)
+        now = time.monotonic()
         if self._first_tick_wall is None:
-            self._first_tick_wall = time.monotonic()
+            self._first_tick_wall = now
+            self._first_tick = self.plant.tick
+        self._last_tick_wall = now
         post = False
         if self.plant.tick % self._clock_every == 0:
             self._outbox.append(("clock", self.plant.tick))
@@ -354,11 +361,16 @@ class SimNode(Node):
             self._outbox.append(("telemetry", self._batch))
             self._batch = []
 
+    def _outbox_failed(self, exc: BaseException) -> None:
+        print(f"sim_node: publishing from the tick thread failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+
     def _drain_outbox(self) -> None:
-        """Executor side: publish what the tick thread queued (never the other way round)."""
+        """Outbox thread: publish what the tick thread queued (never the other way round)."""
         box = self._outbox
         while box:
             kind, payload = box.popleft()
+            if not self.context.ok():      # shut down (a signal): nothing can be published any more
+                continue
             if kind == "clock":
                 self._pub_clock.publish(ClockMsg(clock=_time_of_tick(payload)))
             elif kind == "telemetry":
@@ -723,7 +735,14 @@ class SimNode(Node):
 
     def _log_timing_totals(self) -> None:
         """At exit, the run's timing-fault totals (ticks) per kind and the joints they hit: the one line
-        to read after a run, whether or not a periodic report caught the last faults."""
+        to read after a run, whether or not a periodic report caught the last faults; and the run's
+        pace (``N ticks in T s of wall time after the first: F x real time``, what `sdfc bench` reads
+        for lock-step, as no subscriber can miss it)."""
+        if self._first_tick_wall is not None and self._last_tick_wall > self._first_tick_wall:
+            n = self.plant.tick - self._first_tick
+            wall = self._last_tick_wall - self._first_tick_wall
+            self.get_logger().info(f"{n} ticks in {wall:.3f} s of wall time after the first: "
+                                   f"{n * 1e-3 / wall:.3f} x real time")
         timing = self.timing_faults()
         kinds = ("late", "missing", "lost")
         if not any(timing[key] for key in kinds):
@@ -748,6 +767,8 @@ class SimNode(Node):
                 self._cv.notify_all()
         if self._rt_thread is not None and self._rt_thread.is_alive():
             self._rt_thread.join(timeout=2.0)
+        if getattr(self, "_outbox_guard", None) is not None:
+            self._outbox_guard.stop()
         if self.wiring == "shm":
             self._log_timing_totals()
             self.harness.close()
@@ -771,7 +792,7 @@ def main(args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        if rclpy.ok():
+        if not shutting_down(rclpy.ok):
             raise   # (else: SIGINT shut the context down during a take; the signalled exit, see node_common)
     except (SdfcError, ValueError) as exc:
         print(f"sim_node: error: {exc}", file=sys.stderr)

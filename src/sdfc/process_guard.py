@@ -34,3 +34,19 @@ def bounded_teardown(code: int, grace_s: float = GRACE_S):
         yield
     finally:
         timer.cancel()
+
+
+def shutting_down(ok: "callable", wait_s: float = 0.5) -> bool:
+    """True when ``ok()`` (e.g. ``rclpy.ok``) turns False within ``wait_s`` [s]: a RuntimeError that
+    rclpy raised from a message take while a SIGINT/SIGTERM was shutting the context down is then
+    the signalled exit, not a failure. (The take can fail a moment before the signal handler has
+    finished the shutdown, so ``ok()`` alone, asked at once, may still say True.)"""
+    import time
+
+    end = time.monotonic() + wait_s
+    while True:
+        if not ok():
+            return True
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.01)

@@ -476,6 +476,18 @@ def _harness_snapshot(name: str) -> dict | None:
     return out
 
 
+def _sim_pace_from_log(graph: "_Graph") -> tuple[int, float, float] | None:
+    """(ticks, wall s, real-time factor) from sim_node's exit line, None when it is not there."""
+    import re
+
+    try:
+        text = graph.sup.child("sim_node").log_path.read_text(errors="replace")
+    except (KeyError, OSError):
+        return None
+    m = re.search(r"(\d+) ticks in ([0-9.]+) s of wall time after the first: ([0-9.]+) x real time", text)
+    return (int(m.group(1)), float(m.group(2)), float(m.group(3))) if m else None
+
+
 def _sim_sched_from_log(graph: "_Graph") -> str | None:
     import re
 
@@ -580,7 +592,13 @@ def _lockstep_once(ticks: int, layout: str, domain: int, out: pathlib.Path, echo
         if not graph.sim_finished and "error" not in res:
             res["error"] = f"the sim did not finish {ticks} ticks within {timeout:.0f} s"
         after0 = [(t, k) for t, k in clock if k > 0]
-        if len(after0) >= 2 and graph.sim_finished:
+        pace = _sim_pace_from_log(graph) if graph.sim_finished else None
+        if pace is not None:      # the sim's own count (a short run can end before /clock is matched)
+            res["last_tick"], res["wall_s"], res["rtf"] = pace
+            res["rtf_from"] = "sim_node's exit line"
+            if after0:
+                res["startup_s"] = after0[0][0] - graph.t_start
+        elif len(after0) >= 2 and graph.sim_finished:
             (t_a, k_a), (t_b, k_b) = after0[0], after0[-1]
             res["first_tick_after_0"], res["last_tick"] = k_a, k_b
             res["wall_s"] = t_b - t_a
