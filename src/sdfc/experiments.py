@@ -77,7 +77,10 @@ class Session:
         self.gains_path = gains
         self.plant = ArmPlant(self.plant_params, seed=self.seed, keyframe=self.keyframe)
         self.motors = description.load_motors()
-        q0 = self.plant.truth().q  # homing reference: the arm is started in a known posture
+        # homing reference: what a driver knows at power-up, the posture the arm was started in (its
+        # keyframe, as driver_node's initial_keyframe), never the simulator's truth; with the Hall
+        # code each firmware takes the nearest count that matches it
+        q0 = list(description.load_postures()[self.keyframe])
         frames = self.plant.sensor_frames()
         self.firmwares = []
         for j, name in enumerate(JOINTS):
