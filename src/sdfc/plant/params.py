@@ -17,8 +17,11 @@ import dataclasses
 import math
 import os
 import pathlib
+import re
 from dataclasses import dataclass, field
 from typing import Any, Mapping
+
+import yaml
 
 from sdfc.description import JOINTS, MotorSpec, load_motors, read_yaml
 from sdfc.errors import ConfigError, DescriptionError
@@ -227,8 +230,12 @@ class PlantParams:
 
     # -- loading ---------------------------------------------------------------------------------
     @classmethod
-    def load(cls, path=None, motors: Mapping[str, MotorSpec] | None = None) -> "PlantParams":
-        """Load from a sim params file (default :func:`default_config_path`) and validate."""
+    def load(cls, path=None, motors: Mapping[str, MotorSpec] | None = None, overrides=None) -> "PlantParams":
+        """Load from a sim params file (default :func:`default_config_path`) and validate.
+
+        ``overrides``: a plant file (``--plant FILE``) in sim.yaml's own layout with any subset of
+        its ``plant`` keys, merged over it (:func:`read_overrides`, :meth:`with_overrides`); the
+        result is validated like sim.yaml, and an error in it names that file."""
         path = pathlib.Path(path) if path else default_config_path()
         try:
             data = read_yaml(path)
@@ -238,7 +245,22 @@ class PlantParams:
         plant = node.get("ros__parameters", {}).get("plant") if isinstance(node, dict) else None
         if not isinstance(plant, dict):
             raise ConfigError(f"{path}: {ROS_NODE_KEY}.ros__parameters.plant: missing or not a mapping")
-        return cls.from_dict(plant, motors=motors, source=str(path))
+        base = cls.from_dict(plant, motors=motors, source=str(path))
+        if overrides is None or str(overrides) == "":
+            return base
+        return base.with_overrides(read_overrides(overrides), source=str(overrides), motors=motors)
+
+    def with_overrides(self, overrides: Mapping[str, Any], source: str = "<overrides>",
+                       motors: Mapping[str, MotorSpec] | None = None) -> "PlantParams":
+        """Copy with the nested ``plant`` mapping ``overrides`` (YAML layout, any subset of the
+        keys of :meth:`to_dict`) merged over these values, validated; errors name ``source``.
+
+        An unknown key, a mapping where a value belongs (or the reverse), a wrong type or a value
+        out of its range raises :class:`ConfigError` naming ``source`` and the dotted field."""
+        merged = self.to_dict()
+        _merge_checked(merged, overrides, "plant", source)
+        out = type(self).from_dict(merged, motors=motors, source=source)
+        return dataclasses.replace(out, model_path=self.model_path, source=f"{self.source} + {source}")
 
     @classmethod
     def from_dict(cls, plant: Mapping[str, Any], motors: Mapping[str, MotorSpec] | None = None,
@@ -394,6 +416,90 @@ class PlantParams:
         return self.with_all_joints(**zero)
 
 
+def read_overrides(path) -> dict:
+    """The ``plant`` mapping of a plant file (``--plant FILE``, sim node ``plant_file``).
+
+    Layout: sim.yaml's own, ``sim_node: ros__parameters: plant: {...}`` with any subset of the
+    plant keys; an empty file (or an empty ``plant``) overrides nothing. ConfigError naming the
+    file for a missing file, malformed YAML, another top-level layout or keys beside ``plant``
+    (node parameters such as ``seed`` are not the arm's and are refused here)."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: plant file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: malformed YAML: {' '.join(str(exc).split())}") from exc
+    if data is None:
+        return {}
+    where = ""
+    for key in (ROS_NODE_KEY, "ros__parameters"):
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{path}: {where or 'top level'}: must be a mapping in sim.yaml's layout "
+                              f"({ROS_NODE_KEY}.ros__parameters.plant), got {type(data).__name__}")
+        extra = sorted(map(str, set(data) - {key}))
+        if extra:
+            name = f"{where}.{extra[0]}" if where else extra[0]
+            raise ConfigError(f"{path}: {name}: unknown key (a plant file is in sim.yaml's layout and holds only "
+                              f"{ROS_NODE_KEY}.ros__parameters.plant)")
+        where = f"{where}.{key}" if where else key
+        data = data.get(key) or {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: {where}: must be a mapping, got {type(data).__name__}")
+    extra = sorted(set(data) - {"plant"})
+    if extra:
+        raise ConfigError(f"{path}: {where}.{extra[0]}: not a plant field (a plant file overrides only plant.*)")
+    plant = data.get("plant")
+    if plant is None:
+        return {}
+    if not isinstance(plant, Mapping):
+        raise ConfigError(f"{path}: plant: must be a mapping, got {plant!r}")
+    return dict(plant)
+
+
+def file_info(path) -> dict:
+    """``{"path": str, "sha256": hex}`` of a plant file, for a run's report and meta (which arm a
+    result ran on); ``None`` when ``path`` is None or ''."""
+    if path is None or str(path) == "":
+        return None
+    import hashlib
+
+    p = pathlib.Path(path)
+    return {"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
+
+
+def load_plant(plant_file=None, path=None) -> "PlantParams":
+    """The arm a command runs: sim.yaml (or ``path``) with ``plant_file`` merged over it, or None
+    without a plant file (every caller then takes its default, sim.yaml)."""
+    if plant_file is None or str(plant_file) == "":
+        return None
+    return PlantParams.load(path, overrides=plant_file)
+
+
+def _merge_checked(base: dict, over: Mapping, prefix: str, source: str) -> None:
+    """Merge ``over`` into ``base`` in place; every key of ``over`` must exist in ``base`` with the
+    same shape (mapping or leaf). ConfigError ``source: prefix.key: ...`` otherwise."""
+    if not isinstance(over, Mapping):
+        raise ConfigError(f"{source}: {prefix}: must be a mapping, got {over!r}")
+    for key, value in over.items():
+        name = f"{prefix}.{key}"
+        if key not in base:
+            import difflib
+
+            near = difflib.get_close_matches(str(key), [str(k) for k in base], n=1)
+            hint = f" (did you mean {near[0]}?)" if near else f" (known: {', '.join(map(str, base))})"
+            raise ConfigError(f"{source}: {name}: unknown field{hint}")
+        if isinstance(base[key], Mapping):
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"{source}: {name}: must be a mapping of {', '.join(map(str, base[key]))}, "
+                                  f"got {value!r}")
+            _merge_checked(base[key], value, name, source)
+        else:
+            if isinstance(value, Mapping):
+                raise ConfigError(f"{source}: {name}: must be a value, not a mapping")
+            base[key] = value
+
+
 def default_config_path() -> pathlib.Path:
     """sim.yaml: env ``SDFC_SIM_CONFIG``; the source tree's sdfc_sim/config; the ament share dir."""
     env = os.environ.get("SDFC_SIM_CONFIG")
@@ -411,22 +517,35 @@ def default_config_path() -> pathlib.Path:
             from exc
 
 
+def _range_text(md: Mapping) -> str:
+    """`` (range [0.0, 500.0] N*m at the joint)``: a field's bounds and unit for its error messages."""
+    lo, hi = md.get("min"), md.get("max")
+    if lo is None and hi is None:
+        return ""
+    left = "-inf" if lo is None else repr(lo)
+    right = "inf" if hi is None else repr(hi)
+    unit = re.search(r"\[([^\]]+)\]", md.get("description", ""))
+    return (f" (range {'(' if md.get('min_open') or lo is None else '['}{left}, {right}"
+            f"{')' if md.get('max_open') or hi is None else ']'}{' ' + unit.group(1) if unit else ''})")
+
+
 def _coerce(value, f: dataclasses.Field, name: str, source: str):
     want = f.type if isinstance(f.type, type) else {"float": float, "int": int, "bool": bool, "str": str}.get(
         str(f.type), float)
+    rng = _range_text(f.metadata)
     if want is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{source}: {name}: must be true/false, got {value!r}")
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{source}: {name}: must be a number, got {value!r}")
+        raise ConfigError(f"{source}: {name}: must be a number, got {value!r}{rng}")
     if want is int:
         if value != int(value):
-            raise ConfigError(f"{source}: {name}: must be an integer, got {value!r}")
+            raise ConfigError(f"{source}: {name}: must be an integer, got {value!r}{rng}")
         return int(value)
     value = float(value)
     if not math.isfinite(value):
-        raise ConfigError(f"{source}: {name}: must be finite, got {value!r}")
+        raise ConfigError(f"{source}: {name}: must be finite, got {value!r}{rng}")
     return value
 
 
@@ -441,9 +560,11 @@ def _check_bounds(obj, prefix: str, source: str) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ConfigError(f"{source}: {name}: must be a finite number, got {v!r}")
         if lo is not None and (v <= lo if md.get("min_open") else v < lo):
-            raise ConfigError(f"{source}: {name}: must be {'>' if md.get('min_open') else '>='} {lo}, got {v!r}")
+            raise ConfigError(f"{source}: {name}: must be {'>' if md.get('min_open') else '>='} {lo}, got {v!r}"
+                              f"{_range_text(md)}")
         if hi is not None and (v >= hi if md.get("max_open") else v > hi):
-            raise ConfigError(f"{source}: {name}: must be {'<' if md.get('max_open') else '<='} {hi}, got {v!r}")
+            raise ConfigError(f"{source}: {name}: must be {'<' if md.get('max_open') else '<='} {hi}, got {v!r}"
+                              f"{_range_text(md)}")
 
 
 def _flatten(d: Mapping, prefix: str) -> dict[str, Any]:
