@@ -13,6 +13,7 @@ sim_node:
     keyframe: home            # initial / reset posture (scene.xml keyframe: home, P1..P4)
     max_ticks: 0              # stop after this many ticks (0 = unbounded)
     model_path: ""            # MJCF scene; "" = sdfc_description's mjcf/scene.xml
+    plant_file: ""            # plant file merged over plant.* below ("" = none; sdfc --plant FILE, config/plants/)
     republish_period_s: 0.1   # lockstep: re-send the current tick's frames while waiting
     diagnostics_period_s: 1.0
     ground_truth_every_ticks: 10  # /sdfc/sim/ground_truth every n ticks (0 = off; wiring dds: 1 recommended)

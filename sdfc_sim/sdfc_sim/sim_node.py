@@ -73,7 +73,8 @@ from sdfc.description import JOINTS, read_yaml
 from sdfc.process_guard import bounded_teardown, shutting_down
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
-from sdfc.plant.params import ROS_NODE_KEY, default_config_path
+from sdfc.plant.params import (ROS_NODE_KEY, default_config_path, file_info, overridden_flat,
+                               read_overrides)
 
 NS_PER_TICK = 1_000_000
 N = len(JOINTS)
@@ -105,6 +106,10 @@ NODE_PARAMETERS = {
     "max_ticks": _desc(_P.PARAMETER_INTEGER, "stop stepping and exit after this many ticks (0 = unbounded)",
                        False, 0, 2 ** 62),
     "model_path": _desc(_P.PARAMETER_STRING, "MJCF scene; empty: sdfc_description's mjcf/scene.xml", True),
+    "plant_file": _desc(_P.PARAMETER_STRING, "a plant file in sim.yaml's layout (any subset of plant.*, e.g. "
+                        "sdfc_sim/config/plants/twin_v0.yaml) merged over the plant.* parameters, as `sdfc "
+                        "--plant FILE` runs it; '' = none. A bad file stops the node at start-up with the reason",
+                        True),
     "republish_period_s": _desc(_P.PARAMETER_DOUBLE, "lockstep: re-send the current tick's frames and /clock "
                                 "after this much wall time without a step [s]", False, 0.01, 10.0),
     "diagnostics_period_s": _desc(_P.PARAMETER_DOUBLE, "/diagnostics period [s] (wall time)", True, 0.1, 60.0),
@@ -220,9 +225,20 @@ class SimNode(Node):
         base = PlantParams.load()
         schema = PlantParams.schema()
         flat = base.to_flat()
+        # plant_file: its values win over plant.* from sim.yaml / --params-file / -p, and the
+        # declared plant.* parameters show them (read-only), so `ros2 param get` tells the arm run
+        plant_file = self.get_parameter("plant_file").value
+        from_file = {}
+        if plant_file:
+            from_file = overridden_flat(base, read_overrides(plant_file), plant_file)   # ConfigError naming it
         for name, value in flat.items():
-            self.declare_parameter(name, value, plant_descriptor(name, value, schema))
-        params = PlantParams.from_flat({n: self.get_parameter(n).value for n in flat}, source="sim_node parameters")
+            value = from_file.get(name, value)
+            self.declare_parameter(name, value, plant_descriptor(name, value, schema),
+                                   ignore_override=name in from_file)
+        params = PlantParams.from_flat({n: self.get_parameter(n).value for n in flat},
+                                       source=f"sim_node parameters + plant_file {plant_file}" if plant_file
+                                       else "sim_node parameters")
+        self.plant_file = file_info(plant_file)
         params = dataclasses.replace(params, model_path=self.get_parameter("model_path").value)
         for name in FAULT_ARRAYS:
             reason = self._check(name, self.get_parameter(name).value)
@@ -276,7 +292,9 @@ class SimNode(Node):
             self._start_shm(mode)
         self.get_logger().info(f"{mode} at keyframe {self.get_parameter('keyframe').value!r}, "
                                f"seed {self.get_parameter('seed').value}, model {params.model_path or 'scene.xml'}, "
-                               f"wiring {self.wiring}" + (f" {self.harness.name!r}" if self.wiring == "shm" else ""))
+                               f"wiring {self.wiring}" + (f" {self.harness.name!r}" if self.wiring == "shm" else "") +
+                               (f", plant file {self.plant_file['path']} (sha256 {self.plant_file['sha256'][:12]})"
+                                if self.plant_file else ""))
         if self._rt_thread is not None:
             self._rt_thread.start()
 

@@ -304,3 +304,37 @@ def test_fault_parameters_are_validated_then_applied(rig, node):
     assert node.plant._obstacles[0].position_rad == 0.2
     node.set_parameters([Parameter("fault.obstacle_side", value=[0] * 7)])
     assert node.plant._obstacles[0] is None
+
+
+def _plant_file(tmp_path, joints, name="plant.yaml"):
+    path = tmp_path / name
+    path.write_text("sim_node:\n  ros__parameters:\n    plant:\n      joints:\n" + "".join(
+        f"        {j}:\n" + "".join(f"          {k}: {v}\n" for k, v in fields.items()) for j, fields in joints.items()))
+    return path
+
+
+def test_plant_file_is_merged_over_the_plant_parameters_and_shown_in_them(rig, tmp_path):
+    from sdfc_sim.sim_node import SimNode
+
+    path = _plant_file(tmp_path, {"J2": {"gear_coulomb_nm": 4.5}, "J1": {"load_friction_coeff": 0.05}})
+    node = rig.add(SimNode(context=rig.context, parameter_overrides=[Parameter("plant_file", value=str(path))]))
+    want = PlantParams.load(overrides=path)
+    assert node.plant.params == want != PlantParams.load()
+    assert node.get_parameter("plant.joints.J2.gear_coulomb_nm").value == 4.5
+    assert node.get_parameter("plant.joints.J1.load_friction_coeff").value == 0.05
+    assert node.get_parameter("plant.joints.J3.gear_coulomb_nm").value == PlantParams.load().joints[2].friction.gear_coulomb_nm
+    assert node.describe_parameter("plant_file").read_only
+    assert node.plant_file["path"] == str(path) and len(node.plant_file["sha256"]) == 64
+
+
+def test_a_bad_plant_file_stops_sim_node_at_start_up_with_the_reason(tmp_path):
+    path = _plant_file(tmp_path, {"J1": {"load_friction_coeff": 0.9}}, "bad.yaml")
+    proc = start_sim(f"plant_file:={path}", "wiring:=dds")
+    try:
+        out, _ = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        code, out = stop_sim(proc)
+        pytest.fail(f"sim_node did not refuse the bad plant file: {out}")
+    assert proc.returncode == 1, out
+    assert f"sim_node: error: {path}: plant.joints.J1.load_friction_coeff: must be <= 0.5, got 0.9 " \
+           f"(range [0.0, 0.5] N*m/N*m)" in out

@@ -468,6 +468,13 @@ def file_info(path) -> dict:
     return {"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()}
 
 
+def overridden_flat(base: "PlantParams", overrides: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """The flat ``plant.*`` values (:meth:`PlantParams.to_flat` names, coerced to each field's
+    type) that ``overrides`` sets over ``base``, after validating the merge (errors name ``source``)."""
+    merged = base.with_overrides(overrides, source=source).to_flat()
+    return {k: merged[k] for k in _flatten(overrides, "plant")}
+
+
 def load_plant(plant_file=None, path=None) -> "PlantParams":
     """The arm a command runs: sim.yaml (or ``path``) with ``plant_file`` merged over it, or None
     without a plant file (every caller then takes its default, sim.yaml)."""
