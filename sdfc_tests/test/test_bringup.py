@@ -94,6 +94,31 @@ def test_model_compensator_adds_the_feedforward_node_and_switches_the_drivers_to
     assert "model_feedforward_node" in p.format_help()
 
 
+def test_plant_file_goes_to_the_sim_only_as_an_absolute_path_and_a_bad_one_is_refused(tmp_path, monkeypatch,
+                                                                                          capsys):
+    import argparse
+
+    good = tmp_path / "plant.yaml"
+    good.write_text("sim_node:\n  ros__parameters:\n    plant:\n      joints:\n        J1:\n"
+                    "          load_friction_coeff: 0.05\n")
+    monkeypatch.chdir(tmp_path)
+    specs = bringup.graph_specs(bringup.GraphOptions(plant_file="plant.yaml"))
+    by = {s.name: s for s in specs}
+    assert _args(by["sim_node"])["plant_file"] == str(good.resolve())
+    assert not any("plant_file" in _args(s) for s in specs if s.name != "sim_node")   # the controller never sees it
+    assert "plant_file" not in _args(next(s for s in bringup.graph_specs(bringup.GraphOptions()) if s.name == "sim_node"))
+    p = argparse.ArgumentParser()
+    bringup.add_arguments(p)
+    assert bringup.options_from_args(p.parse_args(["--plant", str(good)])).plant_file == str(good)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sim_node:\n  ros__parameters:\n    plant:\n      joints:\n        J1:\n"
+                   "          load_friction_coef: 0.05\n")
+    assert bringup.main(["--plant", str(bad), "--log-dir", str(tmp_path / "logs")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: plant.joints.J1.load_friction_coef: unknown field" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "logs").exists()
+
+
 def test_unknown_layout_is_refused():
     with pytest.raises(bringup.BringupError, match="driver layout"):
         bringup.graph_specs(bringup.GraphOptions(driver_layout="star"))

@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 
 from sdfc import compensators
 from sdfc.description import JOINTS
-from sdfc.errors import BringupError
+from sdfc.errors import BringupError, ConfigError
 
 SOURCE_ROOT = pathlib.Path(__file__).resolve().parents[2]
 WIRINGS = ("shm", "dds")
@@ -128,7 +128,8 @@ class GraphOptions:
     ``model_feedforward`` True adds model_feedforward_node and sets the drivers'
     ``current_feedforward: true`` (compensator ``model``, with ``sdfc_enabled`` False);
     ``hold_at_tick`` (lock-step) makes the sim wait at that tick until the parameter is raised;
-    ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``wiring``: the motors'
+    ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``plant_file``: a plant
+    file merged over sim.yaml's plant (the sim's ``plant_file``, as an absolute path); ``wiring``: the motors'
     wires, ``shm`` (shared memory, sdfc.wiring) or ``dds`` (a topic per tick); ``extra`` adds
     ``-p name:=value`` arguments per process name.
     """
@@ -148,6 +149,7 @@ class GraphOptions:
     wiring: str = "shm"
     wiring_name: str | None = None
     robot_state: bool = True
+    plant_file: str | None = None
     extra: dict = field(default_factory=dict)
 
     def wires(self) -> str:
@@ -241,6 +243,8 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         sim_args += _p("ground_truth_every_ticks", 1)   # the DDS graph's recorders want every tick
     if opts.seed is not None:
         sim_args += _p("seed", int(opts.seed))
+    if opts.plant_file:   # absolute: the sim's working directory is not the caller's
+        sim_args += _p("plant_file", str(pathlib.Path(opts.plant_file).resolve()))
     if opts.max_ticks:
         sim_args += _p("max_ticks", int(opts.max_ticks))
     if opts.hold_at_tick is not None:
@@ -521,6 +525,8 @@ def add_arguments(p) -> None:
     p.add_argument("--keyframe", default="home", help="initial posture of the sim, drivers' homing and the "
                    "trajectory's hold (home, P1..P4; default home)")
     p.add_argument("--seed", type=int, default=None, help="plant seed (default: sim.yaml's)")
+    p.add_argument("--plant", metavar="FILE", default=None, help="plant file in sim.yaml's layout merged over "
+                   "its plant (e.g. sdfc_sim/config/plants/twin_v0.yaml); the sim's plant_file")
     p.add_argument("--gains", default=None, help="SDFC gains YAML (default: the compensator's committed "
                    "gains, sdfc_gains_tuned.yaml or for sdfc-paper sdfc_gains_paper.yaml, else Table 6)")
     p.add_argument("--compensator", choices=COMPENSATORS, default=None,
@@ -551,21 +557,26 @@ def compensator_of(args) -> str:
 
 
 def options_from_args(args) -> GraphOptions:
+    """GraphOptions of the command line; a bad ``--plant`` file is a ConfigError naming it."""
     compensator = compensator_of(args)
+    if getattr(args, "plant", None):
+        from sdfc.plant.params import load_plant
+
+        load_plant(args.plant)
     gains = args.gains if args.gains is not None else default_gains(compensator)
     return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
                         seed=args.seed, gains_path=gains, sdfc_enabled=compensators.sdfc_enabled(compensator),
                         model_feedforward=compensator == "model",
                         firmware=compensators.firmware_overrides(compensator),
                         record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks,
-                        wiring=args.wiring)
+                        wiring=args.wiring, plant_file=getattr(args, "plant", None))
 
 
 def cmd_bringup(args) -> int:
     try:
         opts = options_from_args(args)
         specs = graph_specs(opts)
-    except BringupError as exc:
+    except (BringupError, ConfigError) as exc:
         print(f"bringup: {exc}", file=sys.stderr)
         return 2
     run_dir = pathlib.Path(args.log_dir) if args.log_dir else default_run_dir()
@@ -575,7 +586,8 @@ def cmd_bringup(args) -> int:
     comp = compensator_of(args)
     print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, wiring {opts.wires()}, "
           f"compensator {comp}, keyframe {opts.keyframe}, "
-          f"gains {opts.gains_path or 'Table 6'}; logs in {run_dir}/ (Ctrl-C stops all)", file=sys.stderr)
+          f"gains {opts.gains_path or 'Table 6'}, plant {opts.plant_file or 'sim.yaml'}; logs in {run_dir}/ "
+          f"(Ctrl-C stops all)", file=sys.stderr)
     return sup.run()
 
 

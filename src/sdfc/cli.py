@@ -7,7 +7,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sdfc.errors import SdfcError
+from sdfc.errors import ConfigError, SdfcError
+
+PLANT_HELP = ("plant file in sim.yaml's layout (any subset of plant.*, e.g. sdfc_sim/config/plants/twin_v0.yaml) "
+              "merged over sim.yaml: the arm to run on (default: sim.yaml's); its path and sha256 go into the report")
 
 
 def _cmd_tables(args) -> int:
@@ -101,10 +104,10 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
 
         report, log = rosrun.run_ros(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
                                      driver_layout=args.driver_layout, log_dir=out / f"{name}-{compensator}-logs",
-                                     **_kwargs_for(name, args))
+                                     plant_file=args.plant, **_kwargs_for(name, args))
     else:
         report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
-                                      **_kwargs_for(name, args))
+                                      plant_file=args.plant, **_kwargs_for(name, args))
     stem = f"{name}-{compensator}"
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
     if not args.no_bag:
@@ -142,12 +145,21 @@ def _write_report(out, reports, logs) -> str:
     return md
 
 
+def _check_plant(args):
+    """The ``--plant`` file's arm (PlantParams), or None without one: a bad file is a ConfigError
+    naming the file, the field and its range, raised before anything runs or is written."""
+    from sdfc.plant.params import load_plant
+
+    return load_plant(getattr(args, "plant", None))
+
+
 def _cmd_experiment(args) -> int:
     from sdfc import compensators
 
     comps = args.compensator.split(",")
     for c in comps:   # every name before any run (a typo at the end of a list costs nothing)
         compensators.check(c)
+    _check_plant(args)
     out = _out_dir(args.out, args.name)
     reports, logs = [], []
     for c in comps:
@@ -163,7 +175,11 @@ def _cmd_tune(args) -> int:
     from sdfc import tuning
 
     profile = {comp: prof for prof, comp in tuning.PROFILES.items()}[args.compensator]
-    tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None, profile=profile)
+    _check_plant(args)
+    if args.plant and not args.out:   # the committed gains are the nominal arm's: never overwritten by a twin's
+        raise ConfigError("--plant needs --out FILE (the default gains file is tuned on sim.yaml's arm)")
+    tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None, profile=profile,
+                     plant_file=args.plant)
     return 0
 
 
@@ -171,6 +187,10 @@ def _cmd_demo(args) -> int:
     """The main job: tuned gains, phase with/without SDFC, short experiments 1-3, report."""
     from sdfc import experiments
 
+    plant = _check_plant(args)
+    if args.plant and args.retune:   # --retune writes the committed gains, which are the nominal arm's
+        raise ConfigError("--retune with --plant: tune that arm with `sdfc tune --plant FILE --out G`, then "
+                          "`sdfc demo --plant FILE --gains G`")
     out = _out_dir(args.out, "demo")
     if not experiments.default_gains_path().is_file() or args.retune:
         from sdfc import tuning
@@ -190,9 +210,11 @@ def _cmd_demo(args) -> int:
     from sdfc import description, tuning
 
     gains = description.load_sdfc_gains(args.gains or experiments.default_gains_path())
-    check = tuning.gravity_truth_check(gains, seed=args.seed)
+    check = tuning.gravity_truth_check(gains, seed=args.seed, plant=plant)
+    from sdfc.plant.params import file_info
+
     tune_report = {"experiment": "tune", "compensator": "sdfc", "mode": "inprocess", "seed": args.seed,
-                   "sim_seconds": 0.0, "wall_seconds": 0.0, "joints": check}
+                   "sim_seconds": 0.0, "wall_seconds": 0.0, "plant_file": file_info(args.plant), "joints": check}
     (out / "tune-check.json").write_text(json.dumps(tune_report, indent=2))
     reports.append(tune_report)
     logs.append(None)
@@ -257,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     def common(sp):
         sp.add_argument("--seed", type=int, default=0, help="plant noise / target seed (default 0)")
         sp.add_argument("--gains", default=None, help="SDFC gains YAML in SI (default: the committed tuned gains)")
+        sp.add_argument("--plant", metavar="FILE", default=None, help=PLANT_HELP)
         sp.add_argument("--out", default=None, help="output folder (default runs/<name>-<time>)")
         sp.add_argument("--storage", choices=["mcap", "sqlite3"], default="mcap", help="bag storage (default mcap)")
         sp.add_argument("--no-bag", action="store_true", help="do not write bags")
@@ -290,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "sdfc_gains_tuned.yaml, or sdfc_gains_paper.yaml with --compensator sdfc-paper)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--joints", nargs="*", default=None)
+    s.add_argument("--plant", metavar="FILE", default=None, help=PLANT_HELP + "; needs --out")
     s.set_defaults(fn=_cmd_tune)
 
     s = sub.add_parser("demo", help="the main job: phase, short experiments 1-3, report and bags")

@@ -231,15 +231,21 @@ RUNNERS = {"phase": run_phase, "single-axis": run_single_axis, "multi-axis": run
            "efficiency": run_efficiency}
 
 
-def run(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, **kwargs) -> tuple[dict, RunLog]:
-    """Run one experiment in-process; returns (report dict in report.json's schema, RunLog)."""
+def run(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, plant_file=None,
+        **kwargs) -> tuple[dict, RunLog]:
+    """Run one experiment in-process; returns (report dict in report.json's schema, RunLog).
+
+    ``plant_file``: a plant file merged over sim.yaml (``--plant FILE``, :meth:`PlantParams.load`);
+    the report's ``plant_file`` is its path and sha256 (None: sim.yaml's arm)."""
+    from sdfc.plant.params import file_info, load_plant
+
     if name not in RUNNERS:
         raise ConfigError(f"experiment: must be one of {', '.join(EXPERIMENTS)}, got {name!r}")
     t0 = time.perf_counter()
-    session = Session(compensator=compensator, seed=seed, gains_path=gains_path)
+    session = Session(compensator=compensator, seed=seed, gains_path=gains_path, plant_params=load_plant(plant_file))
     joints = RUNNERS[name](session, **kwargs)
     report = {"experiment": name, "compensator": compensator, "mode": "inprocess", "seed": seed,
               "sim_seconds": session.tick * TICK_S, "wall_seconds": time.perf_counter() - t0,
-              "gains": session.log.meta["gains"], "joints": joints}
+              "gains": session.log.meta["gains"], "plant_file": file_info(plant_file), "joints": joints}
     session.log.meta.update({k: v for k, v in report.items() if k != "joints"})
     return report, session.log

@@ -456,8 +456,9 @@ class RosSession:
     """
 
     def __init__(self, graph: RosGraph, compensator: str, seed: int, gains: str | None,
-                 keyframe: str = "home", progress=None):
+                 keyframe: str = "home", progress=None, plant_file=None):
         from sdfc.plant.arm import ArmPlant
+        from sdfc.plant.params import load_plant
 
         self.graph = graph
         self.compensator = compensator
@@ -465,7 +466,7 @@ class RosSession:
         self.keyframe = keyframe
         self.progress = progress
         # the in-process session's home: the plant's keyframe posture (its truth, read once)
-        self.q_home = list(ArmPlant(None, seed=seed, keyframe=keyframe).truth().q)
+        self.q_home = list(ArmPlant(load_plant(plant_file), seed=seed, keyframe=keyframe).truth().q)
         self.generator = tj.TrajectoryGenerator(tj.JointLimits.from_description(), RAMP)
         self.traj = tj.Trajectory(list(self.q_home), 0.0)
         self.pieces: list[tuple[int, tj.Trajectory]] = [(0, self.traj)]
@@ -546,12 +547,13 @@ class RosSession:
 # --- the entry point ------------------------------------------------------------------------------------------
 def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
             log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
-            progress=None, echo=None, wiring: str = "shm", **kwargs) -> tuple[dict, RunLog]:
+            progress=None, echo=None, wiring: str = "shm", plant_file=None, **kwargs) -> tuple[dict, RunLog]:
     """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
     schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
     (driver layout, graph wall time, real-time factor, log folder).
 
     ``kwargs`` go to the experiment function (e.g. ``distance_deg`` for phase, ``n_targets``).
+    ``plant_file``: a plant file merged over sim.yaml, passed to sim_node as ``plant_file``;
     ``log_dir``: the processes' logs (default runs/ros-<name>-<compensator>-<time>);
     ``record_dir``: also record a bag with bag_recorder; ``domain_id``: the graph's ROS domain.
     """
@@ -559,13 +561,16 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
         raise ValueError(f"experiment must be one of {experiments.EXPERIMENTS}, got {name!r}")
     if compensator not in experiments.COMPENSATORS:
         raise ConfigError(f"compensator {compensator!r} is not one of {', '.join(experiments.COMPENSATORS)}")
+    from sdfc.plant.params import file_info, load_plant
+
+    load_plant(plant_file)   # a bad plant file: ConfigError before any process starts
     t0 = time.perf_counter()
     gains = str(gains_path) if gains_path else bringup.default_gains(compensator)
     limits = tj.JointLimits.from_description()
     opts = bringup.GraphOptions(
         driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring, robot_state=False,
         sdfc_enabled=compensators.sdfc_enabled(compensator), model_feedforward=compensator == "model",
-        firmware=compensators.firmware_overrides(compensator),
+        firmware=compensators.firmware_overrides(compensator), plant_file=plant_file,
         record_dir=str(record_dir) if record_dir else None, storage=storage,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
                                    "max_acceleration_rad_s2": list(limits.qdd_max)}})
@@ -573,14 +578,14 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     graph = RosGraph(opts, run_dir, domain_id=domain_id, echo=echo)
     try:
         graph.start()
-        session = RosSession(graph, compensator, seed, gains, progress=progress)
+        session = RosSession(graph, compensator, seed, gains, progress=progress, plant_file=plant_file)
         joints = experiments.RUNNERS[name](session, **kwargs)
         session.sync()
         t_graph = time.monotonic() - (graph.t_released or time.monotonic())
         session.check()
         report = {"experiment": name, "compensator": compensator, "mode": "ros", "seed": seed,
                   "sim_seconds": session.tick * TICK_S, "wall_seconds": time.perf_counter() - t0,
-                  "gains": session._log.meta["gains"], "joints": joints,
+                  "gains": session._log.meta["gains"], "plant_file": file_info(plant_file), "joints": joints,
                   "ros": {"driver_layout": driver_layout, "graph_wall_seconds": t_graph,
                           "real_time_factor": session.tick * TICK_S / t_graph if t_graph > 0 else math.nan,
                           "retried_service_calls": graph.retried_service_calls, "log_dir": str(run_dir)}}

@@ -59,7 +59,7 @@ PROFILES = {"sdfc": "sdfc", "paper": "sdfc-paper"}   # tuning profile -> the com
 
 
 def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, extra: dict | None = None,
-             compensator: str = "sdfc") -> Session:
+             compensator: str = "sdfc", plant=None) -> Session:
     """A Session of ``compensator`` (``sdfc`` or ``sdfc-paper``: its firmware profile) with
     ``gains`` for every joint and ``joint_gains`` for ``joint``, powered up at home (where the
     project's drivers calibrate their current sensors at rest, as on the real arm) and then
@@ -69,7 +69,7 @@ def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, e
         g = joint_gains if j == joint else gains[j]
         over[j] = asdict(g)
     over[joint].update(extra or {})
-    s = Session(compensator=compensator, seed=seed, keyframe="home", firmware_overrides=over)
+    s = Session(compensator=compensator, seed=seed, keyframe="home", firmware_overrides=over, plant_params=plant)
     s.run_for(0.1)
     s.move(list(pose), 0.5, None)
     s.run_for(0.5)
@@ -93,7 +93,7 @@ SWEEP_RAMP = tj.RampTimes(0.2, 0.2)  # short ramps: the sweeps are about their c
 
 def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float = 6.0,
                  speed_deg_s: float = 6.0, margin_deg: float = 12.0, passes: int = 1, asym_fit=None,
-                 compensator: str = "sdfc") -> tuple[float, dict]:
+                 compensator: str = "sdfc", plant=None) -> tuple[float, dict]:
     """(a) k_g, in ``passes`` rounds (each starts from the last round's k_g, so the low-gain
     servo's sag under a wrong guess shrinks); the sweep stays ``margin_deg`` inside the work
     range, because maximum-gravity postures lie on its edge and a sagging joint resting on its
@@ -104,14 +104,14 @@ def tune_gravity(joint: str, gains: dict, pose, seed: int = 0, sweep_deg: float 
     for p in range(passes):
         g[joint] = replace(gains[joint], k_g=k_g)
         k_g, data[f"pass{p + 1}"] = _gravity_pass(joint, g, pose, seed, sweep_deg, speed_deg_s, margin_deg,
-                                                  asym_fit, compensator)
+                                                  asym_fit, compensator, plant=plant)
         if data[f"pass{p + 1}"].get("note"):
             break
     return k_g, data
 
 
 def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, asym_fit=None,
-                  compensator: str = "sdfc") -> tuple[float, dict]:
+                  compensator: str = "sdfc", plant=None) -> tuple[float, dict]:
     """(a) k_g [A per G_k count] from slow sweeps through ``pose`` in both directions."""
     j = JOINTS.index(joint)
     g0 = gains[joint]
@@ -123,7 +123,7 @@ def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, 
     lo[j] = a
     hi = list(pose)
     hi[j] = a + span
-    s = _session(gains, lo, seed, joint, g0, compensator=compensator)
+    s = _session(gains, lo, seed, joint, g0, compensator=compensator, plant=plant)
     s.run_for(2.0)
     frac = speed_deg_s / 60.0
     currents, g_ks = [], []
@@ -153,7 +153,7 @@ def _gravity_pass(joint, gains, pose, seed, sweep_deg, speed_deg_s, margin_deg, 
 
 def tune_gravity_holding(joint: str, gains: dict, pose, seed: int = 0, margin_deg: float = 12.0,
                          settle_s: float = 3.0, window_s: float = 1.0,
-                         compensator: str = "sdfc-paper") -> tuple[float, dict]:
+                         compensator: str = "sdfc-paper", plant=None) -> tuple[float, dict]:
     """(a) as the paper describes it: k_g [A per G_k count] = i_g / G_k, eq. (13), from the
     stable motor current i_g [A] (mean I_total, servo + SDFC, over ``window_s`` [s] after
     ``settle_s`` [s] at rest) at the joint's maximum-gravity posture, ``margin_deg`` inside its
@@ -167,7 +167,7 @@ def tune_gravity_holding(joint: str, gains: dict, pose, seed: int = 0, margin_de
     m = math.radians(margin_deg)
     hold = list(pose)
     hold[j] = min(max(pose[j], r_lo + m), r_hi - m)
-    s = _session(gains, hold, seed, joint, gains[joint], compensator=compensator)
+    s = _session(gains, hold, seed, joint, gains[joint], compensator=compensator, plant=plant)
     s.run_for(settle_s)
     k0 = s.tick
     s.run_for(window_s)
@@ -186,7 +186,8 @@ def tune_gravity_holding(joint: str, gains: dict, pose, seed: int = 0, margin_de
 
 
 def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float = 80.0,
-                  speeds_deg_s=FRICTION_SPEEDS_DEG_S, compensator: str = "sdfc") -> tuple[tuple[float, float], dict]:
+                  speeds_deg_s=FRICTION_SPEEDS_DEG_S, compensator: str = "sdfc",
+                  plant=None) -> tuple[tuple[float, float], dict]:
     """(b) (k_v0 [A], k_v [A*s/rad]) by regression of the constant-speed servo current (eq. 14)."""
     j = JOINTS.index(joint)
     g0 = gains[joint]
@@ -197,7 +198,7 @@ def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float 
     a[j] = mid - math.radians(span_deg / 2)
     b = list(pose)
     b[j] = mid + math.radians(span_deg / 2)
-    s = _session(gains, a, seed, joint, g0, compensator=compensator)
+    s = _session(gains, a, seed, joint, g0, compensator=compensator, plant=plant)
     s.run_for(1.0)
     pts = {+1: ([], []), -1: ([], [])}
     for v in speeds_deg_s:
@@ -236,7 +237,8 @@ def tune_friction(joint: str, gains: dict, pose, seed: int = 0, span_deg: float 
     return (k_v0, k_v), data
 
 
-def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: float = 1.0) -> tuple[float, dict]:
+def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: float = 1.0,
+                   plant=None) -> tuple[float, dict]:
     """Extension: k_s [A], the breakaway excess over k_v0 for the Stribeck term.
 
     From rest, a slow current ramp in each direction until the joint breaks away: the SDFC is
@@ -254,7 +256,7 @@ def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: f
     v_peak = math.radians(60.0)
     g0 = replace(gains[joint], k_v0=0.0, k_s=0.0, k_v=ramp_a_per_s * accel_s / v_peak)
     # the final-approach stage off: it would creep the joint at rest and fake a breakaway
-    s = _session(gains, start, seed, joint, g0, {"final_approach_enabled": False})
+    s = _session(gains, start, seed, joint, g0, {"final_approach_enabled": False}, plant=plant)
     s.run_for(1.0)
     breaks = []
     for sign in (+1, -1):
@@ -281,7 +283,8 @@ def tune_breakaway(joint: str, gains: dict, pose, seed: int = 0, ramp_a_per_s: f
 
 
 def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, seed: int,
-                      distance_deg: float, lag_ticks: int = 100, compensator: str = "sdfc") -> tuple[float, float]:
+                      distance_deg: float, lag_ticks: int = 100, compensator: str = "sdfc",
+                      plant=None) -> tuple[float, float]:
     """One move of ``joint`` from ``pose``: (missing inertia gain [A*s^2/rad], mean |I_servo| [A]).
 
     The servo current supplies what eq. (15) misses: + (k_true - k) qdd in the acceleration
@@ -297,7 +300,7 @@ def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, see
         target[j] = pose[j] + math.radians(distance_deg)
     else:
         target[j] = pose[j] - math.radians(distance_deg)
-    s = _session(gains, pose, seed, joint, joint_gains, compensator=compensator)
+    s = _session(gains, pose, seed, joint, joint_gains, compensator=compensator, plant=plant)
     s.run_for(0.3)
     ev = s.move(target, 1.0, joint)
     s.run_for(0.3)
@@ -314,7 +317,7 @@ def _inertia_residual(joint: str, gains: dict, pose, joint_gains: SdfcGains, see
 
 def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_high: float,
                  seed: int = 0, iters: int = 3, distance_deg: float = 60.0,
-                 compensator: str = "sdfc") -> tuple[tuple[float, float], dict]:
+                 compensator: str = "sdfc", plant=None) -> tuple[tuple[float, float], dict]:
     """(c) k_a0 at the low-inertia pose, then k_a at the high-inertia pose (eq. 15), each by
     reducing the servo current in the acceleration and deceleration intervals: ``iters`` moves,
     each correcting the gain by the inertia the servo current still supplies."""
@@ -323,13 +326,13 @@ def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_h
     trace0, trace1 = [], []
     for _ in range(iters):  # low inertia: the constant part (k_a M_low kept as it is)
         dk, cost = _inertia_residual(joint, gains, pose_low, replace(g, k_a0=k_a0, k_a=k_a), seed, distance_deg,
-                                     compensator=compensator)
+                                     compensator=compensator, plant=plant)
         trace0.append((k_a0, cost))
         k_a0 = max(0.0, k_a0 + dk)
     if M_high - M_low >= 5.0:
         for _ in range(iters):  # high inertia: the dynamic part
             dk, cost = _inertia_residual(joint, gains, pose_high, replace(g, k_a0=k_a0, k_a=k_a), seed,
-                                         distance_deg, compensator=compensator)
+                                         distance_deg, compensator=compensator, plant=plant)
             trace1.append((k_a0 + k_a * M_high, cost))
             k_a = max(0.0, k_a + dk / M_high)
     return (k_a0, k_a), {"trace_k_a0": trace0, "trace_k_a_total": trace1, "M_low": M_low, "M_high": M_high}
@@ -373,13 +376,14 @@ def _min_inertia_pose(chain, ranges, joint: str, pose_max):
 
 
 def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress=print,
-             rounds: int = 2, profile: str = "sdfc") -> tuple[dict, dict]:
+             rounds: int = 2, profile: str = "sdfc", plant=None) -> tuple[dict, dict]:
     """Section 4.2 for every joint, ``rounds`` times ("this process was repeated for further
     adjustment"): returns (gains per joint, fit data per joint and round).
 
     ``profile``: ``sdfc`` (the project's gains, with the extensions) or ``paper`` (compensator
     ``sdfc-paper``: its firmware in every session, (a) from the holding current, no k_s, no a_f,
-    no corrected last gravity pass); see the module docstring.
+    no corrected last gravity pass); see the module docstring. ``plant``: the arm tuned on
+    (:class:`PlantParams`, e.g. from a ``--plant`` file; None: sim.yaml's).
 
     Why more than one round: on most joints static friction exceeds gravity, so with untuned
     friction gains the low-gain servo cannot move the joint through the gravity sweep at all.
@@ -407,16 +411,17 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
                 k_g, d["gravity"] = 0.0, {"note": "P_G = 0: no gravity torque on this joint (Table 5)"}
             elif paper:
                 k_g, d["gravity"] = tune_gravity_holding(joint, gains, ext[joint]["G_k_pose"], seed,
-                                                         compensator=comp)
+                                                         compensator=comp, plant=plant)
             else:
-                k_g, d["gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed)
+                k_g, d["gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed, plant=plant)
             gains[joint] = replace(gains[joint], k_g=k_g)
-            (k_v0, k_v), d["friction"] = tune_friction(joint, gains, home, seed, compensator=comp)
+            (k_v0, k_v), d["friction"] = tune_friction(joint, gains, home, seed, compensator=comp,
+                                                       plant=plant)
             gains[joint] = replace(gains[joint], k_v0=k_v0, k_v=k_v)
             msg = (f"tune round {rnd} {joint}: k_g = {k_g:.5g} A/count, k_v0 = {k_v0:.4g} A, "
                    f"k_v = {k_v:.4g} A*s/rad")
             if not paper:   # extension: the breakaway excess of the Stribeck term
-                k_s, d["breakaway"] = tune_breakaway(joint, gains, home, seed)
+                k_s, d["breakaway"] = tune_breakaway(joint, gains, home, seed, plant=plant)
                 gains[joint] = replace(gains[joint], k_s=k_s, v_s=STRIBECK_V_S)
                 msg += f", k_s = {k_s:.4g} A"
             if last:
@@ -425,7 +430,7 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
                 M_lo = model.normalise([model.mk_gk(chain, pose_lo)[0][j]], [P_M])[0]
                 M_hi = model.normalise([model.mk_gk(chain, pose_hi)[0][j]], [P_M])[0]
                 (k_a0, k_a), d["inertia"] = tune_inertia(joint, gains, pose_lo, pose_hi, M_lo, M_hi, seed,
-                                                         compensator=comp)
+                                                         compensator=comp, plant=plant)
                 gains[joint] = replace(gains[joint], k_a0=k_a0, k_a=k_a)
                 msg += f", k_a0 = {k_a0:.4g} A*s^2/rad, k_a = {k_a:.4g} A*s^2/rad/count"
             progress(msg)
@@ -440,7 +445,7 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
             fr = data[joint][f"round{rounds}"]["friction"]
             asym = (fr["fit_pos"], fr["fit_neg"]) if "note" not in fr else None
             k_g, data[joint]["final_gravity"] = tune_gravity(joint, gains, ext[joint]["G_k_pose"], seed,
-                                                             asym_fit=asym)
+                                                             asym_fit=asym, plant=plant)
             gains[joint] = replace(gains[joint], k_g=k_g)
             progress(f"tune final gravity pass {joint}: k_g = {k_g:.5g} A/count")
     # extension: the friction asymmetry the two directions' fits show (the paper averages them)
@@ -464,26 +469,35 @@ def _compensator_of(profile: str) -> str:
     return PROFILES[profile]
 
 
-def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc") -> dict:
+def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", plant_file=None) -> dict:
     """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10.
 
     ``profile`` ``sdfc``: default file ``sdfc_gains_tuned.yaml``; ``paper`` (``sdfc tune
-    --compensator sdfc-paper``): default file ``sdfc_gains_paper.yaml``."""
+    --compensator sdfc-paper``): default file ``sdfc_gains_paper.yaml``. ``plant_file``: tune on
+    that arm (sim.yaml with the file merged over it); its path and sha256 go into the gains'
+    provenance and the fit data. ConfigError for a bad file before anything runs."""
     import json
     import pathlib
     import time
 
+    from sdfc.plant.params import file_info, load_plant
+
     comp = _compensator_of(profile)
+    plant = load_plant(plant_file)
+    info = file_info(plant_file)
     out_path = pathlib.Path(out_path or compensators.gains_file(comp))
     joints = tuple(joints or JOINTS)
     initial = description.gains_from_table6()  # always from Table 6: the result depends on nothing else
     t0 = time.perf_counter()
-    gains, data = tune_all(seed, joints, initial, profile=profile)
+    gains, data = tune_all(seed, joints, initial, profile=profile, plant=plant)
     if profile == "paper":
         provenance = (f"sdfc tune --compensator sdfc-paper --seed {seed} (section 4.2 as the paper describes "
                       f"it, eq. (12) only: k_s = a_f = 0, the paper profile firmware, on the simulated arm)")
     else:
         provenance = f"sdfc tune --seed {seed} (section 4.2 procedures on the simulated arm)"
+    if info:
+        provenance += f"; plant file {info['path']} (sha256 {info['sha256']})"
+        data = {"plant_file": info, **data}
     write_gains(out_path, gains, provenance=provenance)
     fit_path = out_path.with_suffix(".fits.json")
     fit_path.write_text(json.dumps(data, indent=1, default=float))
@@ -501,10 +515,11 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc") 
     return gains
 
 
-def gravity_truth_check(gains: dict, seed: int = 0) -> dict:
+def gravity_truth_check(gains: dict, seed: int = 0, plant=None) -> dict:
     """Evaluation only (the simulator's ground truth, never used by the tuning itself): at each
     joint's maximum-gravity posture, the motor current the plant really needs to hold gravity,
-    G(q) / (r * eta * k_t) from MuJoCo at rest, against the tuned k_g * G_k. Percent error per joint."""
+    G(q) / (r * eta * k_t) from MuJoCo at rest, against the tuned k_g * G_k. Percent error per joint.
+    ``plant``: the arm (:class:`PlantParams`; None: sim.yaml's), whose as-built masses set the truth."""
     import mujoco
 
     from sdfc.plant.arm import ArmPlant
@@ -519,11 +534,11 @@ def gravity_truth_check(gains: dict, seed: int = 0) -> dict:
             continue
         j = JOINTS.index(joint)
         pose = ext[joint]["G_k_pose"]
-        plant = ArmPlant(seed=seed, keyframe=list(pose))
-        m, d = plant.model, plant.data
+        arm = ArmPlant(plant, seed=seed, keyframe=list(pose))
+        m, d = arm.model, arm.data
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        jp = plant.params.joints[j]
+        jp = arm.params.joints[j]
         i_true = float(d.qfrc_bias[j]) / (jp.spec.gear_ratio * jp.motor.efficiency * jp.spec.k_t)
         G_k = model.normalise([model.mk_gk(chain, pose)[1][j]], [P[joint][1]])[0]
         i_sdfc = gains[joint].k_g * G_k

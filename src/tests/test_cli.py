@@ -1,4 +1,6 @@
 """The `sdfc` front door: bad input gives one clear line and exit code 2, no traceback."""
+import pathlib
+
 import pytest
 
 from sdfc import cli
@@ -26,3 +28,68 @@ def test_unknown_subcommand_is_argparse_usage_error(capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["no-such-command"])
     assert exc.value.code == 2
+
+
+# --- --plant FILE ------------------------------------------------------------------------------------
+def _plant(tmp_path, body: str, name: str) -> "pathlib.Path":
+    path = tmp_path / name
+    path.write_text(body and "sim_node:\n  ros__parameters:\n    plant:\n" + body)
+    return path
+
+
+def _phase(tmp_path, name, *extra):
+    import json
+
+    out = tmp_path / name
+    assert cli.main(["experiment", "phase", "--no-bag", "--out", str(out), *extra]) == 0
+    return json.loads((out / "report.json").read_text())
+
+
+def test_plant_file_changes_the_phase_figure_and_an_empty_one_does_not(tmp_path, capsys):
+    import hashlib
+
+    plain = _phase(tmp_path, "plain")
+    empty = _plant(tmp_path, "", "empty.yaml")
+    same = _phase(tmp_path, "empty", "--plant", str(empty))
+    heavier = _plant(tmp_path, "      joints:\n        J1:\n          gear_coulomb_nm: 10.0\n", "j1_friction.yaml")
+    other = _phase(tmp_path, "heavier", "--plant", str(heavier))
+    key = ("joints", "J1", "max_dynamic_error_deg")
+
+    def fig(r):
+        return r[key[0]][key[1]][key[2]]
+    assert plain["plant_file"] is None
+    assert fig(same) == fig(plain) and same["joints"] == plain["joints"]
+    assert fig(other) != fig(plain)
+    assert other["plant_file"] == {"path": str(heavier), "sha256": hashlib.sha256(heavier.read_bytes()).hexdigest()}
+
+
+@pytest.mark.parametrize("argv", [
+    ["experiment", "phase", "--no-bag"],
+    ["experiment", "phase", "--no-bag", "--mode", "ros"],
+    ["demo", "--no-bag"],
+    ["tune", "--joints", "J1"],
+])
+def test_a_bad_plant_file_is_refused_in_one_line_before_anything_runs(tmp_path, capsys, argv):
+    bad = _plant(tmp_path, "      joints:\n        J2:\n          gear_viscous_nms: -2.0\n", "bad.yaml")
+    rc = cli.main(argv + ["--plant", str(bad), "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.strip() == (f"sdfc {argv[0]}: error: {bad}: plant.joints.J2.gear_viscous_nms: must be >= 0.0, got -2.0 "
+                           f"(range [0.0, 500.0] N*m*s/rad at the joint)")
+    assert not (tmp_path / "run").exists()
+
+
+def test_bench_refuses_a_bad_plant_file_before_any_stage(tmp_path, capsys):
+    bad = _plant(tmp_path, "      bus_voltage_v: fast\n", "bad.yaml")
+    assert cli.main(["bench", "--plant", str(bad), "--out", str(tmp_path / "bench")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}: plant.bus_voltage_v: must be a number, got 'fast'" in err and "bench: real time" not in err
+    assert not (tmp_path / "bench").exists()
+
+
+def test_tune_on_a_plant_file_needs_its_own_out_file(tmp_path, capsys):
+    good = _plant(tmp_path, "      joints:\n        J1:\n          load_friction_coeff: 0.05\n", "good.yaml")
+    assert cli.main(["tune", "--joints", "J1", "--plant", str(good)]) == 2
+    assert "--plant needs --out FILE" in capsys.readouterr().err
+    assert cli.main(["demo", "--retune", "--plant", str(good), "--out", str(tmp_path / "d")]) == 2
+    assert "--retune with --plant" in capsys.readouterr().err and not (tmp_path / "d").exists()

@@ -39,6 +39,8 @@ import threading
 import time
 
 from sdfc.description import JOINTS
+from sdfc.errors import ConfigError
+from sdfc.plant.params import file_info, load_plant
 
 KEYS = ("realtime_ticks", "realtime_late_ticks", "realtime_missed_ticks", "realtime_jitter_p50_us",
         "realtime_jitter_p99_us", "realtime_jitter_max_us", "realtime_sched", "realtime_faults",
@@ -84,6 +86,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--experiment2-cycles", type=int, default=100,
                    help="P1-P4 cycles of the in-process experiment 2 (default 100, the paper's)")
     p.add_argument("--out", default=None, help="output folder (default runs/bench-<time>): bench.json, graph logs")
+    p.add_argument("--plant", metavar="FILE", default=None, help="plant file in sim.yaml's layout merged over it: "
+                   "every stage runs on that arm (the graphs' sim plant_file); its path and sha256 go into bench.json")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the benchmark's graphs (default: a free one, not the environment's)")
 
@@ -382,12 +386,13 @@ def _wait_fresh_diagnostics(probe: Probe, graph: _Graph, names: list[str], timeo
 
 # --- stage 1: real time ----------------------------------------------------------------------------------
 def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, echo: _Echo,
-                 probe: Probe) -> dict:
+                 probe: Probe, plant_file=None) -> dict:
     from sdfc import bringup, description
 
     postures = description.load_postures()
     home, p1 = postures["home"], postures["P1"]
-    opts = bringup.GraphOptions(realtime=True, driver_layout=layout, gains_path=bringup.default_gains())
+    opts = bringup.GraphOptions(realtime=True, driver_layout=layout, gains_path=bringup.default_gains(),
+                                plant_file=plant_file)
     graph = _Graph(opts, _run_dir(out, f"realtime-{layout}"), domain, echo)
     probe.reset()
     load_before = os.getloadavg()
@@ -547,12 +552,13 @@ def _realtime_figures(diag: dict, sim_name: str, drv_names: list[str], probe: Pr
 
 # --- stage 2: lock-step ------------------------------------------------------------------------------------
 def lockstep_run(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: _Echo, probe: Probe,
-                 attempts: int = 2) -> dict:
+                 attempts: int = 2, plant_file=None) -> dict:
     """One ``--max-ticks`` graph; a graph that stalls (no /clock progress for LOCKSTEP_STALL_S) is
     stopped and started once more (each attempt is kept in ``attempts``)."""
     tries = []
     for i in range(attempts):
-        r = _lockstep_once(ticks, layout, domain, out, echo, probe, f"lockstep-{layout}" + (f"-retry{i}" if i else ""))
+        r = _lockstep_once(ticks, layout, domain, out, echo, probe, f"lockstep-{layout}" + (f"-retry{i}" if i else ""),
+                           plant_file=plant_file)
         tries.append(r)
         if r.get("rtf") is not None and not r.get("error"):
             break
@@ -564,10 +570,11 @@ def lockstep_run(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: 
 
 
 def _lockstep_once(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: _Echo, probe: Probe,
-                   name: str) -> dict:
+                   name: str, plant_file=None) -> dict:
     from sdfc import bringup
 
-    opts = bringup.GraphOptions(max_ticks=int(ticks), driver_layout=layout, gains_path=bringup.default_gains())
+    opts = bringup.GraphOptions(max_ticks=int(ticks), driver_layout=layout, gains_path=bringup.default_gains(),
+                                plant_file=plant_file)
     graph = _Graph(opts, _run_dir(out, name), domain, echo, finish_on={"sim_node"})
     probe.reset()
     res: dict = {"layout": layout, "ticks_asked": ticks, "processes": len(graph.specs), "log_dir": name}
@@ -613,11 +620,12 @@ def _lockstep_once(ticks: int, layout: str, domain: int, out: pathlib.Path, echo
 
 
 # --- stage 3: in-process ---------------------------------------------------------------------------------
-def inprocess_rtf() -> dict:
+def inprocess_rtf(plant_file=None) -> dict:
     """A Session (in-process lock-step harness) moving home -> P1 at 60 deg/s and settling."""
     from sdfc import description, experiments
+    from sdfc.plant.params import load_plant
 
-    s = experiments.Session()
+    s = experiments.Session(plant_params=load_plant(plant_file))
     s.run_for(0.2)                                       # first ticks (caches, compiled kernel) not timed
     k0, t0 = s.tick, time.perf_counter()
     s.move(description.load_postures()["P1"], 1.0)
@@ -627,12 +635,13 @@ def inprocess_rtf() -> dict:
     return {"sim_s": sim, "wall_s": wall, "rtf": sim / wall}
 
 
-def experiment2(cycles: int) -> dict:
+def experiment2(cycles: int, plant_file=None) -> dict:
     """Experiment 2 in-process as ``sdfc experiment multi-axis --cycles N`` runs it (sdfc, seed 0)."""
     from sdfc import experiments
 
     t0 = time.perf_counter()
-    report, _log = experiments.run("multi-axis", compensator="sdfc", seed=0, cycles=int(cycles))
+    report, _log = experiments.run("multi-axis", compensator="sdfc", seed=0, cycles=int(cycles),
+                                   plant_file=plant_file)
     wall = time.perf_counter() - t0
     mae = {j: round(v.get("mae_deg", float("nan")), 4) for j, v in report["joints"].items() if v}
     return {"cycles": cycles, "wall_s": wall, "sim_s": report["sim_seconds"], "mae_deg": mae}
@@ -646,7 +655,9 @@ def run(args) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     domain = pick_domain(args.domain_id)
     echo = _Echo()
+    plant_file = getattr(args, "plant", None)
     detail: dict = {"driver_layout": args.driver_layout, "domain_id": domain, "out": str(out),
+                    "plant_file": file_info(plant_file),
                     "started": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": list(os.getloadavg())}
     figures: dict = {}
 
@@ -658,7 +669,7 @@ def run(args) -> dict:
     probe = Probe(domain)
     try:
         t = stage(f"real time, {args.seconds:g} s, {args.driver_layout} drivers (domain {domain})")
-        rt = realtime_run(args.seconds, args.driver_layout, domain, out, echo, probe)
+        rt = realtime_run(args.seconds, args.driver_layout, domain, out, echo, probe, plant_file=plant_file)
         detail["realtime"] = rt
         detail["realtime_stage_wall_s"] = time.perf_counter() - t
         figures.update(
@@ -670,13 +681,13 @@ def run(args) -> dict:
         detail["jitter"] = rt.get("jitter")
         for layout, key in (("bus", "ros_lockstep_rtf_bus"), ("per-joint", "ros_lockstep_rtf_per_joint")):
             stage(f"lock-step graph, {args.lockstep_ticks} ticks, {layout} drivers")
-            ls = lockstep_run(args.lockstep_ticks, layout, domain, out, echo, probe)
+            ls = lockstep_run(args.lockstep_ticks, layout, domain, out, echo, probe, plant_file=plant_file)
             detail[f"lockstep_{layout}"] = ls
             figures[key] = ls.get("rtf")
     finally:
         probe.close()
     stage("in-process: harness, firmware, kinematics, pinocchio")
-    ip = inprocess_rtf()
+    ip = inprocess_rtf(plant_file)
     detail["inprocess"] = ip
     figures["inprocess_rtf"] = ip["rtf"]
     figures["firmware_us_per_joint_tick"] = firmware.mean_us_per_joint_tick(5000)
@@ -687,7 +698,7 @@ def run(args) -> dict:
     detail["pinocchio"] = pn
     figures["pinocchio_rnea_us"], figures["pinocchio_gravity_us"] = pn["rnea_us"], pn["gravity_us"]
     stage(f"in-process experiment 2, {args.experiment2_cycles} cycles")
-    e2 = experiment2(args.experiment2_cycles)
+    e2 = experiment2(args.experiment2_cycles, plant_file)
     detail["experiment2"] = e2
     figures["experiment2_full_wall_s"] = e2["wall_s"]
     detail["log_warnings"] = echo.warnings
@@ -774,6 +785,11 @@ def run_from_args(args) -> int:
     if args.seconds <= 0 or args.lockstep_ticks < 20 or args.experiment2_cycles < 1:
         print("sdfc bench: --seconds > 0, --lockstep-ticks >= 20 and --experiment2-cycles >= 1 are needed",
               file=sys.stderr)
+        return 2
+    try:
+        load_plant(getattr(args, "plant", None))   # a bad plant file: one line, nothing run or written
+    except ConfigError as exc:
+        print(f"sdfc bench: error: {exc}", file=sys.stderr)
         return 2
     result = run(args)
     print(table(result))
