@@ -122,3 +122,14 @@ def test_with_overrides_keeps_the_model_path(base):
     moved = dataclasses.replace(base, model_path="/some/scene.xml")
     assert moved.with_overrides({}).model_path == "/some/scene.xml"
 
+
+
+def test_the_twin_file_loads_and_switches_the_effects_on(base):
+    twin = PlantParams.load(overrides=TWIN)
+    changed = _diff(base, twin)
+    for leaf in ("load_friction_coeff", "wave_generator_ripple", "friction_temperature_coeff_per_k",
+                 "cogging_torque_nm", "hall_phase_offset", "cable_stiffness_nm_per_rad"):
+        assert any(k.endswith("." + leaf) for k in changed), leaf
+    assert twin.link_mass_tolerance > 0 and twin.link_com_tolerance_m > 0
+    assert [j.cable.cable_stiffness_nm_per_rad > 0 for j in twin.joints] == [True, True] + [False] * 5
+    assert all(j.dynamic_friction.dynamic_friction for j in twin.joints)
