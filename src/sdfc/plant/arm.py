@@ -524,19 +524,7 @@ class ArmPlant:
         elif self._tau_ext_nonzero:
             self._tau_ext = [0.0] * N_JOINTS
             self._tau_ext_nonzero = False
-        _JOINT_DOUBLES.pack_into(self._qfrc_applied, 0, *qfrc)
-        if dist(q, self._guard_q) < self._guard_radius or self._contact_free(q):
-            mujoco.mj_step(self._model_nocontact, self.data)   # no contact possible at q: same step
-        else:
-            mujoco.mj_step(self.model, self.data)
-        self._q_geom = q
-        self._qd_prev = qd
-        # the tick that starts now: its sensor noise and Hall glitches (independent of reads)
-        self.tick = tick = self.tick + 1
-        if not tick % _NOISE_BLOCK:
-            self._draw_noise_block()
-        if self._glitch_pending:
-            self._draw_glitches()
+        self._mj_step(q, qd, qfrc)
 
     def _step_effects(self, duty: Sequence[float]) -> None:
         """:meth:`step` with the issue-13 effects (effects.py): per joint (M1) by the motor model,
@@ -588,9 +576,15 @@ class ArmPlant:
         elif self._tau_ext_nonzero:
             self._tau_ext = [0.0] * N_JOINTS
             self._tau_ext_nonzero = False
+        self._mj_step(q, qd, qfrc)
+
+    def _mj_step(self, q: list[float], qd: list[float], qfrc: Sequence[float]) -> None:
+        """The end of both Python step paths: apply ``qfrc`` [N m per joint], one ``mj_step`` (without
+        contacts where none is possible at ``q``), then start the next tick: its sensor noise and
+        Hall glitches (independent of reads)."""
         _JOINT_DOUBLES.pack_into(self._qfrc_applied, 0, *qfrc)
         if dist(q, self._guard_q) < self._guard_radius or self._contact_free(q):
-            mujoco.mj_step(self._model_nocontact, self.data)
+            mujoco.mj_step(self._model_nocontact, self.data)   # no contact possible at q: same step
         else:
             mujoco.mj_step(self.model, self.data)
         self._q_geom = q
