@@ -155,7 +155,10 @@ class ArmPlant:
         for jp in p.joints:
             s, m = jp.spec, jp.motor
             limit = m.current_limit_a if m.current_limit_enabled else math.inf
-            self._motors.append(BldcMotor(s.k_t, m.resistance_ohm, m.inductance_h, p.bus_voltage_v, limit,
+            # this unit's k_t and R (MotorUnitParams; x 1.0 at the defaults, the same floats)
+            k_t = s.k_t * jp.motor_unit.torque_constant_ratio
+            self._motors.append(BldcMotor(k_t, m.resistance_ohm * jp.motor_unit.resistance_ratio, m.inductance_h,
+                                          p.bus_voltage_v, limit,
                                           m.ripple_fraction, s.pole_pairs, TICK_S))
             self.frictions.append(JointFriction(jp.friction, s.gear_ratio))
             e = jp.hall.hall_edge_error
@@ -232,7 +235,7 @@ class ArmPlant:
                 r, mot.bus_voltage_v, mot.k_t, mot.resistance_ohm, -lim, lim, mot._decay,
                 mot._avg_gain,                                            # (M1), BldcMotor.advance
                 mot.ripple_fraction, 6.0 * mot.pole_pairs, mot.dt,        # (M2), BldcMotor.ripple_factor
-                r * jp.motor.efficiency * jp.spec.k_t,                    # (M3)
+                r * jp.motor.efficiency * mot.k_t,                        # (M3)
                 fr._inv_vs, fr.bias_nm, fr.bias_nm + fr._gap_pos, fr.bias_nm - fr._gap_neg,
                 fr._gap_pos, fr._gap_neg))                                # (F1), JointFriction.applied
         # (C1), CurrentSensor.read; frames are interned: table[hall_code][adc_code] is the one

@@ -162,6 +162,18 @@ class AsBuiltParams:
 
 
 @dataclass(frozen=True)
+class MotorUnitParams:
+    """This joint's motor unit against its Table 2 / motor-type data (issue 14: another unit off the
+    same line; both 1 at their defaults, the type's values exactly). Applied to the plant only:
+    the firmware keeps Table 2's k_t."""
+
+    torque_constant_ratio: float = _f("this motor's k_t (= k_e) over Table 2's [-] (datasheets: +-5-10 %)", 0.8, 1.2,
+                                      default=1.0)
+    resistance_ratio: float = _f("this motor's R over its motor type's resistance_ohm [-] (winding tolerance, "
+                                 "copper +0.39 %/K)", 0.7, 1.5, default=1.0)
+
+
+@dataclass(frozen=True)
 class HallParams:
     hall_edge_error: float = _f("max Hall edge-placement error, fraction of a sector [-]", 0.0, 0.25)
     hall_phase_offset: float = _f("joint zero to the motor angle: Hall sectors (and the motor-angle effects) "
@@ -181,7 +193,7 @@ class CurrentSensorParams:
 # flat YAML keys of one joint entry -> the section dataclass that owns them
 _JOINT_SECTIONS = (("friction", FrictionParams), ("hall", HallParams), ("current_sensor", CurrentSensorParams),
                    ("harmonic_drive", HarmonicDriveParams), ("dynamic_friction", DynamicFrictionParams),
-                   ("cable", CableParams), ("as_built", AsBuiltParams))
+                   ("cable", CableParams), ("as_built", AsBuiltParams), ("motor_unit", MotorUnitParams))
 
 
 @dataclass(frozen=True)
@@ -198,6 +210,7 @@ class JointParams:
     dynamic_friction: DynamicFrictionParams = DynamicFrictionParams()
     cable: CableParams = CableParams()
     as_built: AsBuiltParams = AsBuiltParams()
+    motor_unit: MotorUnitParams = MotorUnitParams()
 
     @property
     def gear_ratio(self) -> float:
@@ -392,7 +405,7 @@ class PlantParams:
 
         Each keyword names a leaf field of MotorTypeParams or of a joint section (FrictionParams,
         HallParams, CurrentSensorParams, HarmonicDriveParams, DynamicFrictionParams, CableParams,
-        AsBuiltParams).
+        AsBuiltParams, MotorUnitParams).
         """
         owners = {f.name: sec for sec, klass in (("motor", MotorTypeParams),) + _JOINT_SECTIONS
                   for f in dataclasses.fields(klass)}
