@@ -242,6 +242,18 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_arm_draw(args) -> int:
+    """``sdfc arm draw``: write one member of the family of arms (sdfc.plant.family) as a plant file."""
+    from sdfc.plant import family
+
+    if args.seed < 0:
+        raise ConfigError(f"--seed: must be >= 0, got {args.seed}")
+    out = family.write(args.out, args.seed, base=args.base)
+    print(f"{out}: family v{family.FAMILY_VERSION} member seed {args.seed} "
+          f"(base {args.base or family.DEFAULT_BASE}); run it with --plant {out}")
+    return 0
+
+
 def _cmd_bag(args) -> int:
     from sdfc import bags
 
@@ -324,6 +336,18 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("report", help="print report.md from a run folder / report.json, or read a bag")
     s.add_argument("source", help="run folder, report.json or bag folder")
     s.set_defaults(fn=_cmd_report)
+
+    s = sub.add_parser("arm", help="the family of arms: `sdfc arm draw --seed S --out FILE` writes one member")
+    arm = s.add_subparsers(dest="arm_cmd", required=True, metavar="ACTION")
+    s = arm.add_parser("draw", help="write family member S as a plant file (--plant FILE runs it)",
+                       description="One arm of the documented family around a base plant file "
+                       "(src/sdfc/plant/family.py; sdfc_sim/README.md, \"A family of arms\"): the same seed "
+                       "gives the same file. Never overwrites FILE.")
+    s.add_argument("--seed", type=int, required=True, help="member seed, an integer >= 0")
+    s.add_argument("--out", metavar="FILE", required=True, help="plant file to write (must not exist)")
+    s.add_argument("--base", metavar="FILE", default=None,
+                   help="base plant file the family is drawn around (default sdfc_sim/config/plants/twin_v0.yaml)")
+    s.set_defaults(fn=_cmd_arm_draw)
 
     s = sub.add_parser("bag", help="bag info (record/play: the bag_recorder / bag_player nodes)")
     s.add_argument("action", choices=["info", "record", "play"])
