@@ -247,7 +247,7 @@ def _cmd_arm_draw(args) -> int:
     from sdfc.plant import family
 
     if args.seed < 0:
-        raise ConfigError(f"--seed: must be >= 0, got {args.seed}")
+        raise ConfigError(f"--seed: must be a non-negative integer, got {args.seed}")
     out = family.write(args.out, args.seed, base=args.base)
     print(f"{out}: family v{family.FAMILY_VERSION} member seed {args.seed} "
           f"(base {args.base or family.DEFAULT_BASE}); run it with --plant {out}")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import math
 import pathlib
@@ -36,7 +37,7 @@ import yaml
 
 from sdfc.description import JOINTS, display_path, scene_path
 from sdfc.errors import ConfigError
-from sdfc.plant.params import PlantParams, ROS_NODE_KEY, read_overrides
+from sdfc.plant.params import PlantParams, ROS_NODE_KEY, default_config_path, read_overrides
 
 FAMILY_VERSION = 1
 """Bumped whenever a draw or a default spread changes: members of another version differ."""
@@ -126,9 +127,14 @@ def _unit(seed: int, name: str) -> float:
 
 def link_masses_kg(base: PlantParams) -> dict[str, float]:
     """MJCF mass [kg] of the link body each joint moves (the model the plant loads), J1..J7."""
+    return dict(_link_masses(base.model_path))
+
+
+@functools.lru_cache(maxsize=8)
+def _link_masses(model_path: str) -> dict[str, float]:
     import mujoco
 
-    path = base.model_path or str(scene_path())
+    path = model_path or str(scene_path())
     m = mujoco.MjModel.from_xml_path(str(path))
     out = {}
     for j in JOINTS:
@@ -143,7 +149,23 @@ def load_base(base=None) -> tuple[PlantParams, dict]:
     """The base arm (sim.yaml with the base plant file merged) and the base file's own overrides;
     a bad file raises the plant validation's ConfigError naming it."""
     base = pathlib.Path(base) if base else DEFAULT_BASE
-    return PlantParams.load(overrides=base), read_overrides(base)
+    if not base.is_file():
+        read_overrides(base)   # its ConfigError: plant file not found
+    cfg = default_config_path()
+    params, over, masses = _load_base(str(base.resolve()), _sha256(base), str(cfg), _sha256(cfg))
+    return params, copy.deepcopy(over)
+
+
+def _sha256(path: pathlib.Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else ""
+
+
+@functools.lru_cache(maxsize=8)
+def _load_base(base: str, base_sha: str, cfg: str, cfg_sha: str):
+    """(params, overrides, link masses) of a base file, cached by the contents of it and sim.yaml
+    (drawing many members reads them once; PlantParams is frozen)."""
+    params = PlantParams.load(cfg, overrides=base)
+    return params, read_overrides(base), _link_masses(params.model_path)
 
 
 def draw(seed: int, base=None, spreads: Spreads = Spreads()) -> tuple[dict, list[str]]:

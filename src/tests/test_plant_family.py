@@ -1,0 +1,201 @@
+"""The family of arms (sdfc.plant.family, issue 14): reproducible by seed, every member a valid
+plant file, the documented spreads, one field's draws independent of another's, `sdfc arm draw`."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import pathlib
+
+import numpy as np
+import pytest
+import yaml
+
+from sdfc import cli
+from sdfc.description import JOINTS
+from sdfc.errors import ConfigError
+from sdfc.plant import family
+from sdfc.plant.arm import ArmPlant
+from sdfc.plant.params import PlantParams, read_overrides
+
+N_SPREAD = 200
+
+
+@pytest.fixture(scope="module")
+def twin():
+    return family.load_base()[0]
+
+
+@pytest.fixture(scope="module")
+def members():
+    """Members 0..N_SPREAD-1 of the default family (plant mappings)."""
+    return [family.draw(s)[0] for s in range(N_SPREAD)]
+
+
+def joint_values(members, joint, field):
+    return np.array([m["joints"][joint][field] for m in members])
+
+
+def test_the_same_seed_gives_the_same_file_bit_for_bit(tmp_path):
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    family.write(a, 7)
+    family.write(b, 7)
+    assert a.read_bytes() == b.read_bytes()
+    head = a.read_text().splitlines()[:5]
+    sha = hashlib.sha256(family.DEFAULT_BASE.read_bytes()).hexdigest()
+    assert f"family v{family.FAMILY_VERSION}, member seed 7" in head[0] and sha in head[1]
+    # the written floats round-trip: the file is the drawn mapping exactly
+    assert read_overrides(a) == family.draw(7)[0]
+
+
+def test_different_seeds_give_different_values(members):
+    nominal = PlantParams.load()
+    flat = [nominal.with_overrides(m).to_flat() for m in members[:3]]
+    for key in ("plant.joints.J1.gear_coulomb_nm", "plant.joints.J7.link_mass_offset_kg",
+                "plant.joints.J3.torque_constant_ratio", "plant.joints.J5.hall_phase_offset"):
+        assert len({f[key] for f in flat}) == 3, key
+
+
+def test_every_member_of_40_seeds_loads_as_a_plant_file(tmp_path):
+    for seed in range(40):
+        path = family.write(tmp_path / f"m{seed}.yaml", seed)
+        p = PlantParams.load(overrides=path)
+        assert p.link_mass_tolerance == 0.0 and p.joints[0].dynamic_friction.dynamic_friction   # twin_v0 kept
+        if seed < 3:   # the model-side checks too (a link's mass must stay > 0): the arm builds
+            ArmPlant(p, kernel="python")
+
+
+def test_payload_is_uniform_on_0_to_0p5_kg_on_link_7(members, twin):
+    masses = family.link_masses_kg(twin)
+    offset = joint_values(members, "J7", "link_mass_offset_kg")
+    payload = np.array([family.payload_kg(s) for s in range(N_SPREAD)])
+    assert np.all((payload >= 0.0) & (payload <= family.PAYLOAD_MAX_KG))
+    assert abs(payload.mean() - family.PAYLOAD_MAX_KG / 2) < 0.05   # sigma of the mean 0.010 kg
+    assert payload.max() > 0.45 and payload.min() < 0.05
+    # the J7 offset is the payload plus the link's own +-10 %
+    rest = offset - payload
+    assert np.all(np.abs(rest) <= family.LINK_MASS * masses["J7"] + 1e-12)
+
+
+def test_motor_constants_within_datasheet_tolerance(members):
+    for j in ("J1", "J6"):
+        kt = joint_values(members, j, "torque_constant_ratio")
+        r = joint_values(members, j, "resistance_ratio")
+        assert np.all(np.abs(kt - 1.0) <= family.TORQUE_CONSTANT) and np.all(np.abs(r - 1.0) <= family.RESISTANCE)
+        # uniform over the band: its ends are reached, its mean is the datasheet value
+        assert np.abs(kt - 1.0).max() > 0.9 * family.TORQUE_CONSTANT
+        assert abs(kt.mean() - 1.0) < 0.01 and abs(r.mean() - 1.0) < 0.02
+        assert abs(kt.std() - family.TORQUE_CONSTANT / np.sqrt(3)) < 0.005
+
+
+def test_friction_level_and_link_masses_match_the_documented_spread(members, twin):
+    jp = twin.joints[2]   # J3
+    coulomb = joint_values(members, "J3", "gear_coulomb_nm") / jp.friction.gear_coulomb_nm
+    breakaway = joint_values(members, "J3", "gear_breakaway_nm") / jp.friction.gear_breakaway_nm
+    assert np.all(np.abs(coulomb - 1.0) <= family.FRICTION_LEVEL + 1e-12)
+    assert np.abs(coulomb - 1.0).max() > 0.9 * family.FRICTION_LEVEL
+    assert np.allclose(coulomb, breakaway)    # one level per joint: breakaway stays >= Coulomb
+    load = joint_values(members, "J3", "load_friction_coeff") / jp.harmonic_drive.load_friction_coeff
+    assert np.all(np.abs(load - 1.0) <= family.LOAD_FRICTION + 1e-12)
+    assert not np.allclose(load, coulomb)     # an independent draw
+    mass = joint_values(members, "J2", "link_mass_offset_kg") / family.link_masses_kg(twin)["J2"]
+    assert np.all(np.abs(mass) <= family.LINK_MASS + 1e-12) and np.abs(mass).max() > 0.9 * family.LINK_MASS
+    com = joint_values(members, "J4", "link_com_offset_z_m")
+    assert np.all(np.abs(com) <= family.LINK_COM_M) and abs(com.mean()) < 0.001
+    warm = joint_values(members, "J1", "initial_temperature_rise_k")
+    assert np.all((warm >= 0) & (warm <= family.WARM_UP_MAX_K))
+    assert np.array_equal(warm, joint_values(members, "J6", "initial_temperature_rise_k"))   # one per arm
+    phase = joint_values(members, "J5", "hall_phase_offset")
+    assert np.all((phase >= 0) & (phase < 1)) and 0.4 < phase.mean() < 0.6
+
+
+def test_changing_one_spread_leaves_the_other_fields_draws_unchanged(twin):
+    wide = family.Spreads(payload_max_kg=1.0, friction_level=0.3)
+    nominal = PlantParams.load()
+    level = {f"plant.joints.{j}.{f}" for j in JOINTS for f in family._FRICTION_LEVEL_FIELDS}
+    for seed in (0, 11):
+        fa, fb = (nominal.with_overrides(family.draw(seed, spreads=s)[0]).to_flat() for s in (family.Spreads(), wide))
+        changed = {k for k in fa if fa[k] != fb[k]}
+        # the friction levels and J7's mass change (and only they), by the spreads' ratio
+        assert changed <= level | {"plant.joints.J7.link_mass_offset_kg"}
+        assert "plant.joints.J7.link_mass_offset_kg" in changed and changed & level
+        for jp in twin.joints:
+            key = f"plant.joints.{jp.name}.gear_coulomb_nm"
+            ra, rb = (f[key] / jp.friction.gear_coulomb_nm - 1.0 for f in (fa, fb))
+            assert rb == pytest.approx(ra * 0.3 / 0.2, rel=1e-9, abs=1e-12)
+        assert family.payload_kg(seed, wide) == pytest.approx(2.0 * family.payload_kg(seed))
+
+
+def test_a_band_beyond_a_field_range_is_clipped_and_named():
+    member, clipped = family.draw(3, spreads=family.Spreads(hall_edge=20.0))
+    edges = [member["joints"][j]["hall_edge_error"] for j in JOINTS]
+    assert all(0.0 <= e <= 0.25 for e in edges)
+    assert clipped and all(c.endswith(".hall_edge_error") for c in clipped)
+    assert len(clipped) == sum(e in (0.0, 0.25) for e in edges)
+    assert family.draw(3)[1] == []
+
+
+def test_a_member_around_another_base(tmp_path):
+    base = tmp_path / "base.yaml"
+    base.write_text(yaml.safe_dump({"sim_node": {"ros__parameters": {"plant": {
+        "joints": {"J2": {"gear_coulomb_nm": 5.0, "gear_breakaway_nm": 6.0}}}}}}))
+    member, _ = family.draw(2, base)
+    ratio = member["joints"]["J2"]["gear_coulomb_nm"] / 5.0
+    assert ratio == pytest.approx(member["joints"]["J2"]["gear_breakaway_nm"] / 6.0)
+    assert abs(ratio - 1.0) <= family.FRICTION_LEVEL
+    assert member["joints"]["J1"]["load_friction_coeff"] == 0.0   # sim.yaml's off effect stays off
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_draw_refuses_a_bad_seed(seed):
+    with pytest.raises(ConfigError, match="seed: must be an integer >= 0"):
+        family.draw(seed)
+
+
+# -- sdfc arm draw ---------------------------------------------------------------------------------
+def test_cli_draw_writes_a_member_that_equals_the_library_one(tmp_path, capsys):
+    out = tmp_path / "arm.yaml"
+    assert cli.main(["arm", "draw", "--seed", "4", "--out", str(out)]) == 0
+    assert out.read_text() == family.member_text(4)
+    assert "--plant" in capsys.readouterr().out
+
+
+def _refused(argv, capsys):
+    rc = cli.main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sdfc arm: error: ")
+    return lines[0]
+
+
+def test_cli_draw_refuses_an_existing_file(tmp_path, capsys):
+    out = tmp_path / "arm.yaml"
+    out.write_text("keep me\n")
+    assert "exists" in _refused(["arm", "draw", "--seed", "1", "--out", str(out)], capsys)
+    assert out.read_text() == "keep me\n"
+
+
+def test_cli_draw_refuses_a_negative_seed(tmp_path, capsys):
+    out = tmp_path / "arm.yaml"
+    assert "--seed: must be a non-negative integer, got -3" in _refused(
+        ["arm", "draw", "--seed", "-3", "--out", str(out)], capsys)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("plant,needle", [
+    ({"joints": {"J1": {"gear_coulomb_nm": -1.0}}}, "plant.joints.J1.gear_coulomb_nm: must be >= 0.0"),
+    ({"joints": {"J1": {"gear_colomb_nm": 1.0}}}, "plant.joints.J1.gear_colomb_nm: unknown field"),
+])
+def test_cli_draw_refuses_a_bad_base_with_the_validation_message(tmp_path, capsys, plant, needle):
+    base, out = tmp_path / "base.yaml", tmp_path / "arm.yaml"
+    base.write_text(yaml.safe_dump({"sim_node": {"ros__parameters": {"plant": plant}}}))
+    line = _refused(["arm", "draw", "--seed", "1", "--base", str(base), "--out", str(out)], capsys)
+    assert str(base) in line and needle in line
+    assert not out.exists()
+
+
+def test_cli_draw_refuses_a_missing_base(tmp_path, capsys):
+    out = tmp_path / "arm.yaml"
+    assert "plant file not found" in _refused(
+        ["arm", "draw", "--seed", "1", "--base", str(tmp_path / "no.yaml"), "--out", str(out)], capsys)
+    assert not out.exists()
