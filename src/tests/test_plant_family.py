@@ -35,9 +35,10 @@ def joint_values(members, joint, field):
     return np.array([m["joints"][joint][field] for m in members])
 
 
-def test_the_same_seed_gives_the_same_file_bit_for_bit(tmp_path):
+def test_the_same_seed_gives_the_same_file_bit_for_bit(tmp_path, monkeypatch):
     a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
     family.write(a, 7)
+    monkeypatch.chdir(tmp_path)   # from another working directory too
     family.write(b, 7)
     assert a.read_bytes() == b.read_bytes()
     head = a.read_text().splitlines()[:5]

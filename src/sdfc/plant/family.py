@@ -35,7 +35,7 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from sdfc.description import JOINTS, display_path, scene_path
+from sdfc.description import JOINTS, scene_path
 from sdfc.errors import ConfigError
 from sdfc.plant.params import PlantParams, ROS_NODE_KEY, default_config_path, read_overrides
 
@@ -44,7 +44,8 @@ FAMILY_VERSION = 1
 SPAWN_KEY = 14
 """First spawn-key word of every family generator (issue 14); keeps them apart from the plant's
 own streams (noise: ``SeedSequence(seed)`` spawned; as built: spawn_key (13,))."""
-DEFAULT_BASE = pathlib.Path(__file__).resolve().parents[3] / "sdfc_sim" / "config" / "plants" / "twin_v0.yaml"
+_REPO = pathlib.Path(__file__).resolve().parents[3]
+DEFAULT_BASE = _REPO / "sdfc_sim" / "config" / "plants" / "twin_v0.yaml"
 
 # -- spreads: each a named constant with its physical reason --------------------------------------
 FRICTION_LEVEL = 0.20
@@ -229,8 +230,8 @@ def member_text(seed: int, base=None, spreads: Spreads = Spreads()) -> str:
     payload = payload_kg(seed, spreads)
     head = [
         f"# sdfc arm family v{FAMILY_VERSION}, member seed {int(seed)} (sdfc arm draw --seed {int(seed)}"
-        + ("" if base is None else f" --base {display_path(base_path)}") + ")",
-        f"# base: {display_path(base_path)} sha256 {sha}",
+        + ("" if base is None else f" --base {_shown(base_path)}") + ")",
+        f"# base: {_shown(base_path)} sha256 {sha}",
         f"# spreads: {', '.join(f'{k} {v!r}' for k, v in dataclasses.asdict(spreads).items())}",
         f"# payload on link 7: {payload!r} kg (in plant.joints.{j7}.link_mass_offset_kg); as built: explicit "
         "offsets from the MJCF, the base's tolerance draws off",
@@ -240,6 +241,16 @@ def member_text(seed: int, base=None, spreads: Spreads = Spreads()) -> str:
     body = yaml.safe_dump({ROS_NODE_KEY: {"ros__parameters": {"plant": member}}}, sort_keys=False,
                           default_flow_style=False)
     return "\n".join(head) + "\n" + body
+
+
+def _shown(path: pathlib.Path) -> str:
+    """``path`` for a member's header, the same from any working directory: relative to the
+    source tree's root when inside it, else absolute."""
+    p = path.resolve()
+    try:
+        return str(p.relative_to(_REPO))
+    except ValueError:
+        return str(p)
 
 
 def payload_kg(seed: int, spreads: Spreads = Spreads()) -> float:
