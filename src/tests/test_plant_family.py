@@ -200,3 +200,14 @@ def test_cli_draw_refuses_a_missing_base(tmp_path, capsys):
     assert "plant file not found" in _refused(
         ["arm", "draw", "--seed", "1", "--base", str(tmp_path / "no.yaml"), "--out", str(out)], capsys)
     assert not out.exists()
+
+
+def test_the_motor_unit_ratios_reach_the_plant_motor():
+    p = PlantParams.load().with_overrides({"joints": {"J2": {"torque_constant_ratio": 1.05, "resistance_ratio": 0.9}}})
+    plant, nominal = ArmPlant(p, kernel="python"), ArmPlant(PlantParams.load(), kernel="python")
+    jp = p.joints[1]
+    assert plant.motors[1].k_t == jp.spec.k_t * 1.05 and plant.motors[1].resistance_ohm == jp.motor.resistance_ohm * 0.9
+    assert plant._step_consts[1][11] == pytest.approx(1.05 * nominal._step_consts[1][11], rel=1e-12)   # (M3)
+    assert plant.motors[0].k_t == nominal.motors[0].k_t == p.joints[0].spec.k_t   # ratio 1: Table 2's float
+    with pytest.raises(ConfigError, match=r"plant\.joints\.J2\.torque_constant_ratio: must be <= 1\.2"):
+        PlantParams.load().with_overrides({"joints": {"J2": {"torque_constant_ratio": 1.3}}})
