@@ -114,7 +114,9 @@ def test_dynamics_at_50_hz_in_sim_time_and_goal_moves_setpoints(graph):
                 assert time.monotonic() < deadline, f"timed out waiting for {what}"
                 ex.spin_once(timeout_sec=0.01)
 
-        spin_until(lambda: (pub_frames.get_subscription_count() and pub_js.get_subscription_count()
+        # /joint_states: kinematics and trajectory (the action's "actual") both listen; wait for both, or
+        # the tick-0 joint state can reach only the trajectory node and dynamics(0) never comes
+        spin_until(lambda: (pub_frames.get_subscription_count() and pub_js.get_subscription_count() >= 2
                             and pub_goal.get_subscription_count() and pub_clock.get_subscription_count() >= 2
                             and all(s.get_publisher_count() for s in subs)), "discovery", 60.0)
         pose_sent = {}
