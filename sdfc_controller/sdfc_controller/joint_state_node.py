@@ -3,7 +3,10 @@
 Subscribes ``/sdfc/bus/driver_state`` (from one or several driver nodes, each carrying some
 joints), aggregates the records of each tick until all 7 joints are present and, every
 ``publish_every_ticks`` ticks, publishes ``/joint_states`` (sensor_msgs/JointState, names
-J1..J7, header.stamp = tick * 1 ms):
+J1..J7, header.stamp = tick * 1 ms). A joint that sends a later tick while an older one still
+lacks it (its driver restarted, or skipped the tick) completes the older tick with that later
+record, counted as ``filled_from_later``: in lock-step the other drivers wait for the dynamics of
+that older tick, and the graph would stall on a record that can never come:
 
 * position = the Hall-based joint angle q_hall [rad] (what the hardware gives),
 * velocity = the firmware's filtered velocity [rad/s],
@@ -73,6 +76,7 @@ class JointStateNode(Node):
         self._last_complete: int | None = None
         self.dropped_ticks = 0
         self.restarts = 0   # simulator resets seen (the tick went back)
+        self.filled_from_later = 0   # joint records of a tick taken from the joint's next state (a driver restarted)
         self._last_msg = None      # the newest /joint_states, re-sent when a held graph repeats its tick
         self._last_resend = 0.0
         self.published = 0
@@ -133,6 +137,16 @@ class JointStateNode(Node):
                         self._last_resend = now
                         self._pub.publish(self._last_msg)
                 return  # late records of a tick already published or dropped
+        # a driver restarted mid-run: its first state is for a tick after one it never ran, which the
+        # others' lock-step waits on (via dynamics); complete such an older tick with this record
+        for older in sorted(t for t in self._open if t < tick):
+            recs = self._open[older]
+            for s in states:
+                if 0 <= s.joint_index < len(self._joints) and s.joint_index not in recs:
+                    recs[s.joint_index] = s
+                    self.filled_from_later += 1
+            if len(recs) == len(self._joints):
+                self._complete(older, recs)
         records = self._open.setdefault(tick, {})
         for s in states:
             if not 0 <= s.joint_index < len(self._joints):
@@ -178,7 +192,8 @@ class JointStateNode(Node):
             level, message = DiagnosticStatus.OK, f"{completed} ticks complete in the last period"
         values = (("last_tick", self._last_complete), ("published", self.published),
                   ("dropped_ticks", self.dropped_ticks), ("open_ticks", len(self._open)),
-                  ("bad_frames", self.bad_frames), ("publish_every_ticks", self._every))
+                  ("bad_frames", self.bad_frames), ("publish_every_ticks", self._every),
+                  ("filled_from_later", self.filled_from_later))
         st = DiagnosticStatus(level=level, name="sdfc_controller: joint states", hardware_id="sdfc_arm",
                               message=message, values=[KeyValue(key=k, value=str(v)) for k, v in values])
         self._pub_diag.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st]))

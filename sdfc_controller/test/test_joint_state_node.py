@@ -50,7 +50,7 @@ def test_aggregates_two_drivers_per_tick_and_publishes_every_n(rig, setup):
     motors = description.load_motors()
     for k in range(0, 31):
         if k == 20:
-            send(pub, k, [0, 1, 2, 3])          # tick 20 never completes: no message for it
+            send(pub, k, [0, 1, 2, 3])          # joints 4-6 skip tick 20 (their driver restarted):
         elif k % 2:
             send(pub, k, [4, 5, 6]), send(pub, k, [0, 1, 2, 3])
         else:
@@ -58,14 +58,18 @@ def test_aggregates_two_drivers_per_tick_and_publishes_every_n(rig, setup):
         rig.spin_for(0.005)  # keep within the subscription's queue depth
     rig.spin_until(lambda: len(got) >= 3 and got[-1].header.stamp.nanosec == 30_000_000, 5.0, "/joint_states")
     ticks = [m.header.stamp.sec * 1000 + m.header.stamp.nanosec // 1_000_000 for m in got]
-    assert ticks == [0, 10, 30]
+    # tick 20 is completed with their next records (tick 21) instead of stalling the graph
+    assert ticks == [0, 10, 20, 30]
+    assert list(got[2].position[4:]) == [state(j, 21).q_hall_rad for j in (4, 5, 6)]
+    assert list(got[2].position[:4]) == [state(j, 20).q_hall_rad for j in (0, 1, 2, 3)]
+    assert node.filled_from_later == 3
     m = got[1]
     assert list(m.name) == list(description.JOINTS)
     for j, name in enumerate(description.JOINTS):
         s = state(j, 10)
         assert m.position[j] == s.q_hall_rad and m.velocity[j] == s.qd_filtered_rad_s
         assert m.effort[j] == pytest.approx(motors[name].k_t * motors[name].gear_ratio * s.i_total_a, rel=1e-15)
-    assert node.dropped_ticks == 1
+    assert node.dropped_ticks == 0
 
 
 def test_publish_every_must_divide_the_kinematics_period(rig, setup):

@@ -479,7 +479,9 @@ class DriverNode(Node):
     def _after_tick(self, k: int, states, setpoints) -> None:
         """Driver state every state_every_ticks and on the kinematics grid; telemetry batches."""
         post = False
-        if k % self._state_every == 0 or k % bus.KINEMATICS_PERIOD_TICKS == 0:
+        # (and on the first tick after joining a running arm: the others may wait in lock-step for the
+        # dynamics of the tick before it, which joint_state_node completes with this record)
+        if k % self._state_every == 0 or k % bus.KINEMATICS_PERIOD_TICKS == 0 or k == self._epoch_first_tick:
             self._last_state = bus.pack_driver_state(k, states)
             self._last_state_sent = time.monotonic()
             self._outbox.append(("state", self._last_state))
