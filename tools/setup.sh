@@ -2,7 +2,7 @@
 # One-time set-up, idempotent and fast when already done.
 #   - finds CPython 3.12 (the ROS 2 Jazzy wheels need it)
 #   - creates .venv and installs the pinned dependencies (requirements.txt + requirements.lock)
-#   - installs the ROS-free core library (src/) in editable mode, compiles the plant kernel
+#   - installs the ROS-free core library (src/) in editable mode, compiles the plant and firmware kernels
 #   - generates and compiles the interface packages under interfaces/ (control_msgs, tf2_msgs, sdfc_msgs)
 #     into .venv with tools/build_interfaces.py (cached: re-run on every set-up, < 1 s when current)
 #   - builds the ament_python packages with colcon into install/
@@ -54,6 +54,10 @@ echo "sdfc setup: installing pinned dependencies (first time: a few minutes, ~90
 # when the source or a dependency changes.
 echo "sdfc setup: compiling the plant kernel"
 "$VENV/bin/python" -m sdfc.plant.kernel build --quiet || echo "sdfc setup: plant kernel not built; the plant will use its Python path" >&2
+# the joint firmware's compiled port (src/sdfc/firmware/kernel.py); without it the drivers run the
+# Python JointFirmware (same results, slower), so this never fails the set-up either
+echo "sdfc setup: compiling the firmware kernel"
+"$VENV/bin/python" -m sdfc.firmware.kernel build --quiet || echo "sdfc setup: firmware kernel not built; the drivers will use the Python firmware" >&2
 
 # control_msgs, tf2_msgs, sdfc_msgs (not on the package index): generated from interfaces/ and compiled
 # into .venv with the rosidl generator wheels; needs a C/C++ compiler (a clear message if not)

@@ -75,20 +75,15 @@ process the way MuJoCo's default handler does, where the Python binding raises
 from __future__ import annotations
 
 import argparse
-import hashlib
-import importlib.machinery
-import importlib.util
 import os
-import shlex
-import shutil
-import subprocess
 import sys
-import sysconfig
 import warnings
 from pathlib import Path
 
 import mujoco
 
+from sdfc import cbuild
+from sdfc.cbuild import KernelUnavailable  # noqa: F401 - the kernel's error, raised and caught by name here
 from sdfc.errors import ConfigError
 
 SOURCE = Path(__file__).with_name("_kernel.c")
@@ -97,12 +92,7 @@ ENV_CHOICE = "SDFC_PLANT_KERNEL"
 ENV_DIR = "SDFC_PLANT_KERNEL_DIR"
 CHOICES = ("auto", "compiled", "python")
 # bit-exactness depends on these: no FMA contraction, no fast-math, no -march (see module docstring)
-CFLAGS = ("-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-strict-aliasing", "-fPIC", "-shared", "-Wall")
-
-
-class KernelUnavailable(RuntimeError):
-    """The compiled kernel cannot be built or loaded here (the message says why)."""
-
+CFLAGS = cbuild.CFLAGS
 
 _module = None            # the loaded extension module
 _failure: str | None = None   # why it could not be loaded (remembered: one attempt per process)
@@ -110,7 +100,7 @@ _warned = False
 
 
 def _compiler() -> list[str]:
-    return shlex.split(os.environ.get("CC") or "gcc")
+    return cbuild.compiler()
 
 
 def _mujoco_dir() -> Path:
@@ -131,81 +121,39 @@ def _mujoco_library() -> Path:
 
 def cache_key() -> str:
     """Hash of everything the shared object depends on (source, flags, Python ABI, MuJoCo)."""
-    h = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), "\0".join(CFLAGS).encode(), " ".join(_compiler()).encode(),
-                 sys.version.encode(), str(sysconfig.get_config_var("EXT_SUFFIX")).encode(),
-                 mujoco.__version__.encode(), str(_mujoco_dir()).encode()):
-        h.update(part)
-        h.update(b"\0")
-    return h.hexdigest()[:20]
+    return cbuild.digest([SOURCE.read_bytes(), *cbuild.python_key_parts(), mujoco.__version__, str(_mujoco_dir())])
 
 
 def _file_name() -> str:
-    return f"_ckernel-{cache_key()}{sysconfig.get_config_var('EXT_SUFFIX') or '.so'}"
+    return f"_ckernel-{cache_key()}{cbuild.ext_suffix()}"
 
 
 def cache_dirs() -> list[Path]:
     """Where the shared object is looked for, first writable one built into."""
-    if os.environ.get(ENV_DIR):
-        return [Path(os.environ[ENV_DIR])]
-    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return [Path(__file__).with_name("_compiled"), Path(xdg) / "sdfc" / "plant-kernel"]
+    return cbuild.cache_dirs(Path(__file__).parent, ENV_DIR, "plant-kernel")
 
 
 def find() -> Path | None:
     """The cached shared object for the current source and dependencies, if built."""
-    name = _file_name()
-    for d in cache_dirs():
-        if (d / name).is_file():
-            return d / name
-    return None
+    return cbuild.find(_file_name(), cache_dirs())
 
 
 def build(force: bool = False, verbose: bool = False) -> Path:
     """Compile ``_kernel.c`` into the cache (unless already there); return the shared object."""
     if not force and (path := find()) is not None:
         return path
-    cc = _compiler()
-    if not cc or shutil.which(cc[0]) is None:
-        raise KernelUnavailable(f"no C compiler: {cc[0] if cc else '$CC'!r} not found (install gcc)")
-    py_include = Path(sysconfig.get_paths()["include"])
-    if not (py_include / "Python.h").is_file():
-        raise KernelUnavailable(f"no Python headers: {py_include / 'Python.h'} missing")
+    cc = cbuild.check_compiler()
+    py_include = cbuild.python_include()
     mj_include = _mujoco_dir() / "include"
     if not (mj_include / "mujoco" / "mujoco.h").is_file():
         raise KernelUnavailable(f"no MuJoCo headers: {mj_include / 'mujoco' / 'mujoco.h'} missing")
     lib = _mujoco_library()
-    name = _file_name()
-    errors = []
-    for d in cache_dirs():
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            tmp = d / f".{name}.{os.getpid()}.tmp"
-            tmp.touch()
-        except OSError as exc:
-            errors.append(f"{d}: {exc}")
-            continue
-        cmd = [*cc, *CFLAGS, f"-I{py_include}", f"-I{mj_include}", str(SOURCE), "-o", str(tmp),
-               f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}", "-lm"]
-        if verbose:
-            print(" ".join(shlex.quote(c) for c in cmd))
-        try:
-            run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            tmp.unlink(missing_ok=True)
-            raise KernelUnavailable(f"compiler failed to run: {exc}") from exc
-        if run.returncode != 0:
-            tmp.unlink(missing_ok=True)
-            raise KernelUnavailable(f"compilation failed ({' '.join(cmd[:1])} exit {run.returncode}):\n"
-                                    f"{run.stderr.strip()[-2000:]}")
-        if verbose and run.stderr.strip():
-            print(run.stderr.strip())
-        os.replace(tmp, d / name)   # atomic: concurrent builders each install a complete file
-        for old in d.glob("_ckernel-*"):   # builds of earlier sources / dependencies
-            if old.name != name:
-                old.unlink(missing_ok=True)
-        return d / name
-    raise KernelUnavailable("no writable cache directory: " + "; ".join(errors))
+
+    def command(out: Path) -> list[str]:
+        return [*cc, *CFLAGS, f"-I{py_include}", f"-I{mj_include}", str(SOURCE), "-o", str(out),
+                f"-L{lib.parent}", f"-l:{lib.name}", f"-Wl,-rpath,{lib.parent}", "-lm"]
+
+    return cbuild.compile_into_cache(cache_dirs(), _file_name(), "_ckernel-*", command, verbose)
 
 
 def load():
@@ -218,10 +166,7 @@ def load():
         raise KernelUnavailable(_failure)
     try:
         path = build()
-        loader = importlib.machinery.ExtensionFileLoader(MODULE, str(path))
-        spec = importlib.util.spec_from_file_location(MODULE, str(path), loader=loader)
-        module = importlib.util.module_from_spec(spec)
-        loader.exec_module(module)
+        module = cbuild.load_extension(MODULE, path)
         linked = module.mujoco_version()[0]
         if linked != mujoco.mj_version():
             raise KernelUnavailable(f"{path} is linked to MuJoCo {linked}, the bindings are {mujoco.mj_version()}")
