@@ -66,7 +66,7 @@ class Session:
 
     def __post_init__(self):
         from sdfc.firmware import config as fw_config
-        from sdfc.firmware.joint_firmware import JointFirmware
+        from sdfc.firmware.kernel import make_firmware
         from sdfc.plant.arm import ArmPlant
         from sdfc import urdf
 
@@ -90,7 +90,7 @@ class Session:
             if not compensators.sdfc_enabled(self.compensator):
                 over["sdfc_enabled"] = False
             cfg = fw_config.load(name, overrides=over, gains_path=gains)
-            fw = JointFirmware(cfg)
+            fw = make_firmware(cfg)   # compiled when available (bit-identical to JointFirmware)
             fw.home(q0[j], frames[j].hall_code)
             self.firmwares.append(fw)
         chain = urdf.load_chain(description.urdf_path())

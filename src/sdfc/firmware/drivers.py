@@ -9,15 +9,19 @@ from typing import Sequence
 
 from sdfc import bus
 from sdfc.firmware.config import FirmwareConfig
-from sdfc.firmware.joint_firmware import JointFirmware
+from sdfc.firmware.kernel import make_firmware
 
 
 class LocalDrivers:
-    """JointFirmware per owned joint; ``joint_indices`` are positions 0..6 in the bus arrays."""
+    """One firmware per owned joint; ``joint_indices`` are positions 0..6 in the bus arrays.
 
-    def __init__(self, configs: dict[int, FirmwareConfig]):
+    The firmware is the compiled port when it is available (:func:`sdfc.firmware.kernel.make_firmware`,
+    ``$SDFC_FIRMWARE_KERNEL``; bit-identical to JointFirmware), else JointFirmware.
+    """
+
+    def __init__(self, configs: dict[int, FirmwareConfig], kernel: str | None = None):
         self.joint_indices = sorted(configs)
-        self.firmware = {j: JointFirmware(configs[j]) for j in self.joint_indices}
+        self.firmware = {j: make_firmware(configs[j], kernel) for j in self.joint_indices}
         self.homed = False
 
     def home(self, q0: Sequence[float], hall_codes: Sequence[int]) -> None:
