@@ -1,12 +1,14 @@
 """Benchmark: firmware cost per joint per tick [us] against the paper's 1 ms interrupt budget.
 
-    sdfc bench firmware [--ticks N] [--joints J1,J2,...]
+    sdfc bench firmware [--ticks N] [--joints J1,J2,...] [--kernel both|python|compiled]
     python -m sdfc.benchmarks.firmware --ticks 20000
 
-Each joint's JointFirmware runs N ticks of a 60 deg/s move (Hall codes from the INTERFACES.md
+Each joint's firmware runs N ticks of a 60 deg/s move (Hall codes from the INTERFACES.md
 geometry, a current magnitude, setpoints every tick, M_k/G_k every 20 ticks), once with each
-current-sign method. Also timed: one board's SPI exchange (encode command, emulated board with
-two firmware ticks, decode state). Prints mean and per-call p50/p99/max; asserts nothing.
+current-sign method, with each kernel: the Python JointFirmware and the compiled port
+(sdfc.firmware.kernel, bit-identical; the cost includes the call from Python and the TickOutput
+it returns). Also timed: one board's SPI exchange (encode command, emulated board with two
+firmware ticks, decode state). Prints mean and per-call p50/p99/max; asserts nothing.
 """
 from __future__ import annotations
 
@@ -16,7 +18,8 @@ import statistics
 import time
 
 from sdfc.description import JOINTS
-from sdfc.firmware import JointFirmware, load
+from sdfc.firmware import load
+from sdfc.firmware import kernel as fw_kernel
 from sdfc.firmware.hall import CODE_OF_SECTOR
 
 BUDGET_US = 1000.0
@@ -36,9 +39,10 @@ def _inputs(cfg, n):
     return rows
 
 
-def bench_joint(joint: str, n: int, method: str) -> dict:
+def bench_joint(joint: str, n: int, method: str, kernel: str = "python") -> dict:
+    """Mean and per-call p50/p99/max [us] of one joint's firmware tick (``kernel``: python | compiled)."""
     cfg = load(joint, {"current_sign_method": method})
-    fw = JointFirmware(cfg)
+    fw = fw_kernel.make_firmware(cfg, kernel)
     rows = _inputs(cfg, n)
     fw.home(0.0, rows[0][0])
     tick, set_dyn = fw.tick, fw.set_dynamics
@@ -48,7 +52,7 @@ def bench_joint(joint: str, n: int, method: str) -> dict:
             set_dyn(30, -40)
         tick(c, i, q, qd, qdd)
     mean_us = (time.perf_counter() - t0) / n * 1e6
-    fw2 = JointFirmware(cfg)
+    fw2 = fw_kernel.make_firmware(cfg, kernel)
     fw2.home(0.0, rows[0][0])
     per = []
     clock = time.perf_counter_ns
@@ -60,13 +64,14 @@ def bench_joint(joint: str, n: int, method: str) -> dict:
     return {"mean": mean_us, "p50": per[len(per) // 2], "p99": per[int(0.99 * len(per))], "max": per[-1]}
 
 
-def mean_us_per_joint_tick(ticks: int = 5000, joints=JOINTS, method: str | None = None) -> float:
+def mean_us_per_joint_tick(ticks: int = 5000, joints=JOINTS, method: str | None = None,
+                           kernel: str = "python") -> float:
     """Mean firmware cost [us] per joint per tick over ``joints`` (``method`` None: each joint's
     configured current-sign method, what the drivers run), for ``sdfc bench``."""
     means = []
     for j in joints:
         cfg_method = method or load(j).current_sign_method
-        means.append(bench_joint(j, ticks, cfg_method)["mean"])
+        means.append(bench_joint(j, ticks, cfg_method, kernel)["mean"])
     return statistics.mean(means)
 
 
@@ -104,23 +109,36 @@ def bench_board(n: int) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="sdfc bench firmware", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--ticks", type=int, default=20000, help="ticks per joint and method (default 20000)")
+    p.add_argument("--ticks", type=int, default=20000, help="ticks per joint, method and kernel (default 20000)")
     p.add_argument("--joints", default=",".join(JOINTS), help="comma-separated joints (default all)")
+    p.add_argument("--kernel", choices=("both", "python", "compiled"), default="both",
+                   help="which firmware to time (default both)")
     args = p.parse_args(argv)
     joints = [j.strip() for j in args.joints.split(",") if j.strip()]
+    kernels = ["python", "compiled"] if args.kernel == "both" else [args.kernel]
+    if "compiled" in kernels:
+        try:
+            fw_kernel.load()
+        except fw_kernel.KernelUnavailable as exc:
+            print(f"compiled firmware unavailable ({exc}); timing the Python one only")
+            kernels = [k for k in kernels if k != "compiled"] or ["python"]
     print(f"firmware cost per joint per tick, {args.ticks} ticks of a 60 deg/s move; budget {BUDGET_US:.0f} us")
-    print(f"{'joint':5} {'sign':8} {'mean us':>8} {'p50 us':>7} {'p99 us':>7} {'max us':>8} {'% budget':>8}")
-    means = []
+    print(f"{'joint':5} {'sign':8} {'kernel':8} {'mean us':>8} {'p50 us':>7} {'p99 us':>7} {'max us':>8} {'% budget':>8}")
+    means = {k: [] for k in kernels}
     for j in joints:
         for method in ("model", "voltage"):
-            r = bench_joint(j, args.ticks, method)
-            means.append(r["mean"])
-            print(f"{j:5} {method:8} {r['mean']:8.2f} {r['p50']:7.2f} {r['p99']:7.2f} {r['max']:8.1f} "
-                  f"{100 * r['mean'] / BUDGET_US:7.2f}%")
-    print(f"all joints: mean {statistics.mean(means):.2f} us per joint per tick; 7 joints in one process "
-          f"~{7 * statistics.mean(means):.0f} us per tick")
+            for kernel in kernels:
+                r = bench_joint(j, args.ticks, method, kernel)
+                means[kernel].append(r["mean"])
+                print(f"{j:5} {method:8} {kernel:8} {r['mean']:8.2f} {r['p50']:7.2f} {r['p99']:7.2f} {r['max']:8.1f} "
+                      f"{100 * r['mean'] / BUDGET_US:7.2f}%")
+    for kernel in kernels:
+        m = statistics.mean(means[kernel])
+        print(f"all joints, {kernel}: mean {m:.2f} us per joint per tick; 7 joints in one process ~{7 * m:.0f} us per tick")
+    if len(kernels) == 2:
+        print(f"compiled / python: {statistics.mean(means['compiled']) / statistics.mean(means['python']):.3f}")
     b = bench_board(max(1000, args.ticks // 4))
-    print(f"one board (2 joints) over the emulated SPI link: {b['board_tick']:.2f} us per tick "
+    print(f"one board (2 joints, Python firmware) over the emulated SPI link: {b['board_tick']:.2f} us per tick "
           f"(codec encode+decode of both frames: {b['codec_round_trips']:.2f} us)")
     return 0
 

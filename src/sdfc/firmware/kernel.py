@@ -1,16 +1,19 @@
 """The compiled joint firmware: build, cache, load, choose (:func:`make_firmware`).
 
 Why compiled: one joint's 1 ms interrupt (:class:`sdfc.firmware.joint_firmware.JointFirmware.tick`)
-costs ~20-30 us of Python per joint tick, ~150-200 us per arm tick for seven joints, all under
-the GIL. A driver's 1 kHz loop should run the firmware without the GIL (the other threads of the
+costs 6-9 us of Python per joint tick (``sdfc bench firmware``; ~50 us per arm tick for seven
+joints, 3x that on a loaded machine), all under the GIL; the compiled tick 0.3-0.7 us, called from
+Python and returning its TickOutput. A driver's 1 kHz loop should run the firmware without the GIL (the other threads of the
 driver node keep running), and the in-process harness (experiments, LocalDrivers) gets faster.
 ``_firmware.c`` (a CPython extension module, our own code) is the whole firmware in C: the plain
 C API of ``_firmware.h`` (``sdfc_fw_tick`` etc., no Python objects, which ``_driver_loop.c`` calls
 when it is there) plus the type ``sdfc.firmware._cfirmware.Firmware``, a drop-in for JointFirmware
 (same constructor, ``tick`` signature and defaults, ``home``, ``set_dynamics``, ``reset``,
 ``configure``, ``counters`` and the attributes other code reads; it returns real ``TickOutput``
-dataclass instances, their slots filled directly, which is cheaper than running the dataclass'
-``__init__``).
+dataclass instances, their slots filled directly: running the dataclass' ``__init__`` alone costs
+~0.38 us, as much as the whole compiled tick with the direct fill (~0.42 us), and a C type of its
+own would save only the eleven number objects while no longer being a TickOutput for isinstance,
+``==`` with the reference's outputs, dataclasses.asdict and repr).
 
 What is compiled: everything of one tick: Hall decoding and edge velocity (hall.py), the adaptive
 LPFs (lpf.py), the current sign (current_sign.py, all three methods, the winding observer), the PIs
