@@ -43,6 +43,7 @@ from sdfc.process_guard import bounded_teardown, shutting_down
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
 from sdfc.firmware import config as fw_config
+from sdfc.firmware import tick_loop
 from sdfc.firmware.drivers import LocalDrivers
 from sdfc.firmware.lockstep import TickGate
 from sdfc.firmware.status import Fault, Status
@@ -161,6 +162,9 @@ class DriverNode(Node):
             raise ConfigError("current_feedforward: true needs wiring 'dds' (the model compensator's feedforward "
                               "is a per-tick message; the shared-memory wiring carries only the motors' wires)")
         self._backend_lock = threading.RLock()     # backend: tick thread vs parameters, services, diagnostics
+        self.tick_loop, self._tick_loop_reason = (
+            tick_loop.choose(g("tick_loop").value, self.backend_name, self.wiring) if self.wiring == "shm"
+            else ("python", f"wiring {self.wiring}"))
         self.backend = self._make_backend()
         self._zero_feedforward = {j: 0.0 for j in self.backend.joint_indices}
         self.gate = TickGate(wait_for_dynamics=g("wait_for_dynamics").value,
@@ -206,7 +210,8 @@ class DriverNode(Node):
             self._start_shm(qos)
         self.get_logger().info(f"driving {', '.join(self.joint_names)} with backend '{self.backend_name}', "
                                f"wiring {self.wiring}" +
-                               (f" {self._harness_name!r}" if self.wiring == "shm" else "") +
+                               (f" {self._harness_name!r}, tick loop {self.tick_loop} ({self._tick_loop_reason})"
+                                if self.wiring == "shm" else "") +
                                (f", current feedforward from {bus.TOPIC_FEEDFORWARD}" if self.current_feedforward else ""))
         if self._tick_thread is not None:
             self._tick_thread.start()
@@ -223,7 +228,12 @@ class DriverNode(Node):
         self._rt_priority = g("realtime_priority").value
         self._debug_delay_s = g("debug_tick_delay_us").value * 1e-6
         self._lockstep_warn_s = g("lockstep_timeout_s").value
-        self.plans = plan.PlanBuffer(self._q0)
+        self._cloop = None
+        if self.tick_loop == "compiled":     # the C loop owns the plans, the dynamics and the firmware's lock
+            fws = [self.backend.firmware[j] for j in self.backend.joint_indices]
+            self._cloop = self._make_cloop(fws)
+            self._backend_lock = self._cloop
+        self.plans = self._new_plans(self._q0)
         self._rejoin_wait_s = g("rejoin_wait_s").value
         self._epoch_first_tick = 0           # the first tick this driver ran in the current epoch
         self._last_joint_states = None       # (tick, {name: position rad}) of the newest /joint_states
@@ -262,7 +272,27 @@ class DriverNode(Node):
         self.epochs_seen = 0
         self.sched = "default scheduler"
         self.lateness = wiring.LatenessStats()
-        self._tick_thread = threading.Thread(target=self._shm_loop, name="driver_wiring", daemon=True)
+        self._output_thread = None
+        if self._cloop is not None:
+            self._tick_thread = threading.Thread(target=self._compiled_loop, name="driver_wiring", daemon=True)
+            self._output_thread = threading.Thread(target=self._output_loop, name="driver_output", daemon=True)
+        else:
+            self._tick_thread = threading.Thread(target=self._shm_loop, name="driver_wiring", daemon=True)
+
+    def _make_cloop(self, firmware):
+        from sdfc.firmware import kernel
+
+        loop = kernel.load().DriverLoop(firmware, list(self._q0), state_every=self._state_every,
+                                        kinematics_period=bus.KINEMATICS_PERIOD_TICKS,
+                                        wait_for_dynamics=bool(self.gate.wait_for_dynamics))
+        loop.configure(debug_delay_ns=int(round(self._debug_delay_s * 1e9)))
+        return loop
+
+    def _new_plans(self, q_initial):
+        """A plan buffer holding ``q_initial`` [rad]: the C loop's own, or a PlanBuffer."""
+        if self._cloop is not None:
+            return tick_loop.CompiledPlans(self._cloop, q_initial)
+        return plan.PlanBuffer(q_initial)
 
     def _on_plan(self, msg: Float64MultiArray) -> None:
         try:
@@ -281,6 +311,10 @@ class DriverNode(Node):
             tick, M_k, G_k, _q = bus.unpack_dynamics(bus_messages.array_of_msg("dynamics", msg))
         except FrameError as exc:
             self._bad(exc)
+            return
+        if self._cloop is not None:
+            if not self._cloop.push_dynamics(tick, M_k, G_k):
+                self.gate.duplicates += 1
             return
         with self._dyn_cv:
             if tick > self._dyn_applied and tick not in self._dyn:
@@ -335,19 +369,9 @@ class DriverNode(Node):
         try:
             while not self._stop.is_set():
                 if drv is None:
-                    try:
-                        drv = wiring.HarnessDriver.attach(self._harness_name, idx, timeout_s=0.5)
-                    except WiringTimeout:
-                        if not waiting_logged:
-                            waiting_logged = True
-                            self._outbox.append(("log", f"waiting for the simulator's wiring harness "
-                                                 f"{self._harness_name!r}"))
-                            self._outbox_guard.trigger()
+                    drv, waiting_logged = self._attach_harness(idx, waiting_logged)
+                    if drv is None:
                         continue
-                    self.harness_driver = drv
-                    self._outbox.append(("log", f"attached to wiring harness {self._harness_name!r} for "
-                                         f"{', '.join(self.joint_names)}"))
-                    self._outbox_guard.trigger()
                 f = drv.wait_frame(timeout_s=0.02)
                 if f is None:
                     if self._batch:                      # idle (a held or paused sim): flush what we have
@@ -405,6 +429,142 @@ class DriverNode(Node):
             if drv is not None:
                 drv.close()
 
+    def _attach_harness(self, idx, waiting_logged: bool):
+        """(tick thread) HarnessDriver.attach for up to 0.5 s; (driver or None, waiting_logged)."""
+        try:
+            drv = wiring.HarnessDriver.attach(self._harness_name, idx, timeout_s=0.5)
+        except WiringTimeout:
+            if not waiting_logged:
+                self._outbox.append(("log", f"waiting for the simulator's wiring harness {self._harness_name!r}"))
+                self._outbox_guard.trigger()
+            return None, True
+        self.harness_driver = drv
+        self._outbox.append(("log", f"attached to wiring harness {self._harness_name!r} for "
+                             f"{', '.join(self.joint_names)}"))
+        self._outbox_guard.trigger()
+        return drv, waiting_logged
+
+    def _cloop_attach(self, drv) -> None:
+        self._cloop.attach(drv.name, list(drv._idx), drv.n_joints, drv._slice_s, drv._instance)
+
+    def _compiled_loop(self) -> None:
+        """The tick thread with ``tick_loop: compiled``: ``DriverLoop.run`` ticks in C without the GIL and
+        returns only for what needs Python (the events below); ``_output_loop`` publishes its rows.
+        The same protocol as :meth:`_shm_loop`, which stays the reference."""
+        loop = self._cloop
+        idx = self.backend.joint_indices
+        waiting_logged = False
+        drv = None
+        self._output_thread.start()
+        try:
+            while not self._stop.is_set():
+                if drv is None:
+                    drv, waiting_logged = self._attach_harness(idx, waiting_logged)
+                    if drv is None:
+                        continue
+                    self._cloop_attach(drv)
+                ev = loop.run(0.02)
+                kind = ev[0]
+                if kind == "idle":
+                    now = time.monotonic()
+                    if self._last_state is not None and now - self._last_state_sent > 0.1:
+                        self._last_state_sent = now      # repeat our state for nodes that matched late
+                        self._outbox.append(("state", self._last_state))
+                        self._outbox_guard.trigger()
+                elif kind in ("sim_gone", "not_attached"):
+                    loop.detach()                        # follow the sim: re-attach when a new one is there
+                    drv._disconnect(release=False)
+                    while not self._stop.is_set():
+                        try:
+                            if drv._try_open():
+                                drv.reattaches += 1
+                                self._cloop_attach(drv)
+                                break
+                        except WiringError:
+                            pass
+                        time.sleep(0.02)
+                elif kind == "realtime":
+                    self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
+                                  else "default scheduler (realtime_priority 0)")
+                    self._outbox.append(("log", f"real-time ticks: {self.sched} (compiled tick loop)"))
+                    self._outbox_guard.trigger()
+                elif kind == "new_epoch":
+                    self._new_epoch(ev[2], ev[1])
+                elif kind == "dyn_wait":
+                    k, waited = ev[1], ev[2]
+                    if self._last_state is not None and int(self._last_state[0]) == k - 1 and \
+                            round(waited / 0.05) % 2 == 0:
+                        self._outbox.append(("state", self._last_state))   # every 0.1 s (see _take_dynamics_shm)
+                        self._outbox_guard.trigger()
+                    if round(waited / 0.05) % max(1, round(self._lockstep_warn_s / 0.05)) == 0:
+                        self._outbox.append(("warn", f"tick {k}: still waiting for dynamics({k - 1}) from "
+                                             f"the kinematics node after {waited:.1f} s"))
+                        self._outbox_guard.trigger()
+                elif kind == "stopped":
+                    break
+                elif kind == "tick_error":     # where the Python firmware raises (an overflowing setpoint)
+                    raise OverflowError(ev[1])
+        except Exception as exc:  # noqa: BLE001 (report, do not die silently)
+            if not self._stop.is_set():
+                self._outbox.append(("error", f"tick thread stopped: {type(exc).__name__}: {exc}"))
+                self._outbox_guard.trigger()
+                raise
+        finally:
+            loop.request_stop()
+            loop.detach()
+            if drv is not None:
+                drv.close()
+
+    def _output_loop(self) -> None:
+        """(plain thread, compiled tick loop) The loop's rows -> driver state, telemetry batches,
+        lateness statistics, fault log lines; what :meth:`_after_tick` and :meth:`_tick_core` do
+        after each tick of the Python loop."""
+        loop = self._cloop
+        idx = self.backend.joint_indices
+        width = loop.row_width
+        batch, epoch = [], None
+        try:
+            while not self._stop.is_set():
+                buf = loop.drain(0.02)
+                post = False
+                if not buf:
+                    if batch:                            # idle (a held or paused sim): flush what we have
+                        self._outbox.append(("telemetry", batch))
+                        batch = []
+                        self._outbox_guard.trigger()
+                    continue
+                for row in tick_loop.rows(buf, width):
+                    k = row.tick
+                    if row.epoch != epoch:
+                        if batch:
+                            self._outbox.append(("telemetry", batch))
+                            batch = []
+                        epoch = row.epoch
+                    if row.flags & tick_loop.ROW_REALTIME:
+                        self.lateness.record(row.lateness_ns)
+                    self.ticks_done += 1
+                    self.last_tick = k
+                    if self._faulted or any(row.status(i) & _FAULT_BIT for i in range(len(idx))):
+                        self._track_faults(k, row.driver_states(idx))
+                    if row.flags & tick_loop.ROW_POST:
+                        self._last_state = row.driver_state_array(idx)
+                        self._last_state_sent = time.monotonic()
+                        self._outbox.append(("state", self._last_state))
+                        post = True
+                    if self._batch_ticks:
+                        batch.append(row.telemetry_row(idx))
+                        if len(batch) >= self._batch_ticks:
+                            self._outbox.append(("telemetry", batch))
+                            batch = []
+                            post = True
+                if post:
+                    self._outbox_guard.trigger()
+        except Exception as exc:  # noqa: BLE001
+            if not self._stop.is_set():
+                self._outbox.append(("error", f"output thread stopped: {type(exc).__name__}: {exc}"))
+                self._outbox_guard.trigger()
+                raise
+
     def _subscribe_joint_states(self) -> None:
         """(executor thread: a subscription is created or destroyed only between its waits) Subscribe
         /joint_states (transient local, depth 1) while ``_joint_states_wanted``, else drop it."""
@@ -459,13 +619,16 @@ class DriverNode(Node):
             if ref is None:
                 self.plans.reset()
             elif not self.plans.plans_received:   # no plan (yet): hold where the joints are
-                self.plans = plan.PlanBuffer(ref)
+                self.plans = self._new_plans(ref)
         if joined:
             where = (f"re-homing on /joint_states of tick {self._last_joint_states[0]}" if ref is not None else
                      f"no /joint_states within {self._rejoin_wait_s} s: homing on initial_keyframe")
             self._outbox.append(("warn", f"joined a running arm at tick {k} (driver restarted): {where}; "
                                          f"{self.plans.plans_received} plan(s) held"))
             self._outbox_guard.trigger()
+        if self._cloop is not None:
+            self._cloop.clear_dynamics()
+            self._cloop.set_home(list(self._home_ref))   # homed on this frame's Hall codes
         with self._dyn_cv:
             self._dyn.clear()
             self._dyn_applied = -1
@@ -590,6 +753,10 @@ class DriverNode(Node):
             "wiring shm: a driver whose first frame is mid-run (it was restarted) waits this long for the last "
             "/joint_states and the trajectory plans before it re-homes on them [s]; without them it homes on "
             "initial_keyframe", D, floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0)]))
+        self.declare_parameter("tick_loop", "auto", ro(
+            "wiring shm, backend sim: the 1 kHz loop: compiled (C, GIL-free: harness, plans, firmware; "
+            "sdfc.firmware.tick_loop) | python (the reference) | auto (compiled when it builds here; the "
+            "start-up line says which runs)", S, additional_constraints="one of: " + ", ".join(tick_loop.CHOICES)))
         self.declare_parameter("debug_tick_delay_us", 0.0, ro(
             "test only: sleep this long in every tick before answering, to make a deliberately slow driver [us]", D,
             floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)]))
@@ -629,6 +796,8 @@ class DriverNode(Node):
         for p in params:
             if p.name == "wait_for_dynamics":
                 self.gate.wait_for_dynamics = p.value
+                if getattr(self, "_cloop", None) is not None:
+                    self._cloop.configure(wait_for_dynamics=bool(p.value))
             elif p.name == "wait_for_setpoints":
                 self.gate.wait_for_setpoints = p.value
             elif p.name == "wait_for_feedforward":
@@ -645,6 +814,8 @@ class DriverNode(Node):
     # --- backend -----------------------------------------------------------------------------------
     def _make_backend(self):
         if self.backend_name == "sim":
+            if self.tick_loop == "compiled":
+                return LocalDrivers(self.configs, kernel="compiled")
             return LocalDrivers(self.configs)
         from sdfc.spi import codec
         from sdfc.spi.boards import BoardDrivers
@@ -865,7 +1036,11 @@ class DriverNode(Node):
 
     def _shm_diagnostics(self, j: int) -> dict:
         """wiring shm: harness, epoch, plans, lateness, and the sim's timing-fault counters of joint j."""
+        if self._cloop is not None:
+            c = self._cloop.counters()
+            self.ticks_missed, self.ticks_from_hall_history = c["ticks_missed"], c["ticks_from_hall_history"]
         out = {"wiring": f"shm {self._harness_name}", "epoch": self.epoch, "scheduler": self.sched,
+               "tick_loop": self.tick_loop,
                "ticks_missed": self.ticks_missed, "ticks_from_hall_history": self.ticks_from_hall_history,
                "plans_received": self.plans.plans_received, "plans_late": self.plans.plans_late,
                "plans_rejected": self.plans_rejected}
@@ -882,6 +1057,10 @@ class DriverNode(Node):
 
     def destroy_node(self):
         self._stop.set()
+        if getattr(self, "_cloop", None) is not None:
+            self._cloop.request_stop()
+            if self._output_thread is not None and self._output_thread.is_alive():
+                self._output_thread.join(timeout=2.0)
         if self._tick_thread is not None and self._tick_thread.is_alive():
             with self._dyn_cv:
                 self._dyn_cv.notify_all()
