@@ -162,6 +162,7 @@ class DriverNode(Node):
             raise ConfigError("current_feedforward: true needs wiring 'dds' (the model compensator's feedforward "
                               "is a per-tick message; the shared-memory wiring carries only the motors' wires)")
         self._backend_lock = threading.RLock()     # backend: tick thread vs parameters, services, diagnostics
+        self._cloop = None
         self.tick_loop, self._tick_loop_reason = (
             tick_loop.choose(g("tick_loop").value, self.backend_name, self.wiring) if self.wiring == "shm"
             else ("python", f"wiring {self.wiring}"))
@@ -1005,8 +1006,13 @@ class DriverNode(Node):
         self._ff_missing_reported = self.gate.feedforward_missing
         for name in self.joint_names:
             j = description.JOINTS.index(name)
-            with self._backend_lock:
+            if self._cloop is not None:
+                # a snapshot without the tick lock: each field is one aligned word of the firmware's
+                # struct; taking the lock from a Python thread could make the 1 kHz loop wait for it
                 status, fault, counters = self.backend.diagnostics(j)
+            else:
+                with self._backend_lock:
+                    status, fault, counters = self.backend.diagnostics(j)
             st = DiagnosticStatus(name=f"sdfc_driver: {name}", hardware_id=name)
             if fault:
                 st.level, st.message = DiagnosticStatus.ERROR, f"fault {_fault_name(fault)} (call ~/reset_fault)"

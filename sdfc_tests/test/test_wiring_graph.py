@@ -100,9 +100,11 @@ def test_a_killed_driver_brings_its_joints_to_the_safe_state_within_hold_ticks()
     assert all(name in m.group(5) for name in JOINTS), m.group(0)     # every joint's driver was killed
 
 
-def test_a_slow_driver_gives_counted_timing_faults_not_hall_faults():
-    name = f"t_slow_{os.getpid()}"
-    sim, drv = _graph(name, "debug_tick_delay_us:=1500.0", "realtime_priority:=0")
+@pytest.mark.parametrize("tick_loop", ["compiled", "python"])
+def test_a_slow_driver_gives_counted_timing_faults_not_hall_faults(tick_loop):
+    """Both tick loops: the compiled one (the default) and the Python reference."""
+    name = f"t_slow_{tick_loop}_{os.getpid()}"
+    sim, drv = _graph(name, "debug_tick_delay_us:=1500.0", "realtime_priority:=0", f"tick_loop:={tick_loop}")
     try:
         _wait(lambda: (lambda i: i if i and all(j["answers"] > 300 for j in i["joints"]) else None)(
             wiring.inspect(name)), 90.0, "the slow driver to answer 300 ticks")
@@ -116,3 +118,4 @@ def test_a_slow_driver_gives_counted_timing_faults_not_hall_faults():
         code, out = _stop(sim)
     assert code == 0 and code_d == 0, (out, out_d)
     assert not re.search(r"fault [A-Z_]+ latched", out_d), out_d      # no firmware fault latched, Hall or other
+    assert f"tick loop {tick_loop}" in out_d, out_d

@@ -189,6 +189,9 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *sim_time, *args]
         for key, value in opts.extra.get(name, {}).items():
             argv += _p(key, value)
+        if exe == "driver_node":   # extra["driver_node"]: parameters for every driver node
+            for key, value in opts.extra.get("driver_node", {}).items():
+                argv += _p(key, value)
         return ProcessSpec(name, argv, rank)
 
     specs = []

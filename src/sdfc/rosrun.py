@@ -547,7 +547,8 @@ class RosSession:
 # --- the entry point ------------------------------------------------------------------------------------------
 def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
             log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
-            progress=None, echo=None, wiring: str = "shm", plant_file=None, **kwargs) -> tuple[dict, RunLog]:
+            progress=None, echo=None, wiring: str = "shm", plant_file=None, driver_params: dict | None = None,
+            **kwargs) -> tuple[dict, RunLog]:
     """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
     schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
     (driver layout, graph wall time, real-time factor, log folder).
@@ -555,7 +556,8 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     ``kwargs`` go to the experiment function (e.g. ``distance_deg`` for phase, ``n_targets``).
     ``plant_file``: a plant file merged over sim.yaml, passed to sim_node as ``plant_file``;
     ``log_dir``: the processes' logs (default runs/ros-<name>-<compensator>-<time>);
-    ``record_dir``: also record a bag with bag_recorder; ``domain_id``: the graph's ROS domain.
+    ``record_dir``: also record a bag with bag_recorder; ``domain_id``: the graph's ROS domain;
+    ``driver_params``: parameters for every driver node (e.g. ``{"tick_loop": "python"}``).
     """
     if name not in experiments.RUNNERS:
         raise ValueError(f"experiment must be one of {experiments.EXPERIMENTS}, got {name!r}")
@@ -573,7 +575,8 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
         firmware=compensators.firmware_overrides(compensator), plant_file=plant_file,
         record_dir=str(record_dir) if record_dir else None, storage=storage,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
-                                   "max_acceleration_rad_s2": list(limits.qdd_max)}})
+                                   "max_acceleration_rad_s2": list(limits.qdd_max)},
+               "driver_node": dict(driver_params or {})})
     run_dir = pathlib.Path(log_dir) if log_dir else bringup.default_run_dir(f"ros-{name}-{compensator}")
     graph = RosGraph(opts, run_dir, domain_id=domain_id, echo=echo)
     try:

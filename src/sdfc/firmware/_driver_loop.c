@@ -1015,6 +1015,9 @@ static int DL_init(DriverLoop *s, PyObject *args, PyObject *kw) {
     pthread_mutexattr_t ma;   /* recursive: a Python thread inside "with loop:" may call the methods */
     pthread_mutexattr_init(&ma);
     pthread_mutexattr_settype(&ma, PTHREAD_MUTEX_RECURSIVE);
+    /* priority inheritance: a Python thread holding the lock runs at the tick thread's SCHED_FIFO
+       priority until it lets go (the output thread copying rows, a parameter change) */
+    pthread_mutexattr_setprotocol(&ma, PTHREAD_PRIO_INHERIT);
     pthread_mutex_init(&s->mu, &ma);
     pthread_mutexattr_destroy(&ma);
     pthread_cond_init(&s->dyn_cv, NULL);
