@@ -18,6 +18,7 @@ See the package README for the parameters and the tick rule.
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
 import sys
 import threading
@@ -389,12 +390,12 @@ class DriverNode(Node):
                 realtime = f.mode == "realtime"
                 if realtime:
                     self.lateness.record((time.monotonic_ns() - f.deadline_ns + 1_000_000) if f.deadline_ns else 0)
-                    if not rt_asked:
-                        rt_asked = True
-                        self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
-                                      else "default scheduler (realtime_priority 0)")
-                        self._outbox.append(("log", f"real-time ticks: {self.sched}"))
-                        self._outbox_guard.trigger()
+                if not rt_asked:                 # the first frame, either mode: SCHED_FIFO for this thread
+                    rt_asked = True
+                    self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
+                                  else "default scheduler (realtime_priority 0)")
+                    self._outbox.append(("log", f"{'real-time' if realtime else 'lock-step'} ticks: {self.sched}"))
+                    self._outbox_guard.trigger()
                 if f.new_epoch:
                     self._new_epoch(f.epoch, k)
                 for i, j in enumerate(idx):
@@ -484,10 +485,11 @@ class DriverNode(Node):
                         except WiringError:
                             pass
                         time.sleep(0.02)
-                elif kind == "realtime":
+                elif kind == "schedule":       # the first frame: the 1 kHz thread asks for SCHED_FIFO
                     self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
                                   else "default scheduler (realtime_priority 0)")
-                    self._outbox.append(("log", f"real-time ticks: {self.sched} (compiled tick loop)"))
+                    self._outbox.append(("log", f"{'real-time' if ev[2] == 'realtime' else 'lock-step'} ticks: "
+                                                f"{self.sched} (compiled tick loop)"))
                     self._outbox_guard.trigger()
                 elif kind == "new_epoch":
                     self._new_epoch(ev[2], ev[1])
@@ -547,11 +549,12 @@ class DriverNode(Node):
                     self.last_tick = k
                     if self._faulted or any(row.status(i) & _FAULT_BIT for i in range(len(idx))):
                         self._track_faults(k, row.driver_states(idx))
-                    if row.flags & tick_loop.ROW_POST:
+                    if row.flags & tick_loop.ROW_POST:   # published from here: one thread hop less
                         self._last_state = row.driver_state_array(idx)
                         self._last_state_sent = time.monotonic()
-                        self._outbox.append(("state", self._last_state))
-                        post = True
+                        if self.context.ok():
+                            self.pub_state.publish(bus_messages.msg_of_array("driver_state", self._last_state,
+                                                                             DriverState))
                     if self._batch_ticks:
                         batch.append(row.telemetry_row(idx))
                         if len(batch) >= self._batch_ticks:
@@ -745,8 +748,8 @@ class DriverNode(Node):
             "wiring shm: ticks per /sdfc/bus/driver_telemetry batch (every tick's state and setpoints, for "
             "recorders; 0 = off) [ticks]", I, integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
         self.declare_parameter("realtime_priority", 50, ro(
-            "wiring shm, real time: SCHED_FIFO priority asked for the tick thread (0 = the default scheduler); "
-            "a log line says what was granted", I, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
+            "wiring shm: SCHED_FIFO priority asked for the tick thread, lock-step and real time (0 = the default "
+            "scheduler); a log line says what was granted", I, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
         self.declare_parameter("lockstep_timeout_s", 2.0, ro(
             "wiring shm, lock-step: warn (and keep waiting) when dynamics(k-1) takes longer [s]", D,
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))
@@ -1050,6 +1053,8 @@ class DriverNode(Node):
                "ticks_missed": self.ticks_missed, "ticks_from_hall_history": self.ticks_from_hall_history,
                "plans_received": self.plans.plans_received, "plans_late": self.plans.plans_late,
                "plans_rejected": self.plans_rejected}
+        if self._cloop is not None:   # lock-step: the time the 1 kHz loop waited for M_k, G_k (section 3.3's 20 ms grid)
+            out.update(dynamics_waits=c["dynamics_waits"], dynamics_wait_s=f"{c['dynamics_wait_s']:.3f}")
         st = self.lateness.summary()
         if st["ticks"]:
             out.update(wake_lateness_p50_us=f"{st['p50_us']:.0f}", wake_lateness_p99_us=f"{st['p99_us']:.0f}",
@@ -1064,6 +1069,12 @@ class DriverNode(Node):
     def destroy_node(self):
         self._stop.set()
         if getattr(self, "_cloop", None) is not None:
+            c = self._cloop.counters()
+            with contextlib.suppress(Exception):   # (a context already shut down by the signal)
+                self.get_logger().info(
+                    f"compiled tick loop: {self.ticks_done} ticks, {c['ticks_missed']} missed "
+                    f"({c['ticks_from_hall_history']} decoded from the Hall history); lock-step waits for "
+                    f"dynamics: {c['dynamics_waits']} ({c['dynamics_wait_s']:.2f} s)")
             self._cloop.request_stop()
             if self._output_thread is not None and self._output_thread.is_alive():
                 self._output_thread.join(timeout=2.0)

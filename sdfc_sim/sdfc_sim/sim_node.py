@@ -130,7 +130,11 @@ NODE_PARAMETERS = {
                                "its joints at duty 0 at once [ms]", True, 1.0, 10000.0),
     "lockstep_timeout_s": _desc(_P.PARAMETER_DOUBLE, "lockstep, wiring: shm: wait this long for a tick's duties "
                                 "before a warning naming the joints (it keeps waiting) [s]", True, 0.1, 600.0),
-    "realtime_priority": _desc(_P.PARAMETER_INTEGER, "realtime: SCHED_FIFO priority asked for the 1 kHz loop "
+    "helper_priority": _desc(_P.PARAMETER_INTEGER, "wiring shm: SCHED_FIFO priority of the node's other Python "
+                             "threads (executor, outbox) while the tick loop runs at realtime_priority, below it: a "
+                             "thread holding the GIL when the tick thread wakes is then not preempted by ordinary load "
+                             "(0 = leave them at the default scheduler)", True, 0, 98),
+    "realtime_priority": _desc(_P.PARAMETER_INTEGER, "wiring shm: SCHED_FIFO priority asked for the tick loop, lock-step and real time "
                                "(0 = the default scheduler); the start-up line says what was granted", True, 0, 99),
     "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
                                        "(0 = off), 7 values in [0, 1000] Hz"),
@@ -416,11 +420,26 @@ class SimNode(Node):
         self._outbox.append(("clock", 0))
         self._outbox_guard.trigger()
 
+    def _boost_helpers(self, tick_priority: int) -> str:
+        """(tick thread) SCHED_FIFO ``helper_priority`` for the executor and outbox threads, when the
+        tick loop got SCHED_FIFO; '' or '; helpers ...' for the start-up line."""
+        prio = self.get_parameter("helper_priority").value
+        if not prio or not tick_priority or "granted" not in self.sched:
+            return ""
+        ids = [threading.main_thread().native_id, self._outbox_guard.native_id]
+        return "; helper threads: " + wiring.boost_threads(ids, min(prio, tick_priority - 1))
+
     def _shm_lockstep_loop(self) -> None:
         """publish frames(k) -> every driver's duty(k) -> (hold?) -> step; the tick order of the
         in-process harness, so the same seed gives the same bits."""
         h = self.harness
         warn_after = self.get_parameter("lockstep_timeout_s").value
+        # SCHED_FIFO in lock-step too: each tick is a chain of wake-ups across 2-8 processes, which the
+        # default scheduler delays by up to its wake-up granularity under load (it blocks, never spins)
+        prio = self.get_parameter("realtime_priority").value
+        self.sched = wiring.try_realtime(prio) if prio else "default scheduler (realtime_priority 0)"
+        self.sched += self._boost_helpers(prio)
+        self._outbox.append(("log", f"lock-step tick loop: {self.sched}"))
         try:
             with self._lock:
                 self._outbox.append(("clock", self.plant.tick))
@@ -473,6 +492,7 @@ class SimNode(Node):
         h = self.harness
         prio = self.get_parameter("realtime_priority").value
         self.sched = wiring.try_realtime(prio) if prio else "default scheduler (realtime_priority 0)"
+        self.sched += self._boost_helpers(prio)
         self._outbox.append(("log", f"real-time tick loop: {self.sched}"))
         self._outbox_guard.trigger()
         clock = wiring.TickClock()

@@ -104,7 +104,7 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
 
         report, log = rosrun.run_ros(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
                                      driver_layout=args.driver_layout, log_dir=out / f"{name}-{compensator}-logs",
-                                     plant_file=args.plant, **_kwargs_for(name, args))
+                                     plant_file=args.plant, realtime=args.realtime, **_kwargs_for(name, args))
     else:
         report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
                                       plant_file=args.plant, **_kwargs_for(name, args))
@@ -159,6 +159,8 @@ def _cmd_experiment(args) -> int:
     comps = args.compensator.split(",")
     for c in comps:   # every name before any run (a typo at the end of a list costs nothing)
         compensators.check(c)
+    if getattr(args, "realtime", False) and args.mode != "ros":
+        raise ConfigError("--realtime needs --mode ros (in-process runs are lock-step by construction)")
     _check_plant(args)
     out = _out_dir(args.out, args.name)
     reports, logs = [], []
@@ -303,6 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--mode", choices=["inprocess", "ros"], default="inprocess",
                         help="inprocess, or ros: the same run on the ROS graph (separate processes, lock-step, same numbers)")
         sp.add_argument("--driver-layout", choices=["bus", "per-joint"], default="bus", help="--mode ros: driver processes")
+        sp.add_argument("--realtime", action="store_true",
+                        help="--mode ros: the graph on the wall clock (the sim free-running at 1 kHz, each goal sent "
+                             "ahead of its start tick); the figures then include real time's timing faults")
 
     s = sub.add_parser("experiment", help="run one of the paper's experiments on the simulated arm",
                        description="Experiments: phase (Figure 12), single-axis (experiment 1), "

@@ -29,6 +29,11 @@ class Outbox:
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
+    @property
+    def native_id(self) -> int | None:
+        """The drain thread's OS thread id (e.g. for its scheduling policy)."""
+        return self._thread.native_id
+
     def trigger(self) -> None:
         """(any thread) Ask for a drain soon; cheap: one Event.set()."""
         self._event.set()

@@ -28,12 +28,14 @@ Session builds its firmware. Not available in ROS mode: moves with a custom ramp
 """
 from __future__ import annotations
 
+import array
 import json
 import math
 import pathlib
 import threading
 import time
 
+import numpy as np
 import rclpy
 from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
@@ -47,9 +49,10 @@ from builtin_interfaces.msg import Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from sdfc import bags, bringup, bus, bus_messages, compensators, description, experiments, plan
+from sdfc import wiring as harness
 from sdfc import trajectory as tj
 from sdfc.description import JOINTS
-from sdfc.errors import BringupError, ConfigError, TrajectoryError
+from sdfc.errors import BringupError, ConfigError, FrameError, TrajectoryError
 from sdfc.runlog import TOPIC_OF, RunLog
 
 TICK_S = bus.TICK_S
@@ -62,6 +65,8 @@ TOPIC_STATUS = "/sdfc/trajectory/status"
 SERVICE_RETRY_S = 3.0     # a parameter service call unanswered this long is sent again [s]
 SERVICE_TIMEOUT_S = 60.0  # and given up after this long [s]
 RAMP = tj.RampTimes(0.5, 1.0)   # the in-process Session's ramp (experiment 1: accel 0.5 s, decel 1 s)
+REALTIME_START_LEAD_TICKS = 1000   # real time: the session starts 1 s after the graph's current tick
+REALTIME_GOAL_LEAD_TICKS = 1000    # real time: a goal goes out 1 s before its start tick (plan acks under load)
 
 
 def _stamp(tick: int) -> Time:
@@ -70,6 +75,22 @@ def _stamp(tick: int) -> Time:
 
 
 # --- the RunLog from the bus ---------------------------------------------------------------------
+def _batch_rows(data) -> np.ndarray:
+    """bus.pack_batch's rows as one (n, width) float64 block (a view of the message's buffer);
+    FrameError on a malformed array."""
+    a = np.frombuffer(data, dtype=np.float64) if isinstance(data, array.array) else np.asarray(data, dtype=np.float64)
+    if a.size < 2:
+        raise FrameError(f"batch: length {a.size} < 2")
+    n, width = a[0], a[1]
+    if n != int(n) or width != int(width) or n < 0 or (width < 1 and n):
+        raise FrameError(f"batch: header {n!r}, {width!r} is not (n_rows, row_width)")
+    n, width = int(n), int(width)
+    if a.size != 2 + n * width:
+        raise FrameError(f"batch: length {a.size}, expected 2 + {n} x {width}")
+    return a[2:].reshape(n, width) if n else a[2:2].reshape(0, max(width, 1))
+
+
+
 class BusRecorder:
     """Appends bus arrays to a RunLog, one row per tick and stream, in tick order.
 
@@ -87,7 +108,7 @@ class BusRecorder:
         self._telemetry_open: dict[int, dict[int, list[float]]] = {}
         self.cond = threading.Condition()
 
-    def _append(self, stream: str, tick: int, row, step: int = 1) -> None:
+    def _append(self, stream: str, tick: int, row, step: int = 1, notify: bool = True) -> None:
         last = self.last[stream]
         if tick <= last:
             self.duplicates += 1
@@ -98,6 +119,11 @@ class BusRecorder:
         with self.cond:
             self.log.append(stream, row)
             self.last[stream] = tick
+            if notify:
+                self.cond.notify_all()
+
+    def _notify(self) -> None:
+        with self.cond:
             self.cond.notify_all()
 
     def on_array(self, stream: str, data) -> None:
@@ -113,32 +139,43 @@ class BusRecorder:
         """wiring shm: a batch of ``[tick, (hall, current) x 7, (q, qd, i_motor, tau) x 7]`` rows
         (sim_node's /sdfc/sim/telemetry) -> the sensor_frames and ground_truth streams."""
         n_f = 1 + len(bus.SENSOR_FIELDS) * len(JOINTS)
-        for row in bus.unpack_batch(data):
+        rows = _batch_rows(data)      # (one numpy block per message: ~1000 rows a second, real time)
+        for row in rows:
             tick = int(row[0])
-            self._append("sensor_frames", tick, row[:n_f])
-            self._append("ground_truth", tick, [row[0]] + row[n_f:])
+            self._append("sensor_frames", tick, row[:n_f], notify=False)
+            self._append("ground_truth", tick, np.concatenate((row[:1], row[n_f:])), notify=False)
+        self._notify()
 
     def on_driver_telemetry(self, data) -> None:
         """wiring shm: a batch of ``[tick, (driver state fields, q_d, qd_d, qdd_d) x n]`` rows from
         one driver node -> the driver_state and setpoints streams, joints merged across nodes."""
         width = len(bus.DRIVER_STATE_FIELDS) + len(bus.SETPOINT_FIELDS)
         n_state = len(bus.DRIVER_STATE_FIELDS)
-        for row in bus.unpack_batch(data):
+        rows = _batch_rows(data)
+        if not rows.size:
+            return
+        per_row = (rows.shape[1] - 1) // width
+        joints = rows[0, 1::width][:per_row].astype(int)
+        for row in rows:
             tick = int(row[0])
             if tick <= self.last["driver_state"]:
                 self.duplicates += 1
                 continue
-            records = self._telemetry_open.setdefault(tick, {})
-            for i in range(1, len(row), width):
-                records[int(row[i])] = row[i:i + width]
-            if len(records) == len(JOINTS):
+            recs = row[1:].reshape(per_row, width)
+            if per_row == len(JOINTS) and (joints == np.arange(len(JOINTS))).all():
+                done = recs                    # the bus layout: the whole arm in one row
+            else:
+                records = self._telemetry_open.setdefault(tick, {})
+                for i in range(per_row):
+                    records[int(recs[i, 0])] = recs[i]
+                if len(records) != len(JOINTS):
+                    continue
                 del self._telemetry_open[tick]
-                state, setpoints = [float(tick)], [float(tick)]
-                for j in range(len(JOINTS)):
-                    state += records[j][:n_state]
-                    setpoints += records[j][n_state:]
-                self._append("driver_state", tick, state)
-                self._append("setpoints", tick, setpoints)
+                done = np.stack([records[j] for j in range(len(JOINTS))])
+            head = np.array([float(tick)])
+            self._append("driver_state", tick, np.concatenate((head, done[:, :n_state].ravel())), notify=False)
+            self._append("setpoints", tick, np.concatenate((head, done[:, n_state:].ravel())), notify=False)
+        self._notify()
 
     def _on_driver_state(self, tick: int, data) -> None:
         width = len(bus.DRIVER_STATE_FIELDS)
@@ -238,12 +275,14 @@ class _Orchestrator(Node):
 
 # --- the graph as one object -------------------------------------------------------------------------
 class RosGraph:
-    """The supervised graph (sdfc.bringup) plus this process's orchestrator node, in lock-step."""
+    """The supervised graph (sdfc.bringup) plus this process's orchestrator node, in lock-step
+    (the sim holds between the orchestrator's actions) or in real time (``opts.realtime``: the sim
+    runs on the wall clock and the orchestrator sends each goal ahead of its start tick)."""
 
     def __init__(self, opts: bringup.GraphOptions, run_dir, domain_id: int | None = None,
                  stall_timeout_s: float = 30.0, echo=None):
-        if opts.realtime:
-            raise ConfigError("ROS-mode experiments run in lock-step (realtime=False)")
+        if opts.realtime and opts.wires() != "shm":
+            raise ConfigError("real-time ROS-mode experiments need wiring shm")
         self.opts = opts
         self.run_dir = pathlib.Path(run_dir)
         self.domain_id = domain_id
@@ -260,13 +299,16 @@ class RosGraph:
         self.node = None
         self._spin_thread = None
         self.t_released = None
+        self.harness = None
 
     # lifecycle ---------------------------------------------------------------------------------
     def start(self) -> None:
         import dataclasses
 
-        opts = dataclasses.replace(self.opts, hold_at_tick=0)
+        opts = self.opts if self.opts.realtime else dataclasses.replace(self.opts, hold_at_tick=0)
         specs = bringup.graph_specs(opts)
+        sim = next(sp for sp in specs if sp.name == "sim_node")
+        self.harness = next((a.split(":=", 1)[1] for a in sim.argv if a.startswith("wiring_name:=")), None)
         env = bringup.child_environment(self.domain_id)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
@@ -290,6 +332,10 @@ class RosGraph:
             heard = {"sensor_frames": 1, "ground_truth": 1, "driver_state": n_drivers, "dynamics": 1}
             listened = {bus.TOPIC_SENSOR_FRAMES: n_drivers + 1 + n_bag, bus.TOPIC_DRIVER_STATE: 2 + n_ff + n_bag,
                         bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag, bus.TOPIC_DUTY: 1, "/joint_states": 1}
+        elif opts.realtime:   # the sim starts last (stage 1): its telemetry and the dynamics come after it
+            heard = {}
+            listened = {bus.TOPIC_DRIVER_STATE: 1 + n_bag, bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag,
+                        "/joint_states": 1, TOPIC_SIM_TELEMETRY: 1 + n_bag, TOPIC_DRIVER_TELEMETRY: 1 + n_bag}
         else:   # the wires are shared memory; the drivers' state, /joint_states and dynamics are DDS
             heard = {"sim_telemetry": 1, "driver_telemetry": n_drivers, "dynamics": 1}
             listened = {bus.TOPIC_DRIVER_STATE: 1 + n_bag, bus.TOPIC_DYNAMICS: n_drivers + 1 + n_bag,
@@ -302,10 +348,14 @@ class RosGraph:
         self._wait(lambda: all(node.subs[s].get_publisher_count() >= n for s, n in heard.items())
                    and all(node.count_subscribers(t) >= n for t, n in listened.items())
                    and all(node.count_publishers(t) >= n for t, n in published.items())
-                   and node.clients_["sim_node"].service_is_ready(),
+                   and (opts.realtime or node.clients_["sim_node"].service_is_ready()),
                    90.0, "the nodes to come up (" + ", ".join(s.name for s in specs if s.stage == 0) + ")")
         time.sleep(0.5)   # let the other side of each match settle
         self.supervisor.start(only={s.name for s in specs if s.stage == 1})
+        if opts.realtime:   # the arm runs from now on: wait until every stream flows
+            self._wait(lambda: node.pub_goal.get_subscription_count() >= 1 and self.recorder.progress() > 0,
+                       60.0, "the real-time graph's first ticks")
+            return
         self._wait(lambda: node.pub_goal.get_subscription_count() >= 1, 60.0, "trajectory_node to come up")
         self.wait_for_tick(0)
         if n_bag:   # held at tick 0 the sim re-sends frames(0) every 0.1 s and trajectory_node its
@@ -412,6 +462,35 @@ class RosGraph:
         if speed_fraction != self._speed_fraction:
             self._set("trajectory_node", "speed_fraction", float(speed_fraction))
             self._speed_fraction = speed_fraction
+        self._publish_goal(k0, target)
+
+    def sim_tick(self) -> int:
+        """The tick the simulated arm is at now, read from the wiring harness (wiring shm; the
+        recorder's progress lags it by the telemetry batches), else the recorder's progress."""
+        info = harness.inspect(self.harness) if self.harness else None
+        return int(info["tick"]) if info and info.get("tick", -1) >= 0 else self.recorder.progress()
+
+    def send_goal_ahead(self, k0: int, target, speed_fraction: float, lead_ticks: int, progress=None) -> None:
+        """Real time: goal to ``target`` [rad] stamped to start at tick ``k0``, sent when the arm is
+        ``lead_ticks`` before it; BringupError when it is past that already or every driver had
+        the plan only after ``k0`` (the run would not be the planned one)."""
+        if self.sim_tick() > k0 - lead_ticks // 2:
+            raise BringupError(f"real time ran ahead of the experiment: the arm is at tick {self.sim_tick()}, "
+                               f"the goal should start at {k0}")
+        while self.sim_tick() < k0 - lead_ticks:
+            self._check_children()
+            time.sleep(0.005)
+        if speed_fraction != self._speed_fraction:
+            self._set("trajectory_node", "speed_fraction", float(speed_fraction))
+            self._speed_fraction = speed_fraction
+        self._publish_goal(k0, target)
+        if self.sim_tick() >= k0:
+            raise BringupError(f"the plan of the goal for tick {k0} reached every driver only at tick "
+                               f"{self.sim_tick()} (a lead of {lead_ticks} ticks is too short on this machine now)")
+
+    def _publish_goal(self, k0: int, target) -> None:
+        """Publish the goal stamped with ``k0``; return when trajectory_node took it and (wiring shm)
+        every driver acknowledged its plan."""
         self.goals_sent += 1
         goal_id = self.goals_sent
         with self.node.status_cond:
@@ -426,7 +505,7 @@ class RosGraph:
                     rej = s.get("last_rejection") or {}
                     if rej.get("goal_id") == goal_id:
                         raise TrajectoryError(f"trajectory_node rejected the goal for tick {k0}: {rej.get('reason')}")
-                    if s.get("pending_goal_id") == goal_id:
+                    if s.get("pending_goal_id") == goal_id or (self.opts.realtime and s.get("goal_id") == goal_id):
                         if self.opts.wires() == "dds":
                             return
                         pid = s.get("plan_id") or 0   # shm: every driver has the goal's plan before the release
@@ -453,6 +532,12 @@ class RosSession:
 
     ``tick`` is the tick the in-process session would be at; the graph runs ahead freely up to
     the next point where this session must act (a goal) or read (``log``).
+
+    Real time (the graph's ``opts.realtime``): the arm runs on the wall clock from the sim's start;
+    the session's tick 0 is :data:`REALTIME_START_LEAD_TICKS` after the tick the graph is at when the
+    session starts (the arm has stood at its keyframe since power-up), every goal is sent
+    :data:`REALTIME_GOAL_LEAD_TICKS` before its start tick (as a controller plans ahead), and the
+    records may have gaps (ticks a late driver never ran), which ``check`` counts instead of refusing.
     """
 
     def __init__(self, graph: RosGraph, compensator: str, seed: int, gains: str | None,
@@ -470,7 +555,10 @@ class RosSession:
         self.generator = tj.TrajectoryGenerator(tj.JointLimits.from_description(), RAMP)
         self.traj = tj.Trajectory(list(self.q_home), 0.0)
         self.pieces: list[tuple[int, tj.Trajectory]] = [(0, self.traj)]
-        self._tick = 0
+        self.realtime = bool(graph.opts.realtime)
+        self.start_tick = graph.sim_tick() + REALTIME_START_LEAD_TICKS if self.realtime else 0
+        self._tick = self.start_tick
+        self.gaps = 0
         self._log = graph.log
         self._log.meta.update({"compensator": compensator, "seed": seed, "keyframe": keyframe,
                                "gains": description.display_path(gains) if gains not in (None, "table6") else "table6"})
@@ -487,7 +575,10 @@ class RosSession:
 
     def sync(self) -> None:
         if self._tick >= 1:
-            self.graph.hold_at(self._tick - 1, self.progress)
+            if self.realtime:
+                self.graph.wait_for_tick(self._tick - 1, self.progress)
+            else:
+                self.graph.hold_at(self._tick - 1, self.progress)
 
     def run_for(self, seconds: float) -> None:
         self._tick += int(round(seconds / TICK_S))
@@ -514,7 +605,10 @@ class RosSession:
               "decel_start": tick_of(seg.t_decel_start), "end": tick_of(seg.t_end),
               "target_rad": list(target), "speed_fraction": speed_fraction}
         self._log.event(k0, "move", **ev)
-        self.graph.send_goal(k0, target, speed_fraction, self.progress)
+        if self.realtime:
+            self.graph.send_goal_ahead(k0, target, speed_fraction, REALTIME_GOAL_LEAD_TICKS, self.progress)
+        else:
+            self.graph.send_goal(k0, target, speed_fraction, self.progress)
         self._tick = ev["end"]
         return ev
 
@@ -529,17 +623,24 @@ class RosSession:
     def check(self) -> None:
         """The recorded run is complete (no gaps) and its setpoints are the planned trajectory."""
         rec = self.graph.recorder
-        if rec.gaps:
+        if self.realtime:   # ticks a late driver never ran have no record: counted (from the session's start)
+            self.gaps = sum(got - max(expected, self.start_tick) for _stream, expected, got in rec.gaps
+                            if got > max(expected, self.start_tick) and _stream == "driver_state")
+        elif rec.gaps:
             raise BringupError(f"bus messages were lost: {rec.gaps[:5]} (stream, expected tick, got)")
         sp = self._log.array("setpoints")
         ticks = self._log.ticks("setpoints")
-        if ticks.size != self._tick or (ticks.size and (ticks[0] != 0 or ticks[-1] != self._tick - 1)):
+        if not self.realtime and (ticks.size != self._tick or
+                                  (ticks.size and (ticks[0] != 0 or ticks[-1] != self._tick - 1))):
             raise BringupError(f"setpoints: recorded ticks {ticks[:1]}..{ticks[-1:]}, expected 0..{self._tick - 1}")
+        row_of = {int(k): i for i, k in enumerate(ticks)}
         bounds = [k for k, _ in self.pieces[1:]] + [self._tick]
         for (k_start, traj), k_end in zip(self.pieces, bounds):
-            for k in range(k_start, k_end):
+            for k in range(max(k_start, self.start_tick), k_end):
+                if k not in row_of:
+                    continue            # (real time only: checked above)
                 want = bus.pack_setpoints(k, *traj.sample(k * TICK_S))
-                if list(sp[k]) != want:
+                if list(sp[row_of[k]]) != want:
                     raise BringupError(f"setpoints on the bus differ from the planned trajectory at tick {k} "
                                        f"(a goal started at another tick?)")
 
@@ -548,7 +649,7 @@ class RosSession:
 def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
             log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
             progress=None, echo=None, wiring: str = "shm", plant_file=None, driver_params: dict | None = None,
-            **kwargs) -> tuple[dict, RunLog]:
+            realtime: bool = False, **kwargs) -> tuple[dict, RunLog]:
     """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
     schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
     (driver layout, graph wall time, real-time factor, log folder).
@@ -557,7 +658,8 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     ``plant_file``: a plant file merged over sim.yaml, passed to sim_node as ``plant_file``;
     ``log_dir``: the processes' logs (default runs/ros-<name>-<compensator>-<time>);
     ``record_dir``: also record a bag with bag_recorder; ``domain_id``: the graph's ROS domain;
-    ``driver_params``: parameters for every driver node (e.g. ``{"tick_loop": "python"}``).
+    ``driver_params``: parameters for every driver node (e.g. ``{"tick_loop": "python"}``);
+    ``realtime``: the graph on the wall clock (:class:`RosSession` says how the run maps onto it).
     """
     if name not in experiments.RUNNERS:
         raise ValueError(f"experiment must be one of {experiments.EXPERIMENTS}, got {name!r}")
@@ -570,7 +672,7 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     gains = str(gains_path) if gains_path else bringup.default_gains(compensator)
     limits = tj.JointLimits.from_description()
     opts = bringup.GraphOptions(
-        driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring, robot_state=False,
+        realtime=realtime, driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring, robot_state=False,
         sdfc_enabled=compensators.sdfc_enabled(compensator), model_feedforward=compensator == "model",
         firmware=compensators.firmware_overrides(compensator), plant_file=plant_file,
         record_dir=str(record_dir) if record_dir else None, storage=storage,
@@ -582,16 +684,21 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     try:
         graph.start()
         session = RosSession(graph, compensator, seed, gains, progress=progress, plant_file=plant_file)
+        t_session = time.monotonic()
         joints = experiments.RUNNERS[name](session, **kwargs)
         session.sync()
-        t_graph = time.monotonic() - (graph.t_released or time.monotonic())
+        t_graph = time.monotonic() - (graph.t_released or t_session)
         session.check()
+        sim_s = (session.tick - session.start_tick) * TICK_S
         report = {"experiment": name, "compensator": compensator, "mode": "ros", "seed": seed,
-                  "sim_seconds": session.tick * TICK_S, "wall_seconds": time.perf_counter() - t0,
+                  "sim_seconds": sim_s, "wall_seconds": time.perf_counter() - t0,
                   "gains": session._log.meta["gains"], "plant_file": file_info(plant_file), "joints": joints,
                   "ros": {"driver_layout": driver_layout, "graph_wall_seconds": t_graph,
-                          "real_time_factor": session.tick * TICK_S / t_graph if t_graph > 0 else math.nan,
+                          "real_time_factor": sim_s / t_graph if t_graph > 0 else math.nan,
+                          "realtime": realtime,
                           "retried_service_calls": graph.retried_service_calls, "log_dir": str(run_dir)}}
+        if realtime:   # where the run sits on the free-running arm's clock, and what it could not record
+            report["ros"].update(start_tick=session.start_tick, record_gaps_ticks=session.gaps)
         session._log.meta.update({k: v for k, v in report.items() if k != "joints"})
         if record_dir:
             graph.publish_log_info(session._log.meta, session._log.events)

@@ -1456,6 +1456,27 @@ def try_realtime(priority: int | None = 50, lock_memory: bool = False, timer_sla
     return "; ".join(parts)
 
 
+def boost_threads(native_ids: Iterable, priority: int) -> str:
+    """SCHED_FIFO ``priority`` for the threads ``native_ids`` (Linux thread ids, e.g.
+    ``threading.Thread.native_id``) of this process: a node's Python threads that may hold the GIL
+    when its SCHED_FIFO tick thread wakes, so that ordinary load cannot preempt them while it waits
+    (they block on I/O, never spin). One line says what was granted; a refusal is reported."""
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 1 <= priority <= 98:
+        raise ConfigError(f"priority {priority!r}: must be an integer in 1..98")
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_FIFO unavailable on this OS"
+    done, refused = 0, []
+    for tid in native_ids:
+        if not tid:
+            continue
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            done += 1
+        except OSError as exc:
+            refused.append(exc.strerror or str(exc))
+    return f"SCHED_FIFO priority {priority} for {done} thread(s)" + (f", refused ({refused[0]})" if refused else "")
+
+
 def freeze_gc() -> None:
     """Collect once and move every object that exists now out of the collector's sight
     (``gc.freeze``): call after start-up, before the 1 kHz loop."""

@@ -224,7 +224,7 @@ typedef struct {
     unsigned long long instance;
     /* the frame being worked on */
     int pending;                    /* a frame is read and not yet answered */
-    int pending_stage;              /* 0 fresh, 1 realtime told, 2 epoch told, 3 waiting for dynamics */
+    int pending_stage;              /* 0 fresh, 1 realtime told, 2 epoch told, 3 sampled, 4 waiting for dynamics */
     int new_epoch;                  /* Frame.new_epoch */
     unsigned long long f_tick, f_epoch, f_deadline;
     int f_mode;
@@ -260,6 +260,7 @@ typedef struct {
     Dyn dyn[MAX_DYN];
     int n_dyn;
     long long dyn_applied, dyn_duplicates, dyn_dropped;
+    long long dyn_waits, dyn_wait_ns;   /* lock-step: ticks that waited for dynamics(k-1), and how long [ns] */
     /* output ring */
     double *ring;
     int ring_rows, row_width, head, count;
@@ -491,7 +492,7 @@ static int run_pending(DriverLoop *s) {
     if (s->pending_stage == 0) {
         s->f_lateness = (realtime && s->f_deadline) ? mono_ns() - (long long)s->f_deadline + 1000000LL : 0;
         s->pending_stage = 1;
-        if (realtime && !s->realtime_told) {
+        if (!s->realtime_told) {             /* the first frame, lock-step or real time */
             s->realtime_told = 1;
             return EV_REALTIME;              /* the caller asks for SCHED_FIFO for this thread */
         }
@@ -509,16 +510,20 @@ static int run_pending(DriverLoop *s) {
     }
     int need = !realtime && s->wait_for_dynamics && k >= 1 && (k - 1) % s->kin_period == 0 &&
                k - 1 >= s->epoch_first_tick;
-    if (need) {
+    if (need && !dyn_has(s, k - 1) && !s->stop) {
+        long long t_wait = mono_ns();
+        if (s->pending_stage == 3) { s->dyn_waits++; s->pending_stage = 4; }
         while (!dyn_has(s, k - 1) && !s->stop) {
             struct timespec ts;
             abs_timeout(&ts, DYN_SLICE_S);
             if (pthread_cond_timedwait(&s->dyn_cv, &s->mu, &ts) == ETIMEDOUT) {
                 s->dyn_waited += DYN_SLICE_S;
+                s->dyn_wait_ns += mono_ns() - t_wait;
                 pthread_mutex_unlock(&s->mu);
                 return EV_DYN_WAIT;          /* the caller repeats the state / warns, then run() again */
             }
         }
+        s->dyn_wait_ns += mono_ns() - t_wait;
     }
     if (s->stop) {
         pthread_mutex_unlock(&s->mu);
@@ -619,7 +624,7 @@ static PyObject *ev_tuple(DriverLoop *s, int ev) {
     case EV_SIM_GONE: return Py_BuildValue("(s)", "sim_gone");
     case EV_NOT_ATTACHED: return Py_BuildValue("(s)", "not_attached");
     case EV_STOPPED: return Py_BuildValue("(s)", "stopped");
-    case EV_REALTIME: return Py_BuildValue("(sK)", "realtime", s->f_tick);
+    case EV_REALTIME: return Py_BuildValue("(sKs)", "schedule", s->f_tick, s->f_mode == MODE_REALTIME ? "realtime" : "lockstep");
     case EV_NEW_EPOCH: return Py_BuildValue("(sKK)", "new_epoch", s->f_tick, s->f_epoch);
     case EV_DYN_WAIT: return Py_BuildValue("(sKd)", "dyn_wait", s->f_tick, s->dyn_waited);
     case EV_TICK_ERROR: return Py_BuildValue("(ss)", "tick_error", s->tick_error);
@@ -628,7 +633,8 @@ static PyObject *ev_tuple(DriverLoop *s, int ev) {
 }
 
 /* run(timeout_s) -> event tuple: runs ticks until something needs Python or no frame came within
-   timeout_s [s]: ("idle",), ("sim_gone",), ("realtime", k), ("new_epoch", k, epoch),
+   timeout_s [s]: ("idle",), ("sim_gone",), ("schedule", k, mode) (the first frame: ask for SCHED_FIFO),
+   ("new_epoch", k, epoch),
    ("dyn_wait", k, waited_s), ("stopped",), ("not_attached",), ("tick_error", message) (where the
    Python firmware raises; the tick is not answered) */
 static PyObject *DL_run(DriverLoop *s, PyObject *args) {
@@ -946,12 +952,13 @@ static PyObject *DL_configure(DriverLoop *s, PyObject *args, PyObject *kw) {
 static PyObject *DL_counters(DriverLoop *s, PyObject *Py_UNUSED(a)) {
     lock_nogil(s);
     PyObject *d = Py_BuildValue(
-        "{s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:l,s:s,s:L,s:i}",
+        "{s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:L,s:l,s:s,s:L,s:i,s:L,s:d}",
         "ticks_missed", s->ticks_missed, "ticks_from_hall_history", s->ticks_from_hall_history,
         "torn_retries", s->torn_retries, "plans_received", s->plans_received, "plans_late", s->plans_late,
         "last_plan_id", s->last_plan_id, "dynamics_duplicates", s->dyn_duplicates,
         "dynamics_dropped", s->dyn_dropped, "rows_lost", s->rows_lost, "home_failures", s->home_failures,
-        "home_error", s->home_error, "epoch_first_tick", s->epoch_first_tick, "plans_held", s->n_plans);
+        "home_error", s->home_error, "epoch_first_tick", s->epoch_first_tick, "plans_held", s->n_plans,
+        "dynamics_waits", s->dyn_waits, "dynamics_wait_s", s->dyn_wait_ns / 1e9);
     pthread_mutex_unlock(&s->mu);
     return d;
 }
