@@ -552,9 +552,12 @@ class DriverNode(Node):
                     if row.flags & tick_loop.ROW_POST:   # published from here: one thread hop less
                         self._last_state = row.driver_state_array(idx)
                         self._last_state_sent = time.monotonic()
-                        if self.context.ok():
+                        try:
                             self.pub_state.publish(bus_messages.msg_of_array("driver_state", self._last_state,
                                                                              DriverState))
+                        except Exception:  # noqa: BLE001 - a context shut down by a signal meanwhile
+                            if self.context.ok():
+                                raise
                     if self._batch_ticks:
                         batch.append(row.telemetry_row(idx))
                         if len(batch) >= self._batch_ticks:

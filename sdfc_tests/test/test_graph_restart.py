@@ -214,8 +214,9 @@ def test_every_node_restarted_mid_run_rejoins(tmp_path, realtime):
 
 def test_one_of_seven_per_joint_drivers_restarted_mid_move_rejoins(tmp_path):
     """Per-joint layout, lock-step: J2's driver is restarted while the arm stands after a move (the
-    sim waits for its duty meanwhile); it re-homes on the last /joint_states, the others never
-    noticed, and the next goal ends where it says."""
+    sim waits for its duty meanwhile); it re-homes on the last /joint_states, so its Hall angle
+    is the joint's true angle (not the start posture's), the others never noticed, and the next
+    goal ends where it says."""
     g = Graph(tmp_path, False, layout="per-joint")
     home = description.load_postures()["home"]
     a = list(home)
@@ -227,8 +228,14 @@ def test_one_of_seven_per_joint_drivers_restarted_mid_move_rejoins(tmp_path):
         assert g.move(a) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL)
         n, last, q_before = len(g.states), g.states[-1][0], g.states[-1][1]
         g.sup.restart("driver_J2")
-        g.states_after(n, last, count=20)
-        assert abs(g.states[-1][1][1] - q_before[1]) < 0.2 * DEG, (q_before[1], g.states[-1][1][1])
+        # past the new driver's power-up (its 20-tick current-offset calibration runs at duty 0, so a
+        # loaded J2 sags a count or two meanwhile): its Hall angle is where the joint truly is
+        g.states_after(n, last + 100, count=5)
+        k, q_after = g.states[-1]
+        g.spin_until(lambda: any(t >= k for t, _ in g.truth), 30.0, f"ground truth of tick {k}")
+        q_true = next(q for t, q in g.truth if t >= k)
+        assert abs(q_after[1] - q_true[1]) < 0.4 * DEG, (k, q_after[1], q_true[1])   # ~2 Hall counts of J2
+        assert abs(q_after[1] - q_before[1]) < 1.0 * DEG, (q_before[1], q_after[1])
         b = list(home)
         assert g.move(b) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL)
         q = g.true_q()

@@ -157,3 +157,76 @@ def test_readme_ros2_run_lines_give_a_running_graph_and_a_bag_that_plays_to_the_
     assert re.search(rf"played {total} messages", out.stdout + out.stderr), (total, out.stderr[-2000:])
     print(f"\n[figures] README graph: bag {duration:.2f} s for {sim_span:.2f} s of sim time, {total} messages, "
           f"played to the end at rate 1.0")
+
+
+def _truth_q(seconds: float) -> list[list[float]]:
+    """The joints' true angles [rad] from /sdfc/sim/ground_truth for ``seconds`` of wall time."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from sdfc_msgs.msg import GroundTruth
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("readme_truth_probe", context=ctx)
+    got = []
+    node.create_subscription(GroundTruth, "/sdfc/sim/ground_truth", lambda m: got.append(list(m.q)), 100)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.1)
+        return got
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_readme_ros2_run_lines_hold_the_arm_in_real_time_with_one_driver_per_joint(tmp_path):
+    """The same lines as the README gives them, the sim with its ``-p mode:=realtime`` and one driver
+    per joint as the driver line's comment says (``-p joint:=Jk -r __node:=driver_jk``): the arm
+    holds its start posture on the wall clock and no driver latches a fault."""
+    import math
+
+    from sdfc.description import JOINTS, load_postures
+
+    lines = _readme_lines(ROOT / "README.md", "## Nodes and topics")
+    by = {pathlib.Path(a[0]).name: a for a in lines}
+    readme = (ROOT / "README.md").read_text()
+    assert "# -p mode:=realtime" in readme and "-p joint:=J2 -r __node:=driver_j2" in readme
+    argvs = {"sim_node": by["sim_node"] + ["-p", "mode:=realtime"]}
+    drv = by["driver_node"]
+    i = drv.index("joints:=[J1,J2,J3,J4,J5,J6,J7]")
+    for j in JOINTS:
+        argvs[f"driver_{j.lower()}"] = drv[:i] + [f"joint:={j}", "-r", f"__node:=driver_{j.lower()}"] + drv[i + 1:]
+    for n in ("kinematics_node", "trajectory_node", "joint_state_node"):
+        argvs[n] = by[n]
+    logs = {n: open(tmp_path / f"{n}.log", "w") for n in argvs}
+    procs = {}
+    try:
+        for n in [n for n in argvs if n != "sim_node"] + ["sim_node"]:   # the sim last, as bringup --realtime
+            procs[n] = _start(argvs[n], logs[n])
+        deadline = time.monotonic() + 120
+        while "holding posture" not in (tmp_path / "trajectory_node.log").read_text():
+            time.sleep(0.5)
+            dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
+            assert not dead, (dead, {n: (tmp_path / f"{n}.log").read_text()[-1500:] for n in dead})
+            assert time.monotonic() < deadline
+        time.sleep(3.0)
+        q = _truth_q(3.0)
+    finally:
+        codes = {n: _stop(p) for n, p in procs.items()}
+        for f in logs.values():
+            f.close()
+    assert all(c == 0 for c in codes.values()), codes
+    assert len(q) > 50, len(q)                               # ~100 Hz of ground truth for 3 s
+    home = load_postures()["home"]
+    worst = max(abs(math.degrees(a - b)) for row in q for a, b in zip(row, home))
+    assert worst < 1.0, worst                                 # the arm holds (it fell before issue 11)
+    for n in argvs:
+        if n.startswith("driver_"):
+            text = (tmp_path / f"{n}.log").read_text()
+            assert "tick loop" in text and not re.search(r"fault [A-Z_]+ latched", text), text[-1500:]
+    print(f"\n[figures] README lines in real time, one driver per joint: worst true deviation from home "
+          f"{worst:.3f} deg over {len(q)} ground-truth samples")

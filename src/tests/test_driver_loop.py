@@ -197,7 +197,7 @@ def test_lock_step_over_the_harness_equals_the_python_loop_bit_for_bit(name, joi
     plans = _plans(q0)
     ref_duties, ref_states = _reference(joints, q0, n, plans)
     duties, rows, events, counters = _compiled(name, joints, q0, n, plans)
-    assert events[0] == "new_epoch"
+    assert events[:2] == ["schedule", "new_epoch"]
     assert duties == ref_duties                      # every duty, to the bit
     assert [r.tick for r in rows] == list(range(n))
     for r, ref in zip(rows, ref_states):
