@@ -85,7 +85,8 @@ sim_node:
         # friction: motor side [N*m, N*m*s/rad at the motor shaft], gear side [N*m, N*m*s/rad
         # at the joint]; asymmetry a: positive-direction levels x (1 + a), negative x (1 - a).
         # hall_edge_error: max edge-placement error, fraction of a sector (uniform, per edge).
-        # current sensor: |i| + offset + N(0, noise) -> ADC (bits over [0, full scale]).
+        # current sensor: g |i| + offset + N(0, noise) -> ADC (bits over [0, full scale]); g =
+        # current_gain_ratio (optional, default 1: exact).
         J1:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4

@@ -88,6 +88,17 @@ def test_motor_constants_within_datasheet_tolerance(members):
         assert abs(kt.std() - family.TORQUE_CONSTANT / np.sqrt(3)) < 0.005
 
 
+def test_current_sensor_offset_and_gain_within_their_bands(members, twin):
+    for n, j in ((0, "J1"), (4, "J5")):
+        cs = twin.joints[n].current_sensor
+        g = joint_values(members, j, "current_gain_ratio")
+        off = joint_values(members, j, "current_offset_a")
+        assert np.all(np.abs(g - cs.current_gain_ratio) <= family.CURRENT_GAIN * cs.current_gain_ratio)
+        assert np.abs(g - 1.0).max() > 0.9 * family.CURRENT_GAIN and abs(g.mean() - 1.0) < 0.005
+        assert np.all(np.abs(off - cs.current_offset_a) <= family.CURRENT_OFFSET_A + 1e-15)
+    assert len({m["joints"]["J1"]["current_gain_ratio"] for m in members}) == len(members)
+
+
 def test_friction_level_and_link_masses_match_the_documented_spread(members, twin):
     jp = twin.joints[2]   # J3
     coulomb = joint_values(members, "J3", "gear_coulomb_nm") / jp.friction.gear_coulomb_nm

@@ -19,6 +19,7 @@ import weakref
 import numpy as np
 import pytest
 
+from sdfc.description import JOINTS
 from sdfc.errors import ConfigError, PlantError
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant import kernel as plant_kernel
@@ -278,3 +279,21 @@ def test_a_plant_with_the_compiled_kernel_is_freed_by_reference_counting(compile
             step([0.0] * 7)
     finally:
         gc.enable()
+
+
+def test_current_sensor_gain_is_read_the_same_by_both_paths(compiled):
+    """(C1) with a gain error (issue 14's family): the compiled frames equal the Python ones to
+    the bit, and the gain really changes the readings (against the plant without it)."""
+    gains = {j: {"current_gain_ratio": 1.0 + 0.013 * (n - 3)} for n, j in enumerate(JOINTS)}
+    params = PlantParams.load().with_overrides({"joints": gains})
+    runs = {}
+    for name, p, kernel in (("py", params, "python"), ("c", params, "compiled"), ("exact", PlantParams.load(), "compiled")):
+        plant = ArmPlant(p, seed=3, keyframe="P2", kernel=kernel)
+        rec = []
+        for k in range(600):
+            rec.append(tuple((fr.hall_code, bits(fr.current_a)) for fr in plant.sensor_frames()))
+            plant.step(_duty(k))
+        runs[name] = rec
+    assert runs["c"] == runs["py"]
+    differ = sum(a != b for a, b in zip(runs["c"], runs["exact"]))
+    assert differ > 300

@@ -240,6 +240,16 @@ def test_current_sensor_measures_magnitude_with_offset_and_quantisation():
     assert neg.read(0.0, 0.0, 0.0) == 0.0                       # clipped at zero
 
 
+def test_current_sensor_gain_scales_the_magnitude_not_the_offset():
+    lsb = 10.0 / 4095
+    hi = CurrentSensor(dataclasses.replace(CS, current_gain_ratio=1.02))
+    assert hi.read(-2.0, 0.0, 0.0) == pytest.approx(2.0 * 1.02 + 0.03, abs=lsb / 2)
+    assert hi.read(0.0, 0.0, 0.0) == CurrentSensor(CS).read(0.0, 0.0, 0.0)   # offset alone: unchanged
+    assert CurrentSensor(CS).gain == 1.0   # default: exact, (C1) as before
+    with pytest.raises(ConfigError, match=r"current_gain_ratio: must be <= 1\.2"):
+        PlantParams.load().with_overrides({"joints": {"J3": {"current_gain_ratio": 1.3}}})
+
+
 def test_current_sensor_noise_has_the_given_sigma_and_drift_adds_up():
     cs = CurrentSensor(CS)
     rng = np.random.default_rng(0)

@@ -67,7 +67,7 @@ typedef struct {
     double tau[NJ];                  /* BldcMotor._tau = L/R [s] (current-limit branch) */
     PyObject *lim_obj[NJ], *neg_lim_obj[NJ];   /* the limit objects the Python path stores as the current */
     /* (C1): ArmPlant._sensor_consts */
-    double offset[NJ], lsb[NJ], max_code[NJ];
+    double offset[NJ], lsb[NJ], max_code[NJ], cs_gain[NJ];   /* cs_gain: CurrentSensor.gain [-] */
     PyObject *table[NJ];             /* interned frames: table[code][adc_code] */
     /* Hall sensors (HallSensor.sector_bounds) */
     double inv_res[NJ], hres[NJ], phase[NJ];   /* phase: HallSensor.phase_offset [sector] */
@@ -203,7 +203,7 @@ static void *mj_pointer(PyObject *obj) {
 
 /* Kernel(plant, model, model_nocontact, data, step_consts, taus, sensor_consts, halls, frame_type[, effects])
  *   step_consts: ArmPlant._step_consts (7 tuples of 18); taus: 7 BldcMotor._tau;
- *   sensor_consts: ArmPlant._sensor_consts (7 tuples (offset, lsb, max_code, table));
+ *   sensor_consts: ArmPlant._sensor_consts (7 tuples (offset, lsb, max_code, table, gain));
  *   halls: 7 tuples (inv_res, resolution, edges_per_rev, edge_errors, sector_bounds method, phase_offset);
  *   effects: None (all off) or 7 effects.EffectConsts (24 numbers each). */
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
@@ -270,9 +270,10 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
 
         c = PySequence_GetItem(sensor_consts, j);
         if (c == NULL) return -1;
-        ok = PySequence_Size(c) == 4 && get_double_item(c, 0, &self->offset[j], "sensor_consts")
+        ok = PySequence_Size(c) == 5 && get_double_item(c, 0, &self->offset[j], "sensor_consts")
              && get_double_item(c, 1, &self->lsb[j], "sensor_consts")
-             && get_double_item(c, 2, &self->max_code[j], "sensor_consts");
+             && get_double_item(c, 2, &self->max_code[j], "sensor_consts")
+             && get_double_item(c, 4, &self->cs_gain[j], "sensor_consts");
         if (ok) {
             self->table[j] = PySequence_GetItem(c, 3);
             ok = self->table[j] != NULL && PyList_CheckExact(self->table[j]) && PyList_GET_SIZE(self->table[j]) == 8;
@@ -908,7 +909,7 @@ static PyObject *frames_impl(Kernel *self, PyObject *dict) {
         if (!as_double(PyList_GET_ITEM(i_list, j), &i)) goto python_frames;
         const double e = row[j];
         /* (C1): the ADC code, round half to even as Python's round() */
-        const double x = ((i >= 0.0 ? i : -i) + self->offset[j] + e) / self->lsb[j];
+        const double x = ((i >= 0.0 ? i : -i) * self->cs_gain[j] + self->offset[j] + e) / self->lsb[j];
         if (!isfinite(x)) goto python_frames;   /* Python: round() raises */
         double rounded = round(x);
         if (fabs(x - rounded) == 0.5) rounded = 2.0 * round(x / 2.0);

@@ -243,7 +243,7 @@ class ArmPlant:
         tables: dict[tuple, list] = {}
         self._sensor_consts = [(cs.offset_a, cs.lsb_a, cs.max_code,
                                 tables.setdefault((cs.lsb_a, cs.max_code),
-                                                  [[None] * (cs.max_code + 1) for _ in range(8)]))
+                                                  [[None] * (cs.max_code + 1) for _ in range(8)]), cs.gain)
                                for cs in self.current_sensors]
         self._noise_sigma = np.array([cs.noise_a for cs in self.current_sensors])
 
@@ -418,12 +418,12 @@ class ArmPlant:
             return self._fault_frames()
         hall = self._hall_cache
         frames = [None] * N_JOINTS
-        for j, (qj, i, noise, (lo, hi, c), (offset, lsb, max_code, table)) in enumerate(zip(
+        for j, (qj, i, noise, (lo, hi, c), (offset, lsb, max_code, table, gain)) in enumerate(zip(
                 self._qpos.tolist(), self._i, self._noise_scaled[tick % _NOISE_BLOCK].tolist(), hall,
                 self._sensor_consts)):
             if not lo <= qj < hi:   # left the sector of the last read
                 lo, hi, c = hall[j] = self.halls[j].sector_bounds(qj)
-            n = round(((i if i >= 0.0 else -i) + offset + noise) / lsb)   # (C1): the ADC code
+            n = round(((i if i >= 0.0 else -i) * gain + offset + noise) / lsb)   # (C1): the ADC code
             if n < 0:
                 n = 0
             elif n > max_code:

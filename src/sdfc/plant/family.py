@@ -4,7 +4,7 @@ drawn by seed, each member a plant file (``--plant FILE``) so that any result ca
 A member is another unit off the same line as the base arm (default ``config/plants/twin_v0.yaml``),
 in another state: friction level and its load and temperature dependence, warm-up, the link masses
 and centres of mass as built, a payload on link 7, its motors' constants, its Hall sensors'
-placement and its current sensors' offsets. Every draw is uniform over a tolerance band (the
+placement and its current sensors' offsets and gains. Every draw is uniform over a tolerance band (the
 bands below are limits from datasheets and assembly, not standard deviations) and lies inside the
 field's validated range (:mod:`sdfc.plant.params`); a value that a band would carry outside it is
 clipped to the range and the member's header names it.
@@ -39,8 +39,9 @@ from sdfc.description import JOINTS, scene_path
 from sdfc.errors import ConfigError
 from sdfc.plant.params import PlantParams, ROS_NODE_KEY, default_config_path, read_overrides
 
-FAMILY_VERSION = 1
-"""Bumped whenever a draw or a default spread changes: members of another version differ."""
+FAMILY_VERSION = 2
+"""Bumped whenever a draw or a default spread changes: members of another version differ
+(v2: the current-sensor gain draw added)."""
 SPAWN_KEY = 14
 """First spawn-key word of every family generator (issue 14); keeps them apart from the plant's
 own streams (noise: ``SeedSequence(seed)`` spawned; as built: spawn_key (13,))."""
@@ -86,6 +87,9 @@ sector in the base: 1-3 %): sensor soldering and magnet ring tolerance."""
 CURRENT_OFFSET_A = 0.02
 """+- current-sensor offset added to the base's ``current_offset_a`` [A]: shunt-amplifier input
 offset and PWM coupling, the base offsets' own magnitude (0.01-0.03 A)."""
+CURRENT_GAIN = 0.02
+"""+- fraction of the base's current-sensor gain ``current_gain_ratio`` [-]: a 1 % shunt resistor
+plus a current-sense amplifier's gain error (datasheets: +-0.2 % to +-1 %), summed: +-2 %."""
 
 
 @dataclass(frozen=True)
@@ -104,6 +108,7 @@ class Spreads:
     resistance: float = RESISTANCE
     hall_edge: float = HALL_EDGE
     current_offset_a: float = CURRENT_OFFSET_A
+    current_gain: float = CURRENT_GAIN
 
 
 _FRICTION_LEVEL_FIELDS = ("motor_coulomb_nm", "motor_viscous_nms", "gear_breakaway_nm", "gear_coulomb_nm",
@@ -214,6 +219,8 @@ def draw(seed: int, base=None, spreads: Spreads = Spreads()) -> tuple[dict, list
         put(j, "hall_phase_offset", _unit(seed, f"hall_phase.{j}"))
         put(j, "current_offset_a", jp.current_sensor.current_offset_a
             + sp.current_offset_a * float(_sym(seed, f"current_offset.{j}")))
+        put(j, "current_gain_ratio", jp.current_sensor.current_gain_ratio * (
+            1.0 + sp.current_gain * float(_sym(seed, f"current_gain.{j}"))))
     drawn = {"link_mass_tolerance": 0.0, "link_com_tolerance_m": 0.0, "joints": joints}
     member = _merged(base_over, drawn)
     params.with_overrides(member, source=f"family member {seed}")   # the plant's own validation

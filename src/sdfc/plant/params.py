@@ -188,6 +188,9 @@ class CurrentSensorParams:
     adc_bits: int = _f("current ADC resolution [bit]", 1, 24)
     adc_full_scale_a: float = _f("current ADC full scale (reading range [0, full scale]) [A]", 0.0, 1000.0,
                                  lo_open=True)
+    # issue 14: the sensor's gain error (shunt tolerance and amplifier gain), 1 = exact
+    current_gain_ratio: float = _f("current sensor gain: reading's slope over the true |i| [-] (shunt +-1 %, "
+                                   "amplifier gain error +-0.2-1 %; 1 = exact)", 0.8, 1.2, default=1.0)
 
 
 # flat YAML keys of one joint entry -> the section dataclass that owns them
