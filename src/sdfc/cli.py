@@ -254,6 +254,26 @@ def _cmd_arm_draw(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    """``sdfc sweep``: the experiments on N arms of the family (sdfc.sweep), in parallel."""
+    from sdfc import sweep
+
+    spec = sweep.SweepSpec(arms=args.arms, seed=args.seed, experiments=sweep.parse_experiments(args.experiments),
+                           targets=args.targets, gains=args.gains, retune=args.retune, base=args.base)
+    try:
+        summary = sweep.run(spec, args.out, executor=args.executor, workers=args.workers, address=args.address)
+    except KeyboardInterrupt:
+        print(f"sdfc sweep: interrupted; complete runs are kept in {args.out}: the same command resumes",
+              file=sys.stderr)
+        return 130
+    done = sum(a["status"] == "done" for a in summary["arms"])
+    met = sum(t["met"] for t in summary["targets"].values())
+    print(f"sweep: {done}/{len(summary['arms'])} arms complete in {summary['wall_seconds']:.0f} s wall; "
+          f"{met}/{len(summary['targets'])} figures meet their target on >= 90 % of arms; "
+          f"written to {args.out}/ (sweep.json, sweep.md, box plots, runs/)")
+    return 0 if done == len(summary["arms"]) else 1
+
+
 def _cmd_bag(args) -> int:
     from sdfc import bags
 
@@ -348,6 +368,30 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--base", metavar="FILE", default=None,
                    help="base plant file the family is drawn around (default sdfc_sim/config/plants/twin_v0.yaml)")
     s.set_defaults(fn=_cmd_arm_draw)
+
+    s = sub.add_parser("sweep", help="run experiments on N arms of the family in parallel (sweep.json, sweep.md)",
+                       description="Tune once on the base arm (or take --gains; --retune tunes every arm), "
+                       "then run the experiments on N arms of the family (sdfc.sweep; README \"Sweeps\"). "
+                       "Each run's record goes to DIR/runs/<arm>/<experiment>/; DIR/sweep.json holds every "
+                       "figure's distribution over the arms. Re-running the same command resumes.")
+    s.add_argument("--arms", type=int, required=True, metavar="N", help="number of arms, >= 1")
+    s.add_argument("--seed", type=int, required=True, metavar="S", help="sweep seed, >= 0 (arm i's seed derives from it)")
+    s.add_argument("--experiments", required=True, metavar="LIST",
+                   help="comma list of phase, efficiency, single-axis")
+    s.add_argument("--targets", type=int, default=5, metavar="N",
+                   help="single-axis: random targets per joint (default 5, the issue's target table)")
+    s.add_argument("--gains", metavar="FILE", default=None,
+                   help="gains YAML for every arm (default: tuned on the base arm first, DIR/gains/base.yaml)")
+    s.add_argument("--retune", action="store_true", help="section 4.2's tuning on each arm before its experiments")
+    s.add_argument("--executor", choices=["local", "ray"], default="local",
+                   help="local: a process pool (default); ray: Ray tasks (a local instance, or --address)")
+    s.add_argument("--address", metavar="ADDR", default=None, help="--executor ray: the cluster (host:port, ray://host:port, auto)")
+    s.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="parallel arms (default: the cores; ray without --address: the local instance's CPUs)")
+    s.add_argument("--base", metavar="FILE", default=None,
+                   help="base plant file of the family (default sdfc_sim/config/plants/twin_v0.yaml)")
+    s.add_argument("--out", metavar="DIR", required=True, help="sweep folder (created; the same DIR resumes)")
+    s.set_defaults(fn=_cmd_sweep)
 
     s = sub.add_parser("bag", help="bag info (record/play: the bag_recorder / bag_player nodes)")
     s.add_argument("action", choices=["info", "record", "play"])
