@@ -381,10 +381,16 @@ class Progress:
         self._draw(status)
 
 
-def _ignore_sigint() -> None:
+def _worker_init() -> None:
+    """A pool worker ignores Ctrl-C (the sweep ends its workers itself) and, on Linux, gets
+    SIGTERM when the sweep that started it dies (killed): no orphan goes on writing into DIR."""
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the driver ends the workers on Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))   # PR_SET_PDEATHSIG
 
 
 def run_local(tasks: list[dict], workers: int, on_done) -> list[dict]:
@@ -395,7 +401,7 @@ def run_local(tasks: list[dict], workers: int, on_done) -> list[dict]:
 
     results = []
     pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                  initializer=_ignore_sigint)
+                                  initializer=_worker_init)
     try:
         futures = [pool.submit(run_arm, t) for t in tasks]
         for fut in cf.as_completed(futures):
@@ -473,6 +479,27 @@ def run(spec: SweepSpec, out, executor: str = "local", workers: int | None = Non
         check_ray(address)
     t0 = time.perf_counter()
     out = prepare(out, spec).resolve()
+    with _locked(out):
+        return _run_locked(spec, out, t0, executor, workers, address, progress)
+
+
+@contextlib.contextmanager
+def _locked(out: pathlib.Path):
+    """Hold an exclusive lock on ``out/.lock`` (ConfigError when another sweep holds it)."""
+    import fcntl
+
+    with open(out / ".lock", "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            raise ConfigError(f"--out: {out}: another sweep is running in it") from exc
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, workers, address, progress) -> dict:
     from sdfc.plant import kernel
 
     with contextlib.suppress(Exception):

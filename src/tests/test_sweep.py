@@ -171,6 +171,73 @@ def test_a_sweep_interrupted_by_ctrl_c_resumes_to_the_same_numbers(tmp_path):
     assert _numbers(out) == _numbers(ref)
 
 
+def _children(pid: int) -> list[int]:
+    try:
+        return [int(c) for c in pathlib.Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+def test_a_killed_sweep_takes_its_workers_along_and_resumes_to_the_same_numbers(tmp_path):
+    ref = tmp_path / "ref"
+    sweep.run(_spec(arms=3, seed=6), ref, workers=2, progress=False)
+    out = tmp_path / "killed"
+    argv = [sys.executable, "-m", "sdfc.cli", "sweep", "--arms", "3", "--seed", "6", "--experiments", "phase",
+            "--targets", "1", "--gains", GAINS, "--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    t0 = time.monotonic()
+    while not list(out.glob("runs/*/phase/done")) and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    proc.kill()
+    proc.wait(timeout=30)
+    assert workers, "no worker processes seen"
+    t0 = time.monotonic()
+    while any(_alive(w) for w in workers) and time.monotonic() - t0 < 20:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers), "a worker outlived the killed sweep"
+    assert not (out / "sweep.json").exists()
+    run = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert _numbers(out) == _numbers(ref)
+
+
+def test_a_pool_worker_dies_with_the_process_that_started_it():
+    """sweep._worker_init (the pool's initializer): a worker of a killed sweep gets SIGTERM."""
+    child = ("from sdfc import sweep; import time; sweep._worker_init(); print('ready', flush=True); time.sleep(60)")
+    parent = (f"import subprocess, sys, time; p = subprocess.Popen([sys.executable, '-c', {child!r}], "
+              "stdout=subprocess.PIPE, text=True); p.stdout.readline(); print(p.pid, flush=True); time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True)
+    pid = int(proc.stdout.readline())
+    assert _alive(pid)
+    proc.kill()
+    proc.wait(timeout=10)
+    t0 = time.monotonic()
+    while _alive(pid) and time.monotonic() - t0 < 10:
+        time.sleep(0.05)
+    assert not _alive(pid), "the worker outlived its killed parent"
+
+
+def test_a_second_sweep_into_a_running_ones_folder_is_refused(tmp_path, capsys):
+    import fcntl
+
+    out = tmp_path / "sw"
+    sweep.prepare(out, _spec())
+    with open(out / ".lock", "a") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        assert cli.main(["sweep", "--arms", "2", "--seed", "3", "--experiments", "phase", "--targets", "1",
+                         "--gains", GAINS, "--out", str(out)]) == 2
+    assert "another sweep is running in it" in capsys.readouterr().err
+    assert not list((out / "runs").iterdir())
+
+
 def test_a_local_ray_instance_gives_the_local_pool_numbers(tmp_path):
     ray = pytest.importorskip("ray", reason="ray is pinned in requirements.txt; make setup installs it")
     spec = _spec()
