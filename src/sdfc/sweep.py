@@ -420,22 +420,66 @@ def run_local(tasks: list[dict], workers: int, on_done) -> list[dict]:
     return results
 
 
-def run_ray(tasks: list[dict], workers: int, address: str | None, on_done) -> list[dict]:
-    """``tasks`` as Ray tasks (1 CPU each): on the cluster at ``address``, on a Ray instance this
-    process already has (``ray.init`` before), else on a local instance of ``workers`` CPUs. A
-    cluster's nodes need this project installed and ``DIR`` on a file system they all see."""
+@contextlib.contextmanager
+def _stderr_to_file():
+    """fd 2 into a temporary file while inside (Ray's C++ client logs its retries there)."""
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield tmp
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None, num_cpus: int, connect_timeout_s: int = 3):
+    """Ray for the sweep: the instance this process already has (``ray.init`` before; left
+    running), else the cluster at ``address`` (the connection given up after about
+    ``connect_timeout_s`` [s] plus Ray's own ~10 s of set-up) or a local instance of ``num_cpus`` CPUs, shut down on leaving.
+    ConfigError (one line, Ray's own retry log kept off the terminal) when it cannot start."""
+    # bounds on connecting to a cluster, read when ray is first imported (a user's own value wins):
+    # one attempt, its gRPC connection given up after connect_timeout_s (else ~2 min for a port
+    # that accepts but is not Ray)
+    limits = {"RAY_gcs_server_port_wait_time_s": "1", "RAY_py_gcs_connect_timeout_s": str(int(connect_timeout_s))}
+    set_here = [k for k in limits if address and k not in os.environ]
+    for k in set_here:
+        os.environ[k] = limits[k]
     import ray
 
-    started = False
-    if not ray.is_initialized():
-        try:
+    if ray.is_initialized():
+        for k in set_here:
+            os.environ.pop(k, None)
+        yield ray
+        return
+    try:
+        with _stderr_to_file():
             if address:
                 ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
             else:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
-        except Exception as exc:  # noqa: BLE001 - ray's connection errors have no common class
-            raise ConfigError(f"--executor ray: cannot start or reach Ray ({str(exc).splitlines()[0]})") from exc
-        started = True
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    except Exception as exc:  # noqa: BLE001 - ray's connection errors have no common class
+        with contextlib.suppress(Exception):
+            ray.shutdown()
+        where = f"at {address}" if address else "locally"
+        raise ConfigError(f"--executor ray: cannot start or reach Ray {where} ({str(exc).splitlines()[0]})") from exc
+    finally:
+        for k in set_here:
+            os.environ.pop(k, None)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def run_ray(ray, tasks: list[dict], on_done) -> list[dict]:
+    """``tasks`` as Ray tasks (1 CPU each) on the session's Ray (:func:`ray_session`). A
+    cluster's nodes need this project installed and ``DIR`` on a file system they all see."""
     pending, results = [], []
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(run_arm)
@@ -449,9 +493,6 @@ def run_ray(tasks: list[dict], workers: int, address: str | None, on_done) -> li
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
-    finally:
-        if started:
-            ray.shutdown()
     return results
 
 
@@ -475,12 +516,16 @@ def run(spec: SweepSpec, out, executor: str = "local", workers: int | None = Non
     if address and executor != "ray":
         raise ConfigError("--address: only with --executor ray")
     validate(spec)
+    t0 = time.perf_counter()
     if executor == "ray":
         check_ray(address)
-    t0 = time.perf_counter()
+        with ray_session(address, workers or default_workers()) as ray:   # reached before anything is written
+            out = prepare(out, spec).resolve()
+            with _locked(out):
+                return _run_locked(spec, out, t0, executor, workers, ray, progress)
     out = prepare(out, spec).resolve()
     with _locked(out):
-        return _run_locked(spec, out, t0, executor, workers, address, progress)
+        return _run_locked(spec, out, t0, executor, workers, None, progress)
 
 
 @contextlib.contextmanager
@@ -499,7 +544,7 @@ def _locked(out: pathlib.Path):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, workers, address, progress) -> dict:
+def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, workers, ray, progress) -> dict:
     from sdfc.plant import kernel
 
     with contextlib.suppress(Exception):
@@ -522,11 +567,13 @@ def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, wo
     todo = [t for t in tasks if not all(_complete(out / "runs" / arm_name(t["index"]) / e) for e in spec.experiments)
             or not member_path(out, t["index"]).is_file()]
     n_workers = min(workers or default_workers(), max(1, len(todo)))
+    if ray is not None:   # Ray runs as many arms at once as its CPUs
+        n_workers = int(ray.cluster_resources().get("CPU", n_workers))
     statuses = {}
     if todo:
         bar = Progress(len(todo)) if progress else (lambda s: None)
         if executor == "ray":
-            res = run_ray(todo, n_workers, address, bar)
+            res = run_ray(ray, todo, bar)
         else:
             res = run_local(todo, n_workers, bar)
         statuses = {r["index"]: r for r in res}

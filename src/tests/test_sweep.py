@@ -287,12 +287,13 @@ def _bad_plant(tmp_path, body: str) -> str:
     ("no arms", "--arms: must be an integer >= 1, got 0"),
     ("no workers", "--workers: must be an integer >= 1, got 0"),
     ("unreachable ray", "--address: 127.0.0.1:9: cannot be reached"),
+    ("a port that is not ray", "cannot start or reach Ray at 127.0.0.1:"),
     ("address without ray", "--address: only with --executor ray"),
     ("out is a file", "is a file, not a folder"),
     ("bad gains", "--gains"),
     ("gains and retune", "exclude each other"),
 ])
-def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, case, needle):
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, request, case, needle):
     out = tmp_path / "out"
     argv = ["sweep", "--arms", "2", "--seed", "1", "--experiments", "phase", "--gains", GAINS, "--out", str(out)]
 
@@ -314,6 +315,14 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, case
         argv += ["--workers", "0"]
     elif case == "unreachable ray":
         argv += ["--executor", "ray", "--address", "127.0.0.1:9"]
+    elif case == "a port that is not ray":   # accepts connections, speaks no Ray
+        import socket
+
+        server = socket.socket()
+        server.bind(("127.0.0.1", 0))
+        server.listen(8)
+        request.addfinalizer(server.close)
+        argv += ["--executor", "ray", "--address", f"127.0.0.1:{server.getsockname()[1]}"]
     elif case == "address without ray":
         argv += ["--address", "127.0.0.1:6379"]
     elif case == "out is a file":
@@ -323,8 +332,12 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, case
     elif case == "gains and retune":
         argv += ["--retune"]
     t0 = time.monotonic()
-    assert cli.main(argv) == 2
-    err = capsys.readouterr().err
+    if case == "a port that is not ray":   # a fresh interpreter, as from a shell: ray not imported yet
+        run = subprocess.run([sys.executable, "-m", "sdfc.cli", *argv], capture_output=True, text=True, timeout=120)
+        rc, err = run.returncode, run.stderr
+    else:
+        rc, err = cli.main(argv), capsys.readouterr().err
+    assert rc == 2
     assert err.startswith("sdfc sweep: error: ") and needle in err, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert time.monotonic() - t0 < 30   # the unreachable address: a short timeout
