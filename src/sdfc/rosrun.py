@@ -472,8 +472,7 @@ class RosGraph:
 
     def send_goal_ahead(self, k0: int, target, speed_fraction: float, lead_ticks: int, progress=None) -> None:
         """Real time: goal to ``target`` [rad] stamped to start at tick ``k0``, sent when the arm is
-        ``lead_ticks`` before it; BringupError when it is past that already or every driver had
-        the plan only after ``k0`` (the run would not be the planned one)."""
+        ``lead_ticks`` before it; BringupError when it is past half of that already."""
         if self.sim_tick() > k0 - lead_ticks // 2:
             raise BringupError(f"real time ran ahead of the experiment: the arm is at tick {self.sim_tick()}, "
                                f"the goal should start at {k0}")
@@ -484,9 +483,9 @@ class RosGraph:
             self._set("trajectory_node", "speed_fraction", float(speed_fraction))
             self._speed_fraction = speed_fraction
         self._publish_goal(k0, target)
-        if self.sim_tick() >= k0:
-            raise BringupError(f"the plan of the goal for tick {k0} reached every driver only at tick "
-                               f"{self.sim_tick()} (a lead of {lead_ticks} ticks is too short on this machine now)")
+        # (an acknowledgement seen after k0 may only be late here, behind the telemetry this process
+        # takes in: whether every driver sampled the plan from k0 on is what RosSession.check asserts
+        # on the recorded setpoints)
 
     def _publish_goal(self, k0: int, target) -> None:
         """Publish the goal stamped with ``k0``; return when trajectory_node took it and (wiring shm)

@@ -690,7 +690,17 @@ def run(args) -> dict:
     ip = inprocess_rtf(plant_file)
     detail["inprocess"] = ip
     figures["inprocess_rtf"] = ip["rtf"]
-    figures["firmware_us_per_joint_tick"] = firmware.mean_us_per_joint_tick(5000)
+    # the firmware the drivers run: the compiled port where it loads (its Python reference beside it)
+    from sdfc.firmware import kernel as fw_kernel
+
+    try:
+        fw_kernel.load()
+        figures["firmware_us_per_joint_tick"] = firmware.mean_us_per_joint_tick(5000, kernel="compiled")
+        detail["firmware_kernel"] = "compiled"
+    except fw_kernel.KernelUnavailable:
+        figures["firmware_us_per_joint_tick"] = firmware.mean_us_per_joint_tick(5000)
+        detail["firmware_kernel"] = "python"
+    detail["firmware_python_us_per_joint_tick"] = firmware.mean_us_per_joint_tick(5000)
     km = model.kinematics_update_us(2000)
     detail["kinematics"] = km
     figures["kinematics_us_per_update"] = km["mean_us"]
