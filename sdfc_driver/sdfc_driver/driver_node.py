@@ -390,9 +390,10 @@ class DriverNode(Node):
                 realtime = f.mode == "realtime"
                 if realtime:
                     self.lateness.record((time.monotonic_ns() - f.deadline_ns + 1_000_000) if f.deadline_ns else 0)
-                if not rt_asked:                 # the first frame, either mode: SCHED_FIFO for this thread
+                if not rt_asked:                 # the first frame: SCHED_FIFO for this thread in real time
                     rt_asked = True
-                    self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
+                    self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority and realtime
+                                  else "default scheduler (lock-step)" if self._rt_priority
                                   else "default scheduler (realtime_priority 0)")
                     self._outbox.append(("log", f"{'real-time' if realtime else 'lock-step'} ticks: {self.sched}"))
                     self._outbox_guard.trigger()
@@ -485,8 +486,9 @@ class DriverNode(Node):
                         except WiringError:
                             pass
                         time.sleep(0.02)
-                elif kind == "schedule":       # the first frame: the 1 kHz thread asks for SCHED_FIFO
-                    self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority
+                elif kind == "schedule":       # the first frame: the 1 kHz thread asks for SCHED_FIFO (real time)
+                    self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority and ev[2] == "realtime"
+                                  else "default scheduler (lock-step)" if self._rt_priority
                                   else "default scheduler (realtime_priority 0)")
                     self._outbox.append(("log", f"{'real-time' if ev[2] == 'realtime' else 'lock-step'} ticks: "
                                                 f"{self.sched} (compiled tick loop)"))
@@ -751,8 +753,8 @@ class DriverNode(Node):
             "wiring shm: ticks per /sdfc/bus/driver_telemetry batch (every tick's state and setpoints, for "
             "recorders; 0 = off) [ticks]", I, integer_range=[IntegerRange(from_value=0, to_value=1000, step=1)]))
         self.declare_parameter("realtime_priority", 50, ro(
-            "wiring shm: SCHED_FIFO priority asked for the tick thread, lock-step and real time (0 = the default "
-            "scheduler); a log line says what was granted", I, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
+            "wiring shm, real time: SCHED_FIFO priority asked for the tick thread (0 = the default scheduler); "
+            "a log line says what was granted", I, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)]))
         self.declare_parameter("lockstep_timeout_s", 2.0, ro(
             "wiring shm, lock-step: warn (and keep waiting) when dynamics(k-1) takes longer [s]", D,
             floating_point_range=[FloatingPointRange(from_value=0.1, to_value=600.0)]))

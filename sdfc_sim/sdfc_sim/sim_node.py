@@ -134,7 +134,7 @@ NODE_PARAMETERS = {
                              "threads (executor, outbox) while the tick loop runs at realtime_priority, below it: a "
                              "thread holding the GIL when the tick thread wakes is then not preempted by ordinary load "
                              "(0 = leave them at the default scheduler)", True, 0, 98),
-    "realtime_priority": _desc(_P.PARAMETER_INTEGER, "wiring shm: SCHED_FIFO priority asked for the tick loop, lock-step and real time "
+    "realtime_priority": _desc(_P.PARAMETER_INTEGER, "realtime: SCHED_FIFO priority asked for the 1 kHz loop "
                                "(0 = the default scheduler); the start-up line says what was granted", True, 0, 99),
     "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
                                        "(0 = off), 7 values in [0, 1000] Hz"),
@@ -434,12 +434,8 @@ class SimNode(Node):
         in-process harness, so the same seed gives the same bits."""
         h = self.harness
         warn_after = self.get_parameter("lockstep_timeout_s").value
-        # SCHED_FIFO in lock-step too: each tick is a chain of wake-ups across 2-8 processes, which the
-        # default scheduler delays by up to its wake-up granularity under load (it blocks, never spins)
-        prio = self.get_parameter("realtime_priority").value
-        self.sched = wiring.try_realtime(prio) if prio else "default scheduler (realtime_priority 0)"
-        self.sched += self._boost_helpers(prio)
-        self._outbox.append(("log", f"lock-step tick loop: {self.sched}"))
+        # (no SCHED_FIFO in lock-step: timing cannot change its results, and FIFO loops there starve the
+        # controller nodes and the orchestrators that wait for them; measured no faster on 2 cores)
         try:
             with self._lock:
                 self._outbox.append(("clock", self.plant.tick))

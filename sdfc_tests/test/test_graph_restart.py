@@ -38,7 +38,7 @@ from sdfc_msgs.msg import Dynamics, GroundTruth  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from sdfc import bringup, bus, description  # noqa: E402
+from sdfc import wiring, bringup, bus, description  # noqa: E402
 
 DEG = math.pi / 180
 ACTION = "/sdfc_arm_controller/follow_joint_trajectory"
@@ -57,7 +57,10 @@ class Graph:
         domain = int(os.environ["ROS_DOMAIN_ID"])
         opts = bringup.GraphOptions(realtime=realtime, driver_layout=layout, seed=0, robot_state=False,
                                     extra=extra or {})
-        self.sup = bringup.Supervisor(bringup.graph_specs(opts), tmp_path / "logs",
+        specs = bringup.graph_specs(opts)
+        sim = next(sp for sp in specs if sp.name == "sim_node")
+        self.harness = next((a.split(":=", 1)[1] for a in sim.argv if a.startswith("wiring_name:=")), None)
+        self.sup = bringup.Supervisor(specs, tmp_path / "logs",
                                       env=bringup.child_environment(domain), echo=lambda n, line: None)
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain)
@@ -132,9 +135,13 @@ class Graph:
         return status, code
 
     def true_q(self):
-        """The arm's true joint angles [rad] of a ground-truth message that came after this call."""
+        """The arm's true joint angles [rad] at (or just after) the tick the arm is at when this is
+        called: read from the wiring harness, so a backlog of ground-truth messages in this probe
+        (the graph runs freely in lock-step, faster than this process reads) is never taken as now."""
+        info = wiring.inspect(self.harness) if self.harness else None
+        k = int(info["tick"]) if info else -1
         n = len(self.truth)
-        self.spin_until(lambda: len(self.truth) > n + 1, 30.0, "ground truth")
+        self.spin_until(lambda: len(self.truth) > n + 1 and self.truth[-1][0] >= k, 30.0, f"ground truth of tick {k}")
         return self.truth[-1][1]
 
     def close(self):
@@ -298,7 +305,9 @@ def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
         start = g.true_q()
         c = list(start)
         c[0] += 10 * DEG
-        handle, feedback = g.send(c)
+        # a 6 s goal: the cancel leaves this process after 0.75 s of feedback (sim time) and lands while
+        # the freely running lock-step graph is still far from the end, however fast it runs meanwhile
+        handle, feedback = g.send(c, seconds=6.0)
         g.spin_until(lambda: len(feedback) >= 15, 60.0, "feedback of the moving goal")
         cancel = handle.cancel_goal_async()
         g.spin_until(cancel.done, 30.0, "the cancel response")
