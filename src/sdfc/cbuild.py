@@ -129,3 +129,44 @@ def load_extension(module_name: str, path: Path):
     module = importlib.util.module_from_spec(spec)
     loader.exec_module(module)
     return module
+
+
+def kernel_main(argv, prog: str, what: str, *, build, load, choice, find, unavailable, env_choice: str,
+                describe: Callable[[], str], label: str, doc: str | None = None) -> int:
+    """The ``python -m <kernel module> build|info`` command of a compiled kernel (plant, firmware):
+    ``build [--force] [--quiet]`` compiles into the cache and loads it (exit 1 with the reason when it
+    cannot), ``info`` says which implementation runs and why. ``what``: "plant kernel" etc.;
+    ``label``: the info result's prefix; ``describe()``: the info line's cache details;
+    ``unavailable``: the kernel's exception type."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("build", help=f"compile the {what} into the cache (if not there yet)")
+    b.add_argument("--force", action="store_true", help="compile even if cached")
+    b.add_argument("--quiet", action="store_true")
+    sub.add_parser("info", help=f"which {what} runs, and why")
+    args = ap.parse_args(argv)
+    if args.cmd == "build":
+        try:
+            path = build(force=args.force, verbose=not args.quiet)
+            load()
+        except unavailable as exc:
+            print(f"sdfc {what}: not built: {exc}", file=sys.stderr)
+            return 1
+        if not args.quiet:
+            print(f"sdfc {what}: {path}")
+        return 0
+    want = choice()
+    print(f"{env_choice}={os.environ.get(env_choice, '')!r} -> {want}; {describe()}")
+    name = label
+    if want == "python":
+        print(f"{name}: python (requested)")
+        return 0
+    try:
+        load()
+        print(f"{name}: compiled ({find()})")
+    except unavailable as exc:
+        print(f"{name}: python ({'error: ' if want == 'compiled' else ''}compiled unavailable: {exc})")
+        return 1 if want == "compiled" else 0
+    return 0

@@ -67,7 +67,6 @@ hash of the sources and headers (``_*.h``), the flags, the compiler and the Pyth
 """
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import warnings
@@ -204,37 +203,9 @@ def kernel_of(fw) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sdfc.firmware.kernel", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build", help="compile the firmware into the cache (if not there yet)")
-    b.add_argument("--force", action="store_true", help="compile even if cached")
-    b.add_argument("--quiet", action="store_true")
-    sub.add_parser("info", help="which firmware make_firmware would use, and why")
-    args = ap.parse_args(argv)
-    if args.cmd == "build":
-        try:
-            path = build(force=args.force, verbose=not args.quiet)
-            load()
-        except KernelUnavailable as exc:
-            print(f"sdfc firmware kernel: not built: {exc}", file=sys.stderr)
-            return 1
-        if not args.quiet:
-            print(f"sdfc firmware kernel: {path}")
-        return 0
-    want = choice()
-    print(f"{ENV_CHOICE}={os.environ.get(ENV_CHOICE, '')!r} -> {want}; sources {[p.name for p in sources()]}; "
-          f"cache key {cache_key()}; cache dirs {[str(d) for d in cache_dirs()]}")
-    if want == "python":
-        print("firmware: python (requested)")
-        return 0
-    try:
-        load()
-        print(f"firmware: compiled ({find()})")
-    except KernelUnavailable as exc:
-        print(f"firmware: python ({'error: ' if want == 'compiled' else ''}compiled unavailable: {exc})")
-        return 1 if want == "compiled" else 0
-    return 0
+    return cbuild.kernel_main(argv, "python -m sdfc.firmware.kernel", "firmware kernel", build=build, load=load, choice=choice,
+                              find=find, unavailable=KernelUnavailable, env_choice=ENV_CHOICE,
+                              label="firmware", describe=lambda: f"sources {[p.name for p in sources()]}; cache key {cache_key()}; cache dirs {[str(d) for d in cache_dirs()]}", doc=__doc__)
 
 
 if __name__ == "__main__":

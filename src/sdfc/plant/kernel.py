@@ -74,7 +74,6 @@ process the way MuJoCo's default handler does, where the Python binding raises
 """
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import warnings
@@ -218,37 +217,9 @@ def attach(plant, kernel: str | None = None):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sdfc.plant.kernel", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build", help="compile the kernel into the cache (if not there yet)")
-    b.add_argument("--force", action="store_true", help="compile even if cached")
-    b.add_argument("--quiet", action="store_true")
-    sub.add_parser("info", help="which kernel a plant would use, and why")
-    args = ap.parse_args(argv)
-    if args.cmd == "build":
-        try:
-            path = build(force=args.force, verbose=not args.quiet)
-            load()
-        except KernelUnavailable as exc:
-            print(f"sdfc plant kernel: not built: {exc}", file=sys.stderr)
-            return 1
-        if not args.quiet:
-            print(f"sdfc plant kernel: {path}")
-        return 0
-    want = choice()
-    print(f"{ENV_CHOICE}={os.environ.get(ENV_CHOICE, '')!r} -> {want}; cache key {cache_key()}; "
-          f"cache dirs {[str(d) for d in cache_dirs()]}")
-    if want == "python":
-        print("kernel: python (requested)")
-        return 0
-    try:
-        load()
-        print(f"kernel: compiled ({find()})")
-    except KernelUnavailable as exc:
-        print(f"kernel: python ({'error: ' if want == 'compiled' else ''}compiled unavailable: {exc})")
-        return 1 if want == "compiled" else 0
-    return 0
+    return cbuild.kernel_main(argv, "python -m sdfc.plant.kernel", "plant kernel", build=build, load=load, choice=choice,
+                              find=find, unavailable=KernelUnavailable, env_choice=ENV_CHOICE,
+                              label="kernel", describe=lambda: f"cache key {cache_key()}; cache dirs {[str(d) for d in cache_dirs()]}", doc=__doc__)
 
 
 if __name__ == "__main__":
