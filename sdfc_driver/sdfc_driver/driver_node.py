@@ -50,6 +50,7 @@ from sdfc.firmware.lockstep import TickGate
 from sdfc.firmware.status import Fault, Status
 
 BACKENDS = ("sim", "emulated", "spi")
+PLAN_LATE_WARN_MS = 20   # a plan this late into its motion [ms of arm time] logs a warning
 WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/bus/driver_telemetry"
 TELEMETRY_FIELDS = bus.DRIVER_STATE_FIELDS + bus.SETPOINT_FIELDS   # per joint in a telemetry row
@@ -304,7 +305,17 @@ class DriverNode(Node):
             self._bad(exc)
             return
         with self._plans_lock:
+            late_before = self.plans.plans_late
             self.plans.add(plan_id, traj)
+            late = self.plans.plans_late > late_before
+        late_ms = self.last_tick - traj.t_begin * 1e3
+        if late and traj.segments and late_ms >= PLAN_LATE_WARN_MS:
+            # its start had been sampled already: the setpoint jumps into the motion (one line per plan;
+            # a hold, or a stop planned at the present and a few ticks late, is continuous)
+            self.get_logger().warning(
+                f"plan {plan_id} arrived {late_ms:.0f} ms late: it starts at {traj.t_begin:.3f} s, this driver had "
+                f"run tick {self.last_tick}; its setpoints are taken from the present on (an unstamped goal "
+                f"starts trajectory_node's plan_lead_s after its clock)")
         self._plan_seen.set()
         self.pub_plan_ack.publish(PlanAck(plan_id=plan_id, joint_index=list(self.backend.joint_indices)))
 

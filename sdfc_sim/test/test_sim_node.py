@@ -71,10 +71,10 @@ class DutyStandIn:
     def on_frames(self, msg):
         tick, _, _ = bus.unpack_sensor_frames(msg.data)
         self.copies += 1
-        if tick in self.frames:
-            return             # a republished copy: de-duplicate
-        self.frames[tick] = list(msg.data)
+        self.frames.setdefault(tick, list(msg.data))   # the first copy (a republished one is the same)
         if self.answer:
+            # a republished copy is answered again, as the DDS driver does: the sim republishes when
+            # our first answer went out before its duty subscription had matched ours (discovery)
             self.send(tick)
 
     def send(self, tick):
@@ -146,8 +146,11 @@ def test_dds_max_ticks_stops_and_exits_cleanly(rig):
     standin = DutyStandIn(rig.probe)
     try:
         rig.spin_until(lambda: proc.poll() is not None, 60.0, "sim_node to exit at max_ticks")
-    finally:
-        code, out = stop_sim(proc) if proc.poll() is None else (proc.returncode, proc.stdout.read())
+    except AssertionError as exc:
+        code, out = stop_sim(proc)
+        raise AssertionError(f"{exc}; the stand-in saw ticks up to {standin.last_tick}; sim output:\n{out[-3000:]}") from None
+    else:
+        code, out = proc.returncode, proc.stdout.read()
     assert code == 0, out
     assert standin.last_tick == 30 and not standin.truth
 

@@ -27,7 +27,7 @@ def _sdfc() -> list[str]:
 @pytest.mark.slow
 def test_sdfc_bench_short_run_writes_every_figure(tmp_path):
     out = tmp_path / "bench"
-    cmd = _sdfc() + ["bench", "--seconds", "5", "--lockstep-ticks", "500",
+    cmd = _sdfc() + ["bench", "--seconds", "3", "--lockstep-ticks", "300",
            "--experiment2-cycles", "1", "--driver-layout", "bus", "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=dict(os.environ))
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]

@@ -52,7 +52,9 @@ def test_the_graph_runs_on_after_a_simulator_reset(tmp_path, realtime):
 
     try:
         sup.start()
-        spin_until(lambda: states and max(states) >= 600, 120.0, "/joint_states past tick 600")
+        # (and dynamics: this probe's discovery of the kinematics node can take longer than 600 ticks)
+        spin_until(lambda: states and max(states) >= 600 and dynamics, 120.0, "/joint_states past tick 600 and dynamics")
+        n_dyn = len(dynamics)
         assert reset.wait_for_service(timeout_sec=30.0)
         future = reset.call_async(Trigger.Request())
         spin_until(future.done, 30.0, "the reset to answer")
@@ -63,7 +65,9 @@ def test_the_graph_runs_on_after_a_simulator_reset(tmp_path, realtime):
         after = states[n_before:]
         restart = next(i for i, t in enumerate(after) if t < 300)
         assert after[restart:] == sorted(after[restart:])            # in order again from the reset on
-        assert any(t < 300 and t % 20 == 0 for t in dynamics[-30:] + dynamics)   # kinematics follows too
+        # kinematics follows too (its topic's messages may reach this probe after /joint_states' do)
+        spin_until(lambda: any(t < 300 and t % 20 == 0 for t in dynamics[n_dyn:]), 30.0,
+                   "dynamics of the new epoch (a tick < 300 after the reset)")
     finally:
         codes = sup.stop()
         node.destroy_node()

@@ -129,6 +129,21 @@ class Graph:
         r = res.result()
         return r.status, r.result.error_code, r.result.error_string
 
+    def logs(self, names=("trajectory_node", "driver_bus"), chars=2500):
+        """The tails of the named nodes' logs: the failure message of a goal that ended otherwise."""
+        out = []
+        for n in names:
+            f = self.sup.run_dir / f"{n}.log"
+            if f.exists():
+                out.append(f"--- {n}.log ---\n{f.read_text()[-chars:]}")
+        return "\n".join(out)
+
+    def succeeded(self, handle):
+        """Assert that the goal succeeded; else its result and the nodes' logs say why not."""
+        status, code, text = self.result(handle)
+        assert (status, code) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL), \
+            f"{(status, code, text)}\n{self.logs()}"
+
     def move(self, q_goal, seconds=2.0, tol=TOL_DEG * DEG):
         """A full goal as MoveIt sends it; returns (status, error code); waits for the result."""
         status, code, _ = self.result(self.send(q_goal, seconds=seconds, tol=tol)[0])
@@ -271,7 +286,7 @@ def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
         a[0] += 12 * DEG
         a[3] -= 8 * DEG
         handle, feedback = g.send(a)
-        assert g.result(handle)[:2] == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL)
+        g.succeeded(handle)
         assert len(feedback) >= 20                              # 20 Hz over a 2 s move
         q_true = g.true_q()
         assert at(q_true, a, TOL_DEG), (q_true, a)
@@ -285,7 +300,7 @@ def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
         # partial: J2 only; the others hold where they are
         before = g.true_q()
         handle, _ = g.send([home[1] + 6 * DEG], names=["J2"])
-        assert g.result(handle)[:2] == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL)
+        g.succeeded(handle)
         q = g.true_q()
         assert abs(q[1] - (home[1] + 6 * DEG)) < TOL_DEG * DEG and at(q, before, 0.3, [0, 2, 3, 4, 5, 6]), q
 
@@ -321,12 +336,15 @@ def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
         first, second = list(home), list(home)
         first[0] += 5 * DEG
         second[3] -= 5 * DEG
-        h1, f1 = g.send(first)
+        # (a 6 s first goal: the preempting one lands while it moves, however far the free-running graph
+        # got meanwhile; the second's 3 s leave room for the first's stop (up to decel_time_s = 1 s)
+        # and its own accel + decel time of 1.5 s: a 2 s goal was rejected when the stop took > 0.5 s)
+        h1, f1 = g.send(first, seconds=6.0)
         g.spin_until(lambda: len(f1) >= 5, 60.0, "feedback of the first goal")
-        h2, _ = g.send(second)
+        h2, _ = g.send(second, seconds=3.0)
         assert g.result(h1) == (GoalStatus.STATUS_ABORTED, R.INVALID_GOAL,
                                 "Current goal preempted by new incoming action.")
-        assert g.result(h2)[:2] == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL)
+        g.succeeded(h2)
         assert at(g.true_q(), second, TOL_DEG), (g.true_q(), second)
         print(f"[figures] goal responses {', '.join(f'{t:.0f}' for t in g.accept_ms)} ms (wall)")
     finally:

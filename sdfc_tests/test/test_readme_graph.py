@@ -159,8 +159,10 @@ def test_readme_ros2_run_lines_give_a_running_graph_and_a_bag_that_plays_to_the_
           f"played to the end at rate 1.0")
 
 
-def _truth_q(seconds: float) -> list[list[float]]:
-    """The joints' true angles [rad] from /sdfc/sim/ground_truth for ``seconds`` of wall time."""
+def _truth_q(seconds: float, discovery_s: float = 60.0) -> list[list[float]]:
+    """The joints' true angles [rad] from /sdfc/sim/ground_truth for ``seconds`` of wall time from
+    the first sample (this new probe's discovery of the sim may take seconds on a loaded machine:
+    up to ``discovery_s``)."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -174,8 +176,11 @@ def _truth_q(seconds: float) -> list[list[float]]:
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     try:
+        first = time.monotonic() + discovery_s
+        while not got and time.monotonic() < first:
+            ex.spin_once(timeout_sec=0.1)
         end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        while got and time.monotonic() < end:
             ex.spin_once(timeout_sec=0.1)
         return got
     finally:

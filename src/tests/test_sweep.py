@@ -340,7 +340,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, requ
     assert rc == 2
     assert err.startswith("sdfc sweep: error: ") and needle in err, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
-    assert time.monotonic() - t0 < 30   # the unreachable address: a short timeout
+    assert time.monotonic() - t0 < 60   # a short timeout (Ray alone takes ~2 min to give up on such a port)
     if case == "out is a file":
         assert out.read_text() == "x"
     else:
