@@ -105,7 +105,9 @@ class BusRecorder:
         self.gaps: list[tuple[str, int, int]] = []
         self.duplicates = 0
         self._driver_open: dict[int, dict[int, list[float]]] = {}
-        self._telemetry_open: dict[int, dict[int, list[float]]] = {}
+        self._win = None                     # on_driver_telemetry's staging window (see _stage)
+        self._win_in = None
+        self._win_base = 0
         self.cond = threading.Condition()
 
     def _append(self, stream: str, tick: int, row, step: int = 1, notify: bool = True) -> None:
@@ -135,47 +137,102 @@ class BusRecorder:
         else:
             self._append(stream, tick, data)
 
+    def _append_block(self, stream: str, rows: np.ndarray, step: int = 1) -> None:
+        """:meth:`_append` for a block of rows (column 0 the tick), without a Python step per row:
+        rows whose tick is not after every tick before them are duplicates, jumps are gaps."""
+        if not rows.shape[0]:
+            return
+        ticks = rows[:, 0].astype(np.int64)
+        last = self.last[stream]
+        before = np.maximum.accumulate(np.concatenate(([last], ticks)))[:-1]   # the newest tick before each
+        keep = ticks > before
+        self.duplicates += int(rows.shape[0] - keep.sum())
+        if not keep.any():
+            return
+        ticks, rows = ticks[keep], rows[keep]
+        expected = np.concatenate(([last + step if last >= 0 else 0], ticks[:-1] + step))
+        for i in np.flatnonzero(ticks != expected):
+            self.gaps.append((stream, int(expected[i]), int(ticks[i])))
+        with self.cond:
+            self.log.extend(stream, rows)
+            self.last[stream] = int(ticks[-1])
+
     def on_sim_telemetry(self, data) -> None:
         """wiring shm: a batch of ``[tick, (hall, current) x 7, (q, qd, i_motor, tau) x 7]`` rows
         (sim_node's /sdfc/sim/telemetry) -> the sensor_frames and ground_truth streams."""
         n_f = 1 + len(bus.SENSOR_FIELDS) * len(JOINTS)
         rows = _batch_rows(data)      # (one numpy block per message: ~1000 rows a second, real time)
-        for row in rows:
-            tick = int(row[0])
-            self._append("sensor_frames", tick, row[:n_f], notify=False)
-            self._append("ground_truth", tick, np.concatenate((row[:1], row[n_f:])), notify=False)
+        self._append_block("sensor_frames", rows[:, :n_f])
+        self._append_block("ground_truth", np.hstack((rows[:, :1], rows[:, n_f:])))
         self._notify()
 
     def on_driver_telemetry(self, data) -> None:
         """wiring shm: a batch of ``[tick, (driver state fields, q_d, qd_d, qdd_d) x n]`` rows from
-        one driver node -> the driver_state and setpoints streams, joints merged across nodes."""
+        one driver node -> the driver_state and setpoints streams, joints merged across nodes.
+
+        Merging (one driver node per joint, or one for several): each batch's records go into a
+        staging window indexed by (tick, joint); every tick whose seven joints are in is appended,
+        in tick order, and the window moves past the newest appended tick (a tick a driver never
+        ran stays incomplete and becomes a gap, as on the per-message path)."""
         width = len(bus.DRIVER_STATE_FIELDS) + len(bus.SETPOINT_FIELDS)
         n_state = len(bus.DRIVER_STATE_FIELDS)
         rows = _batch_rows(data)
         if not rows.size:
             return
+        n = rows.shape[0]
         per_row = (rows.shape[1] - 1) // width
-        joints = rows[0, 1::width][:per_row].astype(int)
-        for row in rows:
-            tick = int(row[0])
-            if tick <= self.last["driver_state"]:
-                self.duplicates += 1
-                continue
-            recs = row[1:].reshape(per_row, width)
-            if per_row == len(JOINTS) and (joints == np.arange(len(JOINTS))).all():
-                done = recs                    # the bus layout: the whole arm in one row
-            else:
-                records = self._telemetry_open.setdefault(tick, {})
-                for i in range(per_row):
-                    records[int(recs[i, 0])] = recs[i]
-                if len(records) != len(JOINTS):
-                    continue
-                del self._telemetry_open[tick]
-                done = np.stack([records[j] for j in range(len(JOINTS))])
-            head = np.array([float(tick)])
-            self._append("driver_state", tick, np.concatenate((head, done[:, :n_state].ravel())), notify=False)
-            self._append("setpoints", tick, np.concatenate((head, done[:, n_state:].ravel())), notify=False)
+        recs = rows[:, 1:1 + per_row * width].reshape(n, per_row, width)
+        joints = recs[0, :, 0].astype(np.int64)
+        ticks = rows[:, 0].astype(np.int64)
+        if per_row == len(JOINTS) and (joints == np.arange(len(JOINTS))).all():
+            done_ticks, done = ticks, recs     # the bus layout: the whole arm in one row
+        else:
+            done_ticks, done = self._stage(ticks, joints, recs)
+            if done_ticks is None:
+                return
+        head = done_ticks.astype(np.float64)[:, None]
+        m = done.shape[0]
+        self._append_block("driver_state", np.hstack((head, done[:, :, :n_state].reshape(m, -1))))
+        self._append_block("setpoints", np.hstack((head, done[:, :, n_state:].reshape(m, -1))))
         self._notify()
+
+    def _stage(self, ticks: np.ndarray, joints: np.ndarray, recs: np.ndarray):
+        """Put one driver node's records in the window; (ticks, records (m, 7, width)) of the ticks
+        now complete, or (None, None)."""
+        last = self.last["driver_state"]
+        keep = ticks > last
+        self.duplicates += int(ticks.size - keep.sum())
+        if not keep.any():
+            return None, None
+        ticks, recs = ticks[keep], recs[keep]
+        lo, hi = int(ticks.min()), int(ticks.max())
+        if self._win is None:
+            self._win_base = lo
+            self._win = np.zeros((max(256, hi - lo + 1), len(JOINTS), recs.shape[2]))
+            self._win_in = np.zeros((self._win.shape[0], len(JOINTS)), dtype=bool)
+        if lo < self._win_base:                      # an older tick than the window holds: widen it down
+            shift = self._win_base - lo
+            self._win = np.concatenate((np.zeros((shift,) + self._win.shape[1:]), self._win))
+            self._win_in = np.concatenate((np.zeros((shift, len(JOINTS)), dtype=bool), self._win_in))
+            self._win_base = lo
+        need = hi - self._win_base + 1
+        if need > self._win.shape[0]:
+            grow = max(need, 2 * self._win.shape[0]) - self._win.shape[0]
+            self._win = np.concatenate((self._win, np.zeros((grow,) + self._win.shape[1:])))
+            self._win_in = np.concatenate((self._win_in, np.zeros((grow, len(JOINTS)), dtype=bool)))
+        at = ticks - self._win_base
+        self._win[at[:, None], joints[None, :]] = recs
+        self._win_in[at[:, None], joints[None, :]] = True
+        complete = np.flatnonzero(self._win_in.all(axis=1))
+        if not complete.size:
+            return None, None
+        done_ticks = complete + self._win_base
+        done = self._win[complete].copy()
+        cut = int(complete[-1]) + 1                   # the window moves past the newest complete tick
+        self._win = np.concatenate((self._win[cut:], np.zeros((cut,) + self._win.shape[1:])))
+        self._win_in = np.concatenate((self._win_in[cut:], np.zeros((cut, len(JOINTS)), dtype=bool)))
+        self._win_base += cut
+        return done_ticks, done
 
     def _on_driver_state(self, tick: int, data) -> None:
         width = len(bus.DRIVER_STATE_FIELDS)

@@ -49,6 +49,14 @@ class _Growable:
         self.buf[self.n, :] = row
         self.n += 1
 
+    def extend(self, rows: np.ndarray) -> None:
+        """Append an (n, width) block of rows."""
+        n = rows.shape[0]
+        while self.n + n > self.buf.shape[0]:
+            self.buf = np.concatenate([self.buf, np.empty_like(self.buf)])
+        self.buf[self.n:self.n + n, :] = rows
+        self.n += n
+
     def array(self) -> np.ndarray:
         return self.buf[: self.n]
 
@@ -67,6 +75,17 @@ class RunLog:
         if len(row) != g.width:
             raise ValueError(f"{stream}: row of {len(row)} values, stream has {g.width}")
         g.append(row)
+
+    def extend(self, stream: str, rows: np.ndarray) -> None:
+        """Append an (n, width) block of bus arrays (rows in tick order) to a stream."""
+        if rows.ndim != 2:
+            raise ValueError(f"{stream}: a block must be 2-D, got shape {rows.shape}")
+        g = self._streams.get(stream)
+        if g is None:
+            g = self._streams[stream] = _Growable(rows.shape[1])
+        if rows.shape[1] != g.width:
+            raise ValueError(f"{stream}: rows of {rows.shape[1]} values, stream has {g.width}")
+        g.extend(rows)
 
     def event(self, tick: int, kind: str, **data) -> None:
         self.events.append({"tick": int(tick), "kind": kind, **data})
