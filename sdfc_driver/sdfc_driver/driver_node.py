@@ -40,7 +40,7 @@ from std_srvs.srv import Trigger
 
 from sdfc import bus, bus_messages, description, plan, wiring
 from sdfc.outbox import Outbox
-from sdfc.process_guard import bounded_teardown, shutting_down
+from sdfc.process_guard import bounded_teardown, die_with_supervisor, shutting_down
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
 from sdfc.firmware import config as fw_config
@@ -1118,6 +1118,7 @@ def _node_name(argv) -> str:
 
 def main(args=None) -> int:
     argv = sys.argv if args is None else args
+    die_with_supervisor()   # no orphan when whoever started us dies
     rclpy.init(args=argv)
     node = None
     rc = 0

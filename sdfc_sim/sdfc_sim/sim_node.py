@@ -70,7 +70,7 @@ from std_srvs.srv import SetBool, Trigger
 from sdfc import bus, bus_messages, wiring
 from sdfc.outbox import Outbox
 from sdfc.description import JOINTS, read_yaml
-from sdfc.process_guard import bounded_teardown, shutting_down
+from sdfc.process_guard import bounded_teardown, die_with_supervisor, shutting_down
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import (ROS_NODE_KEY, default_config_path, file_info, overridden_flat,
@@ -810,6 +810,7 @@ class SimNode(Node):
 
 
 def main(args=None) -> int:
+    die_with_supervisor()   # no orphan when whoever started us dies
     rclpy.init(args=args)
     node = None
     code = 0

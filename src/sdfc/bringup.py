@@ -55,7 +55,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from sdfc import compensators
+from sdfc import compensators, process_guard
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError, ConfigError
 
@@ -295,6 +295,11 @@ class _Child:
         self._echo = echo
         self._log = open(log_path, "a" if restarted else "w", buffering=1)
         self._log.write(("--- restarted ---\n" if restarted else "") + "$ " + " ".join(spec.argv) + "\n")
+        env = dict(env)
+        if threading.current_thread() is threading.main_thread():   # (see process_guard.die_with_supervisor)
+            env[process_guard.ENV_SUPERVISOR] = str(os.getpid())
+        else:
+            env.pop(process_guard.ENV_SUPERVISOR, None)
         self.proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, env=env, start_new_session=True,
                                      text=True, errors="replace", bufsize=1)
@@ -427,7 +432,20 @@ class Supervisor:
         """Stop every child, sim first, then the nodes, the recorder last; returns exit codes.
 
         Per rank: SIGINT, wait ``sigint_timeout_s``; SIGTERM, wait ``sigterm_timeout_s``; SIGKILL.
-        ``fast`` set (a second Ctrl-C) skips the waiting."""
+        ``fast`` set (a second Ctrl-C) skips the waiting. Called from the main thread with Python's
+        default SIGINT handler (an experiment, a test), a Ctrl-C meanwhile sets ``fast`` instead of
+        raising KeyboardInterrupt out of the clean-up (which left the nodes running)."""
+        fast = fast if fast is not None else threading.Event()
+        shield = (threading.current_thread() is threading.main_thread()
+                  and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: fast.set()) if shield else None
+        try:
+            return self._stop(fast)
+        finally:
+            if shield:
+                signal.signal(signal.SIGINT, previous)
+
+    def _stop(self, fast: threading.Event) -> dict[str, int]:
         self.stopping = True
         for rank in sorted({c.spec.rank for c in self.children}):
             group = [c for c in self.children if c.spec.rank == rank]
@@ -443,7 +461,7 @@ class Supervisor:
                     c.signal(sig)
                 end = time.monotonic() + timeout
                 while time.monotonic() < end and any(c.proc.poll() is None for c in running):
-                    if fast is not None and fast.is_set() and sig != signal.SIGKILL:
+                    if fast.is_set() and sig != signal.SIGKILL:
                         break
                     time.sleep(0.02)
         codes = {}

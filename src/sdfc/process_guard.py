@@ -1,4 +1,6 @@
-"""A bounded process exit: leave with the intended code when teardown hangs (ROS-free).
+"""A bounded process exit, and no orphans (ROS-free).
+
+:func:`bounded_teardown`: leave with the intended code when teardown hangs.
 
 Destroying DDS entities can hang inside the middleware on a loaded machine (a known class of Fast
 DDS destruction hangs, e.g. eProsima/Fast-DDS#235). A node whose state needs no saving should
@@ -7,15 +9,25 @@ then leave with its exit code and say so, instead of waiting for a supervisor's 
     with bounded_teardown(code):
         node.destroy_node()
         rclpy.try_shutdown()
+
+:func:`die_with_supervisor`: a node that ``sdfc bringup``, an experiment or a test started (the
+supervisor puts its pid in ``SDFC_SUPERVISOR_PID``) asks the kernel for SIGTERM when the supervisor
+dies, so a supervisor killed by SIGKILL, by an unhandled SIGTERM or by a second Ctrl-C in its
+clean-up leaves no nodes running (they had their own session: a terminal's Ctrl-C reaches only
+the supervisor).
 """
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
+import signal
 import sys
 import threading
 
 GRACE_S = 4.0   # [s] a healthy rclpy teardown takes milliseconds
+ENV_SUPERVISOR = "SDFC_SUPERVISOR_PID"
+_PR_SET_PDEATHSIG = 1   # linux/prctl.h
 
 
 def _leave(code: int, grace_s: float) -> None:
@@ -50,3 +62,27 @@ def shutting_down(ok: "callable", wait_s: float = 0.5) -> bool:
         if time.monotonic() >= end:
             return False
         time.sleep(0.01)
+
+
+def die_with_supervisor(env: dict | None = None) -> str:
+    """Linux: SIGTERM to this process when the supervisor named by ``SDFC_SUPERVISOR_PID`` dies
+    (prctl PR_SET_PDEATHSIG; the kernel sends it when the thread that started us exits, which is
+    why the supervisor sets the variable only when its main thread starts the child). Returns
+    what was done, for the start-up log; no variable, or another parent (the variable inherited by
+    a grandchild), does nothing."""
+    env = os.environ if env is None else env
+    want = env.get(ENV_SUPERVISOR, "")
+    if not want.isdigit():
+        return "no supervisor"
+    if not sys.platform.startswith("linux"):
+        return "not on Linux: no parent-death signal"
+    if os.getppid() != int(want):
+        if os.getppid() == 1:              # the supervisor died before we got here
+            os.kill(os.getpid(), signal.SIGTERM)
+        return f"parent {os.getppid()} is not the supervisor {want}: no parent-death signal"
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        return f"prctl(PR_SET_PDEATHSIG) failed: {os.strerror(ctypes.get_errno())}"
+    if os.getppid() != int(want):          # it died between the check and prctl
+        os.kill(os.getpid(), signal.SIGTERM)
+    return "SIGTERM when the supervisor dies"

@@ -38,3 +38,99 @@ def test_shutting_down_waits_briefly_for_the_context_to_go_down():
     assert shutting_down(lambda: state["ok"], wait_s=2.0)
     assert time.monotonic() - t0 < 1.5
     assert not shutting_down(lambda: True, wait_s=0.05)               # no shutdown coming: a real error
+
+
+# --- no orphans: die_with_supervisor, Supervisor.stop under a second Ctrl-C ------------------------
+CHILD = """
+import os, signal, sys, time
+from sdfc.process_guard import die_with_supervisor
+def on_term(signum, frame):
+    open(sys.argv[1], "w").write("SIGTERM")
+    sys.exit(0)
+signal.signal(signal.SIGTERM, on_term)
+print(die_with_supervisor(), flush=True)
+time.sleep(120)
+"""
+
+SUPERVISOR = """
+import pathlib, sys, time
+from sdfc import bringup
+spec = bringup.ProcessSpec("child", [sys.executable, "-c", sys.argv[2], sys.argv[3]])
+sup = bringup.Supervisor([spec], pathlib.Path(sys.argv[1]), echo=lambda n, line: print(n, line, flush=True))
+sup.start()
+print("started", sup.children[0].proc.pid, flush=True)
+time.sleep(120)
+"""
+
+
+def _alive(pid: int) -> bool:
+    import pathlib
+    try:
+        return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+def test_a_node_started_by_a_supervisor_gets_sigterm_when_the_supervisor_is_killed(tmp_path):
+    import os
+    import signal
+
+    marker = tmp_path / "child_got"
+    sup = subprocess.Popen([sys.executable, "-c", SUPERVISOR, str(tmp_path / "logs"), CHILD, str(marker)],
+                           stdout=subprocess.PIPE, text=True)
+    try:
+        child_pid, armed, lines = None, None, []
+        while child_pid is None or armed is None:       # "started PID", and the child's first line echoed
+            line = sup.stdout.readline()
+            assert line, f"the supervisor ended: {lines}"
+            lines.append(line)
+            if line.startswith("started "):
+                child_pid = int(line.split()[1])
+            elif line.startswith("child "):
+                armed = line
+        assert "SIGTERM when the supervisor dies" in armed, armed
+        assert _alive(child_pid)
+        os.kill(sup.pid, signal.SIGKILL)      # no clean-up can run: only the kernel's signal stops the child
+        sup.wait(10)
+        end = time.monotonic() + 20
+        while _alive(child_pid) and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not _alive(child_pid), "the child outlived its supervisor"
+        assert marker.read_text() == "SIGTERM"
+    finally:
+        sup.kill()
+
+
+def test_without_the_variable_or_with_another_parent_nothing_is_armed():
+    from sdfc.process_guard import ENV_SUPERVISOR, die_with_supervisor
+
+    assert die_with_supervisor({}) == "no supervisor"
+    # a grandchild that inherited the variable: its parent is not that pid, so it neither arms
+    # the signal nor kills itself
+    assert "is not the supervisor" in die_with_supervisor({ENV_SUPERVISOR: "999999999"})
+
+
+STOPPER = """
+import pathlib, signal, sys, threading, time, os
+from sdfc import bringup
+spec = bringup.ProcessSpec("child", [sys.executable, "-c",
+    "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); print('ready', flush=True); time.sleep(120)"])
+sup = bringup.Supervisor([spec], pathlib.Path(sys.argv[1]), echo=lambda n, line: None, sigint_timeout_s=30)
+sup.start()
+assert sup.children[0].ready.wait(30)      # (it ignores SIGINT from here on)
+pid = sup.children[0].proc.pid
+# a second Ctrl-C while the clean-up waits for a child that ignores SIGINT
+threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+codes = sup.stop()
+print("stopped", pid, codes["child"], flush=True)
+"""
+
+
+def test_a_ctrl_c_during_the_clean_up_hurries_it_instead_of_aborting_it(tmp_path):
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", STOPPER, str(tmp_path / "logs")], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    _, pid, code = out.stdout.split()
+    assert not _alive(int(pid)) and int(code) == -15          # SIGTERM after the hurried SIGINT wait
+    assert time.monotonic() - t0 < 25                          # not the 30 s SIGINT timeout

@@ -25,6 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from sdfc import bags
 from sdfc.errors import BagError, ConfigError
+from sdfc.process_guard import die_with_supervisor
 from sdfc_controller.tools import check_number, declare_parameters, message_class, number_param, stop_on_signals
 
 RATE_RANGE = (0.0, 1000.0)
@@ -136,6 +137,7 @@ class BagPlayerNode(Node):
 
 def main(args=None) -> int:
     stop = stop_on_signals()  # our own handlers: play() stops, then the node shuts down in order
+    die_with_supervisor()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()

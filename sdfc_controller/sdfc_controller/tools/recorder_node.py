@@ -38,6 +38,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from sdfc import bags, bus, bus_messages
 from sdfc.errors import BagError, ConfigError
+from sdfc.process_guard import die_with_supervisor
 from sdfc_controller.tools import check_number, declare_parameters, message_class, number_param, stop_on_signals
 
 KNOWN_TYPES = {
@@ -221,6 +222,7 @@ class BagRecorderNode(Node):
 
 def main(args=None) -> int:
     stop = stop_on_signals()  # our own handlers: the loop below ends, then the bag is closed
+    die_with_supervisor()     # (SIGTERM when whoever started us dies: the bag is still closed)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
