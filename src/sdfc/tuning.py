@@ -469,6 +469,24 @@ def _compensator_of(profile: str) -> str:
     return PROFILES[profile]
 
 
+def _writable_folder(path) -> None:
+    """Create ``path``'s folder if it is missing; ConfigError (naming it) when that is impossible
+    or the folder is not writable."""
+    import os
+
+    folder = path.parent
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"--out {path}: {folder} is a file, not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {path}: cannot create {folder}: {exc.strerror or exc}") from None
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"--out {path}: {folder} is not writable")
+    if path.is_dir():
+        raise ConfigError(f"--out {path}: is a folder; give a file name (e.g. {path / 'gains.yaml'})")
+
+
 def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", plant_file=None) -> dict:
     """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10.
 
@@ -486,6 +504,7 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
     plant = load_plant(plant_file)
     info = file_info(plant_file)
     out_path = pathlib.Path(out_path or compensators.gains_file(comp))
+    _writable_folder(out_path)   # before minutes of tuning, not after them
     joints = tuple(joints or JOINTS)
     initial = description.gains_from_table6()  # always from Table 6: the result depends on nothing else
     t0 = time.perf_counter()

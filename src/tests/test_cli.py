@@ -93,3 +93,24 @@ def test_tune_on_a_plant_file_needs_its_own_out_file(tmp_path, capsys):
     assert "--plant needs --out FILE" in capsys.readouterr().err
     assert cli.main(["demo", "--retune", "--plant", str(good), "--out", str(tmp_path / "d")]) == 2
     assert "--retune with --plant" in capsys.readouterr().err and not (tmp_path / "d").exists()
+
+
+def test_tune_out_in_a_missing_folder_is_created_and_bad_folders_fail_before_tuning(tmp_path, monkeypatch):
+    """`sdfc tune --out` checks its folder first (it failed after minutes of tuning when the folder
+    was missing): created when missing, a clear error for a file in the way or a folder as --out."""
+    from sdfc import tuning
+    from sdfc.errors import ConfigError
+
+    def no_tuning(*a, **k):
+        raise AssertionError("tuning ran before the output was checked")
+
+    monkeypatch.setattr(tuning, "tune_all", no_tuning)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(ConfigError, match="is a file, not a folder"):
+        tuning.main_tune(out_path=blocker / "gains.yaml", joints=("J7",))
+    with pytest.raises(ConfigError, match="is a folder; give a file name"):
+        tuning.main_tune(out_path=tmp_path, joints=("J7",))
+    with pytest.raises(AssertionError, match="tuning ran"):     # the folder was fine: created, then tuning
+        tuning.main_tune(out_path=tmp_path / "new" / "deeper" / "gains.yaml", joints=("J7",))
+    assert (tmp_path / "new" / "deeper").is_dir()
