@@ -299,12 +299,12 @@ def build_parser() -> argparse.ArgumentParser:
     from sdfc.benchmarks import suite
 
     s = sub.add_parser("bench", help="the whole benchmark (real time, lock-step, in-process; bench.json), "
-                       "or one cost benchmark: plant, firmware, model, closed_loop",
+                       "or one cost benchmark: plant, firmware, model, recorder",
                        description="Without NAME: the whole benchmark of issue 11 in one run, a table printed "
                        "and --out DIR/bench.json written (sdfc/benchmarks/suite.py). With NAME: that cost "
                        "benchmark, the arguments after it passed to it (`sdfc bench firmware --help`).")
-    s.add_argument("what", nargs="?", default=None, choices=["plant", "firmware", "model", "closed_loop"],
-                   metavar="NAME", help="one benchmark: plant, firmware, model or closed_loop (default: all, "
+    s.add_argument("what", nargs="?", default=None, choices=["plant", "firmware", "model", "recorder"],
+                   metavar="NAME", help="one benchmark: plant, firmware, model or recorder (default: all, "
                    "the flags below)")
     s.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to benchmark NAME")
     suite.add_arguments(s)

@@ -115,3 +115,15 @@ def test_sim_telemetry_blocks_split_into_sensor_frames_and_ground_truth_with_gap
     assert rec.duplicates == 2 * 5
     assert rec.gaps == [("sensor_frames", 12, 14), ("ground_truth", 12, 14)]
     assert rec.reached(15) is False and rec.progress() == -1   # no driver rows yet
+
+
+def test_the_recorder_benchmark_records_every_tick_of_both_layouts(capsys):
+    from sdfc.benchmarks import recorder
+
+    assert recorder.main(["--ticks", "200"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0].split(",")[1].strip() for line in out] == ["bus", "per-joint"]
+    for line in out:
+        assert float(line.split(":")[1].split("us")[0]) > 0
+    with pytest.raises(SystemExit):
+        recorder.main(["--ticks", "10"])
