@@ -71,8 +71,11 @@ class Graph:
         self.accept_ms = []   # goal sent -> goal response [ms, wall clock]
         # (velocity tolerance [rad/s] at the end, goal_time_tolerance [s]): in real time the servo
         # runs on held duties for a quarter of the ticks on 2 cores (issue 11) and settles slower;
-        # 0 velocity tolerance: the node's stopped_velocity_tolerance (0.01 rad/s)
-        self.goal_slack = (0.2, 5) if realtime else (0.0, 1)
+        # 0 velocity tolerance: the node's stopped_velocity_tolerance (0.01 rad/s). Lock-step 3 s: an
+        # unstamped goal's plan can reach the drivers after its start on a loaded machine (the graph
+        # runs ahead of the wall clock; the driver logs "plan ... arrived N ms late"), and the low-gain
+        # servo then settles later (CI once aborted the first goal with 1 s)
+        self.goal_slack = (0.2, 5) if realtime else (0.0, 3)
         self.node.create_subscription(String, "/sdfc/trajectory/status",
                                       lambda m: self.status.append(json.loads(m.data)), 100)
         self.node.create_subscription(JointState, "/joint_states",
