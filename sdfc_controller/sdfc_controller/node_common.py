@@ -16,7 +16,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from sdfc import bus
 from sdfc.errors import SdfcError
-from sdfc.process_guard import bounded_teardown, die_with_supervisor, shutting_down
+from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
 
 NS_PER_TICK = 1_000_000  # one bus tick = 1 ms
 
@@ -31,6 +31,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
     rclpy.init(args=args)
     node = None
     code = 0
+    exit_after_shutdown(rclpy.ok, lambda: code)   # gone within 6 s of a SIGINT/SIGTERM whatever hangs
     try:
         node = make_node()
         rclpy.spin(node)

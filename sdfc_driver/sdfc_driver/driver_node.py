@@ -40,7 +40,7 @@ from std_srvs.srv import Trigger
 
 from sdfc import bus, bus_messages, description, plan, wiring
 from sdfc.outbox import Outbox
-from sdfc.process_guard import bounded_teardown, die_with_supervisor, shutting_down
+from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
 from sdfc.firmware import config as fw_config
@@ -1122,6 +1122,7 @@ def main(args=None) -> int:
     rclpy.init(args=argv)
     node = None
     rc = 0
+    exit_after_shutdown(rclpy.ok, lambda: rc)   # gone within 6 s of a SIGINT/SIGTERM whatever hangs
     try:
         node = DriverNode(node_name=_node_name(argv))
         rclpy.spin(node)

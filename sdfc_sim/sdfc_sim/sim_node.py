@@ -70,7 +70,7 @@ from std_srvs.srv import SetBool, Trigger
 from sdfc import bus, bus_messages, wiring
 from sdfc.outbox import Outbox
 from sdfc.description import JOINTS, read_yaml
-from sdfc.process_guard import bounded_teardown, die_with_supervisor, shutting_down
+from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import (ROS_NODE_KEY, default_config_path, file_info, overridden_flat,
@@ -814,6 +814,7 @@ def main(args=None) -> int:
     rclpy.init(args=args)
     node = None
     code = 0
+    exit_after_shutdown(rclpy.ok, lambda: code)   # gone within 6 s of a SIGINT/SIGTERM whatever hangs
     try:
         node = SimNode()
         executor = SingleThreadedExecutor()

@@ -53,7 +53,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace as dataclass_replace
 
 from sdfc import compensators, process_guard
 from sdfc.description import JOINTS
@@ -67,6 +67,8 @@ COMPENSATORS = compensators.COMPENSATORS
 RANK_SIM, RANK_NODES, RANK_RECORDER = 0, 1, 2
 IMPORTANT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|Error|error:|exception", re.IGNORECASE)
 TAIL_LINES = 15
+STOP_TAIL_LINES = 60      # log lines shown for a child that did not stop cleanly
+STACK_DUMP_WAIT_S = 0.3   # [s] between SIGUSR1 (a node writes its threads' stacks) and SIGKILL
 
 
 # --- where the executables and params files are --------------------------------------------------
@@ -457,6 +459,10 @@ class Supervisor:
                 if sig != signal.SIGINT:
                     self.echo("bringup", f"{', '.join(c.spec.name for c in running)} still running: "
                                          f"sending {signal.Signals(sig).name}")
+                if sig == signal.SIGKILL and not fast.is_set():   # first, where each one hangs, into its log
+                    for c in running:                               # (our nodes dump their stacks on SIGUSR1)
+                        c.signal(signal.SIGUSR1)
+                    time.sleep(STACK_DUMP_WAIT_S)
                 for c in running:
                     c.signal(sig)
                 end = time.monotonic() + timeout
@@ -513,6 +519,13 @@ class Supervisor:
         if bad:
             self.echo("bringup", "not every process exited cleanly: " +
                       ", ".join(f"{n} ({c})" for n, c in bad.items()))
+            for n in bad:   # (its log's end: for a node that hung, the stacks it wrote)
+                ex = self.exits[n]
+                try:
+                    tail = ex.log_path.read_text(errors="replace").splitlines()[-STOP_TAIL_LINES:]
+                except OSError:
+                    tail = ex.tail
+                self.echo("bringup", dataclass_replace(ex, tail=tail).describe())
             code = 1
         else:
             self.echo("bringup", f"all {len(codes)} processes stopped (exit code 0); logs in {self.run_dir}")

@@ -40,6 +40,64 @@ def test_shutting_down_waits_briefly_for_the_context_to_go_down():
     assert not shutting_down(lambda: True, wait_s=0.05)               # no shutdown coming: a real error
 
 
+# --- deadlines that need no GIL: exit_timer, exit_after_shutdown -----------------------------------
+HOLD_GIL = """
+import ctypes
+ctypes.PyDLL(None).sleep(60)   # a C call that keeps the GIL for a minute: no Python thread can run
+"""
+
+
+def test_exit_timer_exits_with_the_code_while_a_call_holds_the_gil():
+    code = "import sys\nfrom sdfc.process_guard import exit_timer\nexit_timer(7, 0.3)\n" + HOLD_GIL
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 7 and time.monotonic() - t0 < 20
+
+
+def test_a_cancelled_exit_timer_leaves_the_process_alone():
+    code = ("import sys, time\nfrom sdfc.process_guard import exit_timer\ncancel = exit_timer(7, 0.2)\n"
+            "cancel()\ncancel()\ntime.sleep(0.6)\nprint('alive')\nsys.exit(5)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 5 and "alive" in out.stdout
+
+
+def test_a_teardown_hung_with_the_gil_held_still_exits_with_its_code():
+    code = ("import sys\nfrom sdfc.process_guard import bounded_teardown\n"
+            "with bounded_teardown(4, grace_s=0.3):\n" + "".join("    " + line + "\n" for line in HOLD_GIL.strip().splitlines()))
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 4 and time.monotonic() - t0 < 20
+    assert "most recent call first" in out.stderr     # the stacks, written from C, say where it hung
+
+
+SHUTDOWN = """
+import sys, threading, time
+from sdfc.process_guard import exit_after_shutdown
+state = {"ok": True}
+code = int(sys.argv[1])
+exit_after_shutdown(lambda: state["ok"], lambda: code, deadline_s=1.0)
+threading.Timer(0.2, lambda: state.update(ok=False)).start()   # the signal shuts the context down
+time.sleep(0.3)
+code = int(sys.argv[2])          # the code the node means to give by the time it hangs
+time.sleep(0.2)
+""" + HOLD_GIL
+
+
+def test_exit_after_shutdown_ends_a_hung_process_with_its_current_code_and_its_stacks():
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-c", SHUTDOWN, "0", "3"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 3 and time.monotonic() - t0 < 20
+    assert "most recent call first" in out.stderr and "HOLD_GIL" not in out.stderr
+
+
+def test_exit_after_shutdown_leaves_a_running_node_alone_and_dumps_stacks_on_sigusr1():
+    code = ("import os, signal, sys, time\nfrom sdfc.process_guard import exit_after_shutdown\n"
+            "exit_after_shutdown(lambda: True, deadline_s=0.2)\ntime.sleep(0.5)\n"
+            "os.kill(os.getpid(), signal.SIGUSR1)\ntime.sleep(0.2)\nprint('alive')\nsys.exit(6)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 6 and "alive" in out.stdout and "most recent call first" in out.stderr
+
+
 # --- no orphans: die_with_supervisor, Supervisor.stop under a second Ctrl-C ------------------------
 CHILD = """
 import os, signal, sys, time
@@ -134,3 +192,36 @@ def test_a_ctrl_c_during_the_clean_up_hurries_it_instead_of_aborting_it(tmp_path
     _, pid, code = out.stdout.split()
     assert not _alive(int(pid)) and int(code) == -15          # SIGTERM after the hurried SIGINT wait
     assert time.monotonic() - t0 < 25                          # not the 30 s SIGINT timeout
+
+
+STUBBORN = """
+import signal, sys, time
+from sdfc.process_guard import exit_after_shutdown
+exit_after_shutdown(lambda: True)          # a node's SIGUSR1 stack dump; its context never goes down
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
+print("up", flush=True)
+def stuck_in_teardown():
+    time.sleep(120)
+stuck_in_teardown()
+"""
+
+
+def test_a_child_that_outlives_sigint_and_sigterm_is_killed_and_its_stacks_are_shown(tmp_path):
+    import pathlib
+    import threading
+
+    from sdfc import bringup
+
+    lines = []
+    spec = bringup.ProcessSpec("stubborn", [sys.executable, "-c", STUBBORN])
+    sup = bringup.Supervisor([spec], pathlib.Path(tmp_path), echo=lambda n, line: lines.append(f"[{n}] {line}"),
+                             sigint_timeout_s=0.5, sigterm_timeout_s=0.5)
+    sup.start()
+    assert sup.children[0].ready.wait(30)
+    stop = threading.Event()
+    stop.set()
+    assert sup.run(stop_event=stop, start=False) == 1
+    out = "\n".join(lines)
+    assert "stubborn (-9)" in out
+    assert "most recent call first" in out and "stuck_in_teardown" in out, out   # where it hung, from its log
