@@ -121,6 +121,16 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0
         J2:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4
@@ -154,6 +164,16 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0
         J3:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4
@@ -187,6 +207,16 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0
         J4:
           motor_coulomb_nm: 0.02
           motor_viscous_nms: 1.0e-4
@@ -220,6 +250,16 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0
         J5:
           motor_coulomb_nm: 0.004
           motor_viscous_nms: 1.5e-5
@@ -253,6 +293,16 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0
         J6:
           motor_coulomb_nm: 0.004
           motor_viscous_nms: 1.5e-5
@@ -286,6 +336,16 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0
         J7:
           motor_coulomb_nm: 0.004
           motor_viscous_nms: 1.5e-5
@@ -319,3 +379,13 @@ sim_node:
           link_com_offset_x_m: 0.0            # as built: centre-of-mass offset in the link frame [m]
           link_com_offset_y_m: 0.0
           link_com_offset_z_m: 0.0
+          gear_stiffness_k1_nm_per_rad: 0.0   # (T1) K1, 0 = rigid gear [N*m/rad]
+          gear_stiffness_k2_nm_per_rad: 0.0   # (T1) K2 [N*m/rad]
+          gear_stiffness_k3_nm_per_rad: 0.0   # (T1) K3 [N*m/rad]
+          gear_stiffness_t1_nm: 0.0           # (T1) T1 [N*m]
+          gear_stiffness_t2_nm: 0.0           # (T1) T2 [N*m]
+          gear_hysteresis_loss_rad: 0.0       # (T1) loop width at zero torque [rad]
+          transmission_error_output_rad: 0.0  # (T1) A_1, once per output revolution [rad]
+          transmission_error_output_phase_rad: 0.0
+          transmission_error_wg_rad: 0.0      # (T1) A_2, twice per motor revolution [rad]
+          transmission_error_wg_phase_rad: 0.0

@@ -51,6 +51,7 @@ import numpy as np
 
 from sdfc.description import JOINTS, scene_path
 from sdfc.errors import ConfigError, PlantError
+from sdfc.plant.compliance import compliance_consts, deflection
 from sdfc.plant.contact_guard import ContactGuard
 from sdfc.plant.current_sensor import CurrentSensor
 from sdfc.plant.effects import any_effect, effect_consts, joint_tick
@@ -83,7 +84,8 @@ class GroundTruth:
     the gear), ``tau_friction_nm`` (all friction), ``tau_external_nm`` (faults: obstacle,
     external torque on a link, as generalised forces); issue-13 effects (zero while off):
     ``tau_cable_nm`` the cable harness torque (K1) over the last tick [N*m], ``gear_temperature_rise_k``
-    the gear's dT of (H3) at t [K].
+    the gear's dT of (H3) at t [K], ``gear_deflection_rad`` delta of (T1) at t: where the motor
+    over the ratio (what the Hall sensors see) is against the link angle ``q`` [rad].
     """
 
     tick: int
@@ -98,6 +100,7 @@ class GroundTruth:
     tau_external_nm: list[float]
     tau_cable_nm: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_JOINTS)
     gear_temperature_rise_k: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_JOINTS)
+    gear_deflection_rad: list[float] = dataclasses.field(default_factory=lambda: [0.0] * N_JOINTS)
 
 
 @dataclass
@@ -166,8 +169,12 @@ class ArmPlant:
             self.halls.append(HallSensor(s.pole_pairs, s.gear_ratio, errs, jp.hall.hall_phase_offset))
             self.current_sensors.append(CurrentSensor(jp.current_sensor))
         # issue-13 effects (effects.py): with all of them off the original loops run, unchanged
-        self._effects_on = any(any_effect(jp) for jp in p.joints)
         self._effect_consts = [effect_consts(jp, h.resolution_rad) for jp, h in zip(p.joints, self.halls)]
+        # (T1) compliance and transmission error (compliance.py): the sensors see q + delta
+        self._compliance = [compliance_consts(jp, fx.delta_m) for jp, fx in zip(p.joints, self._effect_consts)]
+        self._compliance_on = any(c is not None for c in self._compliance)
+        self._armature = [jp.armature_kgm2 for jp in p.joints]
+        self._effects_on = self._compliance_on or any(any_effect(jp) for jp in p.joints)
         self._apply_as_built()
         self._build_tick_constants()
         self._apply_friction_to_model()
@@ -194,7 +201,13 @@ class ArmPlant:
         self.reset(keyframe)
         # the compiled hot path (kernel.py), bound to this plant's constants and state; None: Python
         from sdfc.plant import kernel as plant_kernel   # here: `python -m sdfc.plant.kernel` runs it as main
-        self._kernel = plant_kernel.attach(self, kernel)
+        if self._compliance_on:   # (T1) is in the Python loops only (not yet in _kernel.c)
+            if plant_kernel.choice(kernel) == "compiled":
+                raise ConfigError("kernel: 'compiled' requested, but the compiled kernel has no gear compliance "
+                                  "(T1) yet: use kernel 'auto' or 'python' with a compliant gear")
+            self._kernel = None
+        else:
+            self._kernel = plant_kernel.attach(self, kernel)
         self._kernel_step = self._kernel.step if self._kernel is not None else None
         self._kernel_frames = self._kernel.sensor_frames if self._kernel is not None else None
 
@@ -371,6 +384,11 @@ class ArmPlant:
         self._lugre_z = [0.0] * N_JOINTS
         self._cable_h = [0.0] * N_JOINTS
         self._tau_cable = [0.0] * N_JOINTS
+        # (T1): at power-up the gear is already wound by what holds the link (gravity, no motion)
+        self._defl = [0.0] * N_JOINTS
+        self._play = [0.0] * N_JOINTS
+        if self._compliance_on:
+            self._update_deflection(d.qfrc_bias.tolist(), self._play)
         if self._effects_on:   # the model's friction back to its constructed values
             self._damping = self._base_damping[:]
             for model in (m, self._model_nocontact):
@@ -419,7 +437,7 @@ class ArmPlant:
         hall = self._hall_cache
         frames = [None] * N_JOINTS
         for j, (qj, i, noise, (lo, hi, c), (offset, lsb, max_code, table, gain)) in enumerate(zip(
-                self._qpos.tolist(), self._i, self._noise_scaled[tick % _NOISE_BLOCK].tolist(), hall,
+                self._sensor_q(), self._i, self._noise_scaled[tick % _NOISE_BLOCK].tolist(), hall,
                 self._sensor_consts)):
             if not lo <= qj < hi:   # left the sector of the last read
                 lo, hi, c = hall[j] = self.halls[j].sector_bounds(qj)
@@ -441,7 +459,7 @@ class ArmPlant:
         tick = self.tick
         frames = []
         noise = self._noise_block[tick % _NOISE_BLOCK].tolist()
-        for j, (qj, i, e, g) in enumerate(zip(self._qpos.tolist(), self._i, noise, self._glitch_xor)):
+        for j, (qj, i, e, g) in enumerate(zip(self._sensor_q(), self._i, noise, self._glitch_xor)):
             hall = self.halls[j]
             lo, hi, c = self._hall_cache[j]
             if not lo <= qj < hi:
@@ -547,6 +565,7 @@ class ArmPlant:
         tau_fric = [0.0] * N_JOINTS
         tau_cable = [0.0] * N_JOINTS
         dtemp, zs, hs = self._gear_dtemp_k[:], self._lugre_z[:], self._cable_h[:]
+        defl, comp = self._defl, self._compliance_on
         for j, (u, qj, vj, consts, fx) in enumerate(zip(duty, q, qd, self._step_consts, self._effect_consts)):
             r, gain = consts[0], consts[11]
             if u > 1.0:
@@ -559,7 +578,7 @@ class ArmPlant:
             mot = self._motors[j]
             mot.i = i_now[j]
             i_avg = mot.advance(u, w_m)                                   # (M1)
-            theta_m = r * qj + fx.delta_m
+            theta_m = (r * (qj + defl[j]) if comp else r * qj) + fx.delta_m   # the motor's angle: (T1)
             tm = gain * i_avg * mot.ripple_factor(theta_m, w_m)          # (M3), (M2)
             res = joint_tick(fx, qj, vj, theta_m, w_m, tm, dtemp[j], zs[j], hs[j])
             i_now[j] = mot.i
@@ -591,6 +610,8 @@ class ArmPlant:
         else:
             mujoco.mj_step(self.model, self.data)
         self._q_geom = q
+        if self._compliance_on:
+            self._after_step_deflection(qd)
         self._qd_prev = qd
         self.tick = tick = self.tick + 1
         if not tick % _NOISE_BLOCK:
@@ -613,6 +634,45 @@ class ArmPlant:
         self._guard_wait = _GUARD_RECHECK_TICKS
         return False
 
+    # -- (T1) gear compliance ----------------------------------------------------------------------
+    def _update_deflection(self, tau_s: Sequence[float], play_state: Sequence[float]) -> None:
+        """delta and the hysteresis state of every compliant joint from the transmitted torques
+        ``tau_s`` [N*m] (compliance.py); the link angles are the current ``qpos``."""
+        q = self._qpos.tolist()
+        defl, ps = [0.0] * N_JOINTS, list(play_state)
+        for j, c in enumerate(self._compliance):
+            if c is not None:
+                defl[j], ps[j] = deflection(c, ps[j], tau_s[j], q[j])
+        self._defl, self._play = defl, ps
+
+    def _after_step_deflection(self, qd_start: list[float]) -> None:
+        """(T2) over the tick just stepped (``qd_start``: its start speeds [rad/s]): tau_s = tau_motor
+        + tau_friction - r^2 J_rotor qdd, then (T1)."""
+        qd = self._qvel.tolist()
+        fric = self._friction_total(qd)
+        tau_s = [tm + tf - a * (v - v0) / TICK_S
+                 for tm, tf, a, v, v0 in zip(self._tau_motor, fric, self._armature, qd, qd_start)]
+        self._update_deflection(tau_s, self._play)
+
+    def _sensor_q(self) -> list[float]:
+        """The angles the Hall sensors see, the motor over the ratio [rad]: q, plus delta of (T1)."""
+        q = self._qpos.tolist()
+        if self._compliance_on:
+            return [a + b for a, b in zip(q, self._defl)]
+        return q
+
+    def _friction_total(self, qd: list[float]) -> list[float]:
+        """All friction over the last tick [N*m per joint]: the frictionloss constraint, the applied
+        (F1) / (L1) part and the viscous damping at ``qd`` (truth's ``tau_friction_nm``)."""
+        d = self.data
+        if self._friction_rows_in_dof_order and d.nf == N_JOINTS:
+            # MuJoCo orders constraint rows equality, friction, limits, contacts; one
+            # frictionloss row per dof, in dof order, with Jacobian +1
+            constraint = _JOINT_DOUBLES.unpack_from(d.efc_force, 8 * d.ne)
+        else:
+            constraint = self._friction_constraint_forces()
+        return [c + tf - b * v for c, tf, b, v in zip(constraint, self._tau_applied_friction, self._damping, qd)]
+
     # -- ground truth ------------------------------------------------------------------------------
     def truth(self) -> GroundTruth:
         """Ground truth at the start of the current tick (see :class:`GroundTruth`)."""
@@ -620,20 +680,14 @@ class ArmPlant:
         qd = self._qvel.tolist()
         tick = self.tick
         if tick:
-            if self._friction_rows_in_dof_order and d.nf == N_JOINTS:
-                # MuJoCo orders constraint rows equality, friction, limits, contacts; one
-                # frictionloss row per dof, in dof order, with Jacobian +1
-                constraint = _JOINT_DOUBLES.unpack_from(d.efc_force, 8 * d.ne)
-            else:
-                constraint = self._friction_constraint_forces()
-            fric = [c + tf - b * v for c, tf, b, v in zip(constraint, self._tau_applied_friction, self._damping, qd)]
+            fric = self._friction_total(qd)
         else:
             fric = [0.0] * N_JOINTS
         return GroundTruth(
             tick, tick * TICK_S, self._qpos.tolist(), qd,
             [(a - b) / TICK_S for a, b in zip(qd, self._qd_prev)],
             self._i[:], self._i_avg[:], self._tau_motor[:], fric, self._tau_ext[:], self._tau_cable[:],
-            self._gear_dtemp_k[:])
+            self._gear_dtemp_k[:], self._defl[:])
 
     def _friction_constraint_forces(self) -> list[float]:
         """Generalised forces of the frictionloss rows only (limits or contacts are active too)."""

@@ -146,6 +146,35 @@ class CableParams:
 
 
 @dataclass(frozen=True)
+class ComplianceParams:
+    """Torsional compliance of the harmonic drive and its transmission error (issue 13; off at 0):
+    the motor shaft over the gear ratio is not where the link is (quasi-static, :mod:`sdfc.plant.compliance`):
+
+        theta_m / r = q + delta,   delta = play_w(phi(tau_s)) + TE                            (T1)
+
+    phi: the catalogues' three-segment stiffness curve (slopes 1/K1 up to T1, 1/K2 to T2, 1/K3
+    beyond; odd); play_w: hysteresis of half-width w = half the catalogue's hysteresis loss;
+    tau_s: the torque the flexspline transmits; TE = A_1 sin(q + phi_1) + A_2 sin(2 theta_m + phi_2)."""
+
+    gear_stiffness_k1_nm_per_rad: float = _f("K1: harmonic-drive torsional stiffness below T1 [N*m/rad at the joint] "
+                                             "(0 = rigid: compliance off)", 0.0, 1.0e7, default=0.0)
+    gear_stiffness_k2_nm_per_rad: float = _f("K2: torsional stiffness from T1 to T2 [N*m/rad]", 0.0, 1.0e7,
+                                             default=0.0)
+    gear_stiffness_k3_nm_per_rad: float = _f("K3: torsional stiffness above T2 [N*m/rad]", 0.0, 1.0e7, default=0.0)
+    gear_stiffness_t1_nm: float = _f("T1: end of the first stiffness segment [N*m]", 0.0, 1000.0, default=0.0)
+    gear_stiffness_t2_nm: float = _f("T2: end of the second stiffness segment [N*m]", 0.0, 1000.0, default=0.0)
+    gear_hysteresis_loss_rad: float = _f("hysteresis loss: width of the torque-deflection loop at zero torque "
+                                         "[rad at the joint] (catalogues: 1-2 arcmin)", 0.0, 0.01, default=0.0)
+    transmission_error_output_rad: float = _f("A_1: transmission error once per output revolution, amplitude "
+                                              "[rad at the joint]", 0.0, 0.01, default=0.0)
+    transmission_error_output_phase_rad: float = _f("phi_1: its phase [rad]", 0.0, 2.0 * math.pi, default=0.0)
+    transmission_error_wg_rad: float = _f("A_2: transmission error twice per wave-generator (motor) revolution, "
+                                          "amplitude [rad at the joint]", 0.0, 0.01, default=0.0)
+    transmission_error_wg_phase_rad: float = _f("phi_2: its phase [rad of 2 theta_m]", 0.0, 2.0 * math.pi,
+                                                default=0.0)
+
+
+@dataclass(frozen=True)
 class AsBuiltParams:
     """The arm as built, not Table 3 (issue 13): per-link mass and centre-of-mass offsets applied to
     the MuJoCo model only (the controller keeps the URDF). Added to the seed-drawn tolerances of
@@ -196,7 +225,8 @@ class CurrentSensorParams:
 # flat YAML keys of one joint entry -> the section dataclass that owns them
 _JOINT_SECTIONS = (("friction", FrictionParams), ("hall", HallParams), ("current_sensor", CurrentSensorParams),
                    ("harmonic_drive", HarmonicDriveParams), ("dynamic_friction", DynamicFrictionParams),
-                   ("cable", CableParams), ("as_built", AsBuiltParams), ("motor_unit", MotorUnitParams))
+                   ("cable", CableParams), ("as_built", AsBuiltParams), ("motor_unit", MotorUnitParams),
+                   ("compliance", ComplianceParams))
 
 
 @dataclass(frozen=True)
@@ -214,6 +244,7 @@ class JointParams:
     cable: CableParams = CableParams()
     as_built: AsBuiltParams = AsBuiltParams()
     motor_unit: MotorUnitParams = MotorUnitParams()
+    compliance: ComplianceParams = ComplianceParams()
 
     @property
     def gear_ratio(self) -> float:
@@ -380,6 +411,19 @@ class PlantParams:
             if jp.motor.cogging_torque_nm > 0.0 and jp.motor.slot_count < 3:
                 raise ConfigError(f"{self.source}: plant.motor_types.{jp.spec.motor_type}.slot_count: must be >= 3 "
                                   f"when cogging_torque_nm > 0, got {jp.motor.slot_count}")
+            co = jp.compliance
+            where = f"{self.source}: plant.joints.{jp.name}"
+            if co.gear_stiffness_k1_nm_per_rad > 0.0:
+                for name in ("gear_stiffness_k2_nm_per_rad", "gear_stiffness_k3_nm_per_rad"):
+                    if not getattr(co, name) > 0.0:
+                        raise ConfigError(f"{where}.{name}: must be > 0 when gear_stiffness_k1_nm_per_rad > 0, "
+                                          f"got {getattr(co, name)!r}")
+                if co.gear_stiffness_t2_nm < co.gear_stiffness_t1_nm:
+                    raise ConfigError(f"{where}.gear_stiffness_t2_nm: {co.gear_stiffness_t2_nm!r} must be >= "
+                                      f"gear_stiffness_t1_nm {co.gear_stiffness_t1_nm!r}")
+            elif co.gear_hysteresis_loss_rad > 0.0:
+                raise ConfigError(f"{where}.gear_hysteresis_loss_rad: needs gear_stiffness_k1_nm_per_rad > 0 "
+                                  f"(the hysteresis of a compliant gear), got {co.gear_hysteresis_loss_rad!r}")
             dyn = jp.dynamic_friction
             if dyn.dynamic_friction:
                 # (L1) is integrated with the tick's start speed: the bristle spring and damper act
@@ -408,7 +452,7 @@ class PlantParams:
 
         Each keyword names a leaf field of MotorTypeParams or of a joint section (FrictionParams,
         HallParams, CurrentSensorParams, HarmonicDriveParams, DynamicFrictionParams, CableParams,
-        AsBuiltParams, MotorUnitParams).
+        AsBuiltParams, MotorUnitParams, ComplianceParams).
         """
         owners = {f.name: sec for sec, klass in (("motor", MotorTypeParams),) + _JOINT_SECTIONS
                   for f in dataclasses.fields(klass)}
