@@ -59,6 +59,9 @@ PAPER_PROFILE: dict[str, Any] = {
     # section 4.2 (b): "the gain coefficients of the two directions were averaged": one friction
     # for both directions, no asymmetry factor
     "a_f": 0.0,
+    # section 3.3: the SDFC's G_k is a current feedforward only; the position command is the
+    # joint's own (no harmonic-drive deflection compensation)
+    "gear_stiffness_nm_per_rad": 0.0,
 }
 
 # Every other field of driver.yaml's ``defaults``: the paper's own behaviour (or a constant of a

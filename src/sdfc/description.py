@@ -220,10 +220,14 @@ class SdfcGains:
     # extension: friction direction asymmetry a_f [-]; the friction terms are scaled by
     # (1 + a_f * sgn(qd_d)) (0: the paper's direction-averaged gains)
     a_f: float = 0.0
+    # extension: deflection compensation, the harmonic drive's torsional stiffness K [N*m/rad] as
+    # a datasheet gives it (one number); the position setpoint moves by the wind-up
+    # k_t r k_g G_k / K that the gravity current causes (0: off, the paper)
+    gear_stiffness_nm_per_rad: float = 0.0
 
 
 GAIN_NAMES = ("k_g", "k_v", "k_v0", "k_a", "k_a0")  # Table 6's columns
-EXTENSION_GAIN_NAMES = ("k_s", "v_s", "a_f")
+EXTENSION_GAIN_NAMES = ("k_s", "v_s", "a_f", "gear_stiffness_nm_per_rad")
 
 
 def load_table6(path=None) -> dict[str, dict[str, float]]:
@@ -263,6 +267,9 @@ def load_sdfc_gains(path) -> dict[str, SdfcGains]:
                 vals[k] = _num(data, path, f"gains.{j}.{k}", positive=(k == "v_s"))
         if not -0.5 <= vals.get("a_f", 0.0) <= 0.5:
             raise DescriptionError(path, f"gains.{j}.a_f", f"must be within [-0.5, 0.5], got {vals['a_f']}")
+        if not 0.0 <= vals.get("gear_stiffness_nm_per_rad", 0.0) <= 1e7:
+            raise DescriptionError(path, f"gains.{j}.gear_stiffness_nm_per_rad",
+                                   f"must be within [0, 1e7] N*m/rad (0: off), got {vals['gear_stiffness_nm_per_rad']}")
         out[j] = SdfcGains(**vals)
     return out
 

@@ -168,3 +168,36 @@ def test_final_approach_brings_a_stuck_joint_onto_the_target_count():
     assert Status.FINAL_APPROACH in states and Status.HOLDING in states
     assert fw.final_approach.arrivals >= 1
     assert abs(fw.hall.count - 6) <= 1
+
+
+# --- deflection compensation (extension): the setpoint moves by the gear's wind-up ------------------
+@pytest.mark.parametrize("kernel", ["python", "compiled"])
+def test_a_gravity_loaded_joint_at_its_target_is_commanded_on_by_the_gears_wind_up(kernel):
+    from sdfc.firmware.kernel import make_firmware
+
+    over = dict(final_approach_enabled=False, current_offset_calibration_ticks=0, k_g=-0.03, k_v0=0.0, k_v=0.0,
+                k_s=0.0, k_a0=0.0, k_a=0.0)
+    K = 2.9e4
+    stiff = make_firmware(load("J2", overrides=dict(over, gear_stiffness_nm_per_rad=K)), kernel=kernel)
+    rigid = make_firmware(load("J2", overrides=dict(over, gear_stiffness_nm_per_rad=0.0)), kernel=kernel)
+    G_k = 80
+    for fw in (stiff, rigid):
+        fw.home(0.0, code_of_count(0))
+        fw.set_dynamics(0, G_k)
+    cfg = stiff.cfg
+    wind_up = cfg.k_t_nm_per_a * cfg.gear_ratio * cfg.k_g * G_k / K   # [rad]: -1.06 mrad, a third of a count
+    outs = []
+    for _ in range(200):   # at rest on the target count, the Hall code unchanged
+        outs.append((stiff.tick(code_of_count(0), 0.0, 0.0, 0.0, 0.0), rigid.tick(code_of_count(0), 0.0, 0.0, 0.0, 0.0)))
+    s, r = outs[-1]
+    assert r.i_sdfc_a == pytest.approx(cfg.k_g * G_k) and s.i_sdfc_a == r.i_sdfc_a
+    assert r.i_servo_a == pytest.approx(0.0, abs=1e-12)        # no error: nothing to correct
+    # the position loop now sees the wind-up as an error: v_ref = kp * wind_up, integrated by the PI
+    assert s.i_servo_a < -1e-4 and math.copysign(1.0, s.i_servo_a) == math.copysign(1.0, wind_up)
+    off = make_firmware(load("J2", overrides=dict(over, gear_stiffness_nm_per_rad=K, sdfc_enabled=False)),
+                        kernel=kernel)
+    off.home(0.0, code_of_count(0))
+    off.set_dynamics(0, G_k)
+    for _ in range(200):
+        o = off.tick(code_of_count(0), 0.0, 0.0, 0.0, 0.0)
+    assert o.i_servo_a == pytest.approx(0.0, abs=1e-12)         # without the SDFC's gravity estimate: off

@@ -21,8 +21,9 @@ def test_every_driver_yaml_default_is_decided_once():
     switched = set(compensators.PAPER_PROFILE)
     kept = set(compensators.PAPER_KEEPS)
     assert not switched & kept
-    assert defaults == (switched | kept) - {"k_s", "a_f"}      # the two gains come from the gains file
-    assert {"k_s", "a_f"} <= switched
+    gains = {"k_s", "a_f", "gear_stiffness_nm_per_rad"}      # these come from the gains file
+    assert defaults == (switched | kept) - gains
+    assert gains <= switched
     for name, value in compensators.PAPER_PROFILE.items():    # every value is valid for its field
         config.check_field("J1", name, value)
 

@@ -127,3 +127,24 @@ def test_off_by_default_and_the_compiled_kernel_refuses_a_compliant_gear():
 def test_bad_compliance_parameters_are_refused_with_the_field(fields, message):
     with pytest.raises(ConfigError, match=message):
         PlantParams.load().with_all_joints(**fields)
+
+
+def test_twin_v1_is_twin_v0_with_a_compliant_gear_on_every_joint():
+    import pathlib
+
+    plants = pathlib.Path(__file__).resolve().parents[2] / "sdfc_sim" / "config" / "plants"
+    v0 = PlantParams.load(overrides=plants / "twin_v0.yaml")
+    v1 = PlantParams.load(overrides=plants / "twin_v1.yaml")
+    for a, b in zip(v0.joints, v1.joints):
+        assert b.compliance.gear_stiffness_k1_nm_per_rad > 0.0 and b.compliance.gear_hysteresis_loss_rad > 0.0
+        assert b.compliance.transmission_error_output_rad > 0.0
+        assert dataclasses_without(a, "compliance") == dataclasses_without(b, "compliance")
+    pl = ArmPlant(v1, keyframe=HORIZONTAL)
+    wind_up_deg = math.degrees(pl.truth().gear_deflection_rad[1])
+    assert 0.04 < wind_up_deg < 0.1     # the header's 0.063 deg, less half the hysteresis, plus TE
+
+
+def dataclasses_without(jp, name):
+    import dataclasses
+
+    return dataclasses.replace(jp, **{name: type(getattr(jp, name))()})

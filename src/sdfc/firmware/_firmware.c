@@ -532,7 +532,8 @@ typedef struct {
         servo_lpf_min_hz, servo_lpf_max_hz, current_lpf_k_t_hz_per_rad_s, current_lpf_min_hz, current_lpf_max_hz,
         edge_timeout_s, current_sign_hysteresis_a, current_observer_tau_s, current_observer_anchor_tau_s,
         overcurrent_limit_a, current_offset_max_a, final_approach_ramp_a_per_s, final_approach_ramp_max_a,
-        final_approach_bleed_tau_s, final_approach_creep_rad_s, k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f;
+        final_approach_bleed_tau_s, final_approach_creep_rad_s, k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f,
+        k_t_nm_per_a, gear_stiffness_nm_per_rad;
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
         current_offset_calibration_ticks, final_approach_window_counts, final_approach_settle_ticks;
     int filter_velocity_reference, velocity_feedforward_enabled, sdfc_enabled, back_emf_feedforward_enabled,
@@ -563,6 +564,9 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     fw->a_f = c->a_f;
     fw->creep = c->final_approach_creep_rad_s;
     fw->extrapolate = c->dynamics_extrapolation_enabled;
+    /* deflection compensation [rad per G_k count]: k_t r k_g / K (0: off) */
+    fw->defl_per_g = (c->gear_stiffness_nm_per_rad > 0.0 && c->sdfc_enabled)
+                     ? c->k_t_nm_per_a * c->gear_ratio * c->k_g / c->gear_stiffness_nm_per_rad : 0.0;
     /* the cfg fields the Python reads from self.cfg at tick / home time */
     fw->sdfc_enabled = c->sdfc_enabled;
     fw->final_approach_enabled = c->final_approach_enabled;
@@ -860,6 +864,8 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
             qdd_d = 0.0;
         }
     }
+    if (fw->defl_per_g != 0.0 && !fw->watchdog.fired)
+        q_d = q_d + fw->defl_per_g * fw->G_k;   /* extension: the gear's wind-up under the gravity current */
     double v_abs = qd_d >= 0.0 ? qd_d : -qd_d;
     fw->rest_ticks = (qd_d == 0.0 && qdd_d == 0.0) ? fw->rest_ticks + 1 : 0;
 
@@ -1125,7 +1131,7 @@ static int read_config(PyObject *cfg, fw_config *c) {
     F(edge_timeout_s); F(current_sign_hysteresis_a); F(current_observer_tau_s); F(current_observer_anchor_tau_s);
     F(overcurrent_limit_a); F(current_offset_max_a); F(final_approach_ramp_a_per_s); F(final_approach_ramp_max_a);
     F(final_approach_bleed_tau_s); F(final_approach_creep_rad_s);
-    F(k_a0); F(k_a); F(k_v0); F(k_v); F(k_g); F(k_s); F(v_s); F(a_f);
+    F(k_a0); F(k_a); F(k_v0); F(k_v); F(k_g); F(k_s); F(v_s); F(a_f); F(k_t_nm_per_a); F(gear_stiffness_nm_per_rad);
     I(hall_error_limit); I(hall_error_window_ticks); I(watchdog_ticks); I(dynamics_stale_ticks);
     I(overcurrent_ticks); I(current_offset_calibration_ticks); I(final_approach_window_counts);
     I(final_approach_settle_ticks);

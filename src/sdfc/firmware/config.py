@@ -113,6 +113,9 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("v_s", _F, "rad/s", 1e-4, 10.0, "sdfc", "Stribeck extension: decay speed v_s of the breakaway excess"),
     FieldSpec("a_f", _F, "-", -0.5, 0.5, "sdfc",
               "friction asymmetry extension: friction terms x (1 + a_f*sgn(qd_d)) (0: direction-averaged, the paper)"),
+    FieldSpec("gear_stiffness_nm_per_rad", _F, "N*m/rad", 0.0, 1e7, "sdfc",
+              "deflection compensation extension: the harmonic drive's torsional stiffness K (a datasheet's one number); "
+              "the position setpoint moves by k_t*gear_ratio*k_g*G_k/K, the wind-up under the gravity current (0: off, the paper)"),
 )
 
 SPEC: dict[str, FieldSpec] = {f.name: f for f in SCHEMA}
@@ -189,6 +192,7 @@ class FirmwareConfig:
     k_s: float
     v_s: float
     a_f: float
+    gear_stiffness_nm_per_rad: float
 
     @property
     def resolution_rad(self) -> float:
@@ -314,7 +318,7 @@ def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None
     values.update(driver[joint])
     gains = (description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6())[joint]
     values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g,
-                  k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f)
+                  k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f, gear_stiffness_nm_per_rad=gains.gear_stiffness_nm_per_rad)
     values.update(overrides or {})
     names = {f.name for f in fields(FirmwareConfig)} - {"joint"}
     missing = sorted(names - values.keys())

@@ -178,6 +178,9 @@ class JointFirmware:
         self._gains = (cfg.k_a0, cfg.k_a, cfg.k_v0, cfg.k_v, cfg.k_g, cfg.k_s, cfg.v_s, cfg.a_f)
         self._creep = cfg.final_approach_creep_rad_s
         self._extrapolate = cfg.dynamics_extrapolation_enabled
+        # deflection compensation [rad per G_k count]: k_t r k_g / K (0: off)
+        k = cfg.gear_stiffness_nm_per_rad
+        self._defl_per_g = cfg.k_t_nm_per_a * cfg.gear_ratio * cfg.k_g / k if k > 0.0 and cfg.sdfc_enabled else 0.0
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
@@ -340,6 +343,10 @@ class JointFirmware:
                 self._sp_age += 1
                 q_d = self._sp[0] + self._sp[1] * self._sp_age * dt
                 qd_d, qdd_d = self._sp[1], 0.0
+        if self._defl_per_g != 0.0 and not self.watchdog.fired:
+            # extension: the link is the command; the Hall sensors see the motor, ahead of it by the
+            # gear's wind-up under the gravity current k_g G_k: command that much further
+            q_d = q_d + self._defl_per_g * self.G_k
         v_abs = qd_d if qd_d >= 0.0 else -qd_d
         self._rest_ticks = self._rest_ticks + 1 if (qd_d == 0.0 and qdd_d == 0.0) else 0
 
