@@ -51,6 +51,16 @@ def test_arrival_coasts_half_an_edge_interval_then_holds_and_bleeds():
     assert f.update(10, -1, 0.0, creep_ff_a=0.5) == APPROACH and f.direction == -1   # pushed off: again
 
 
+@pytest.mark.parametrize("direction, fraction, coast", [(1, 0.0, 5), (1, 0.3, 8), (1, -0.35, 1), (-1, 0.3, 2),
+                                                         (-1, -0.4, 9)])
+def test_arrival_coasts_to_the_targets_place_in_its_sector(direction, fraction, coast):
+    f = fa()
+    f.update(10, 2 * direction, 0.0, creep_ff_a=0.5)           # approaching from below (+1) or above (-1)
+    # entering at the sector's near edge: 0.5 + dir * f of a sector to go, at 10 ticks a sector
+    assert f.update(10, 0, 0.0, creep_ff_a=0.5, edge_interval_ticks=10, target_fraction=fraction) == COAST
+    assert f.coast_left == coast
+
+
 def test_hold_at_entry_bleeds_the_servo_current():
     f = fa(bleed_tau_s=0.01)
     f.update(10, 0, 0.3)

@@ -414,7 +414,8 @@ static inline void fa_start_approach(sdfc_fw_final_approach *f, long long error_
 /* FinalApproach.update; error_huge: the error is beyond +-2**62 counts (then never inside the window,
  * and error_counts is not used: only whether the next error differs, which it always does) */
 static int fa_update(sdfc_fw_final_approach *f, long long rest_ticks, long long error_counts, int error_huge,
-                     double servo_current_a, double creep_ff_a, long long edge_interval_ticks) {
+                     double servo_current_a, double creep_ff_a, long long edge_interval_ticks,
+                     double target_fraction) {
     long long abs_err = error_counts < 0 ? -error_counts : error_counts;
     int inside = rest_ticks >= f->settle_ticks && !error_huge && abs_err <= f->window_counts;
     int edge = f->last_error_huge || error_counts != f->last_error;   /* used only when inside */
@@ -435,8 +436,10 @@ static int fa_update(sdfc_fw_final_approach *f, long long rest_ticks, long long 
     } else if (f->state == APPROACH) {
         if (error_counts == 0) {   /* the edge that entered the target count */
             f->arrivals += 1;
-            long long half = edge_interval_ticks > 0 ? edge_interval_ticks / 2 : 0;   /* >= 0: // is / */
-            f->coast_left = half < MAX_COAST_TICKS ? half : MAX_COAST_TICKS;
+            /* int(interval * (0.5 + dir f)): truncation toward zero, as Python's int() (f = 0: interval // 2) */
+            long long coast = edge_interval_ticks > 0
+                ? (long long)((double)edge_interval_ticks * (0.5 + (double)f->direction * target_fraction)) : 0;
+            f->coast_left = coast < MAX_COAST_TICKS ? coast : MAX_COAST_TICKS;
             f->state = f->coast_left > 0 ? COAST : HOLD;
             if (f->state == HOLD) f->base_a = 0.0;
         } else if ((error_counts > 0) != (f->direction > 0)) {
@@ -537,7 +540,7 @@ typedef struct {
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
         current_offset_calibration_ticks, final_approach_window_counts, final_approach_settle_ticks;
     int filter_velocity_reference, velocity_feedforward_enabled, sdfc_enabled, back_emf_feedforward_enabled,
-        hall_accept_double_step, dynamics_extrapolation_enabled, final_approach_enabled;
+        hall_accept_double_step, dynamics_extrapolation_enabled, final_approach_enabled, final_approach_in_sector;
     int observer_emf, model_sign, hybrid_sign;   /* back_emf_estimate, current_sign_method */
 } fw_config;
 
@@ -570,6 +573,7 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     /* the cfg fields the Python reads from self.cfg at tick / home time */
     fw->sdfc_enabled = c->sdfc_enabled;
     fw->final_approach_enabled = c->final_approach_enabled;
+    fw->fa_in_sector = c->final_approach_in_sector;
     fw->velocity_feedforward_enabled = c->velocity_feedforward_enabled;
     fw->filter_velocity_reference = c->filter_velocity_reference;
     fw->back_emf_feedforward_enabled = c->back_emf_feedforward_enabled;
@@ -958,7 +962,8 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
         }
         double ve = v_edge >= 0.0 ? v_edge : -v_edge;
         long long interval = ve > 0.0 ? (long long)(fw->res / (ve * dt)) : 0;
-        fa_state = fa_update(fa, fw->rest_ticks, err_counts, err_huge, fw->i_servo, creep_ff, interval);
+        double frac = fw->fa_in_sector && !err_huge ? x_counts - r_counts : 0.0;   /* the target's place in its sector */
+        fa_state = fa_update(fa, fw->rest_ticks, err_counts, err_huge, fw->i_servo, creep_ff, interval, frac);
         if (fa_state == TRACK && was != TRACK) {
             /* back to the cascade with a clean integrator (the stage's current was creep feedforward) */
             pi_reset(&fw->velocity_pi, 0.0);
@@ -1137,6 +1142,7 @@ static int read_config(PyObject *cfg, fw_config *c) {
     I(final_approach_settle_ticks);
     B(filter_velocity_reference); B(velocity_feedforward_enabled); B(sdfc_enabled); B(back_emf_feedforward_enabled);
     B(hall_accept_double_step); B(dynamics_extrapolation_enabled); B(final_approach_enabled);
+    B(final_approach_in_sector);
 #undef F
 #undef I
 #undef B

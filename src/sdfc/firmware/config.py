@@ -95,6 +95,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
               "extension: continue M_k, G_k along their last slope between the 20 ms updates while moving"),
     FieldSpec("overcurrent_ticks", _I, "ticks", 1, 1000000, "driver", "consecutive ticks above the limit that latch the over-current fault"),
     FieldSpec("final_approach_enabled", _B, "", None, None, "driver", "final-approach / hold stage at the end of a move"),
+    FieldSpec("final_approach_in_sector", _B, "", None, None, "driver",
+              "final approach: coast from the entering Hall edge to the target's place inside its sector (from the last edge interval), not to the sector centre"),
     FieldSpec("final_approach_window_counts", _I, "Hall counts", 1, 1000, "driver", "enter the final approach when the Hall error is within this many counts"),
     FieldSpec("final_approach_settle_ticks", _I, "ticks", 0, 1000000, "driver", "ticks the setpoint must have been at rest before the final approach starts"),
     FieldSpec("final_approach_ramp_a_per_s", _F, "A/s", 0.0, 1000.0, "driver", "breakaway ramp rate of the final approach current"),
@@ -177,6 +179,7 @@ class FirmwareConfig:
     current_offset_calibration_ticks: int
     current_offset_max_a: float
     final_approach_enabled: bool
+    final_approach_in_sector: bool
     final_approach_window_counts: int
     final_approach_settle_ticks: int
     final_approach_ramp_a_per_s: float

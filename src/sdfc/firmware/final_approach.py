@@ -17,7 +17,9 @@ and the joint is off its target count:
 * COAST: at the edge that enters the target count the true angle is at the sector's border,
   half a resolution from its centre (which the Hall position reports). The creep current is kept
   for the time the last edge interval says the joint needs for half a sector (capped), so the
-  joint comes to rest near the sector centre, not at its border.
+  joint comes to rest near the sector centre, not at its border; with ``target_fraction`` f (the
+  target's place in its sector, in counts from the centre, [-0.5, 0.5]) for (0.5 + dir f) of a
+  sector instead, so a target between two counts is met inside the sector (f = 0: the centre).
 * HOLD: the stage's current bleeds towards zero with time constant ``bleed_tau_s``: static
   friction holds the joint, the SDFC's k_g * G_k holds gravity. An error of a count restarts the
   approach; an overshoot flips its direction.
@@ -72,7 +74,7 @@ class FinalApproach:
         self._ticks_since_edge = 0
 
     def update(self, rest_ticks: int, error_counts: int, servo_current_a: float,
-               creep_ff_a: float = 0.0, edge_interval_ticks: int = 0) -> int:
+               creep_ff_a: float = 0.0, edge_interval_ticks: int = 0, target_fraction: float = 0.0) -> int:
         """Advance one tick; returns the state. In APPROACH/COAST/HOLD use :attr:`current_a` as I_servo.
 
         ``rest_ticks``: ticks the setpoint has been at rest (0 while it moves);
@@ -80,7 +82,8 @@ class FinalApproach:
         servo current of the last tick (kept as the base of the hold);
         ``creep_ff_a`` [A]: the friction feedforward magnitude for creeping (>= 0), from the SDFC
         gains and the Hall speed; ``edge_interval_ticks``: ticks between the last two Hall edges
-        (0: unknown), for the coast to the sector centre.
+        (0: unknown), for the coast to the sector centre; ``target_fraction``: where in the target's
+        sector to stop, counts from its centre in [-0.5, 0.5] (0: the centre).
         """
         inside = rest_ticks >= self.settle_ticks and abs(error_counts) <= self.window_counts
         edge = error_counts != self._last_error
@@ -100,8 +103,9 @@ class FinalApproach:
         elif self.state == APPROACH:
             if error_counts == 0:  # the edge that entered the target count
                 self.arrivals += 1
-                half = edge_interval_ticks // 2 if edge_interval_ticks > 0 else 0
-                self.coast_left = min(half, MAX_COAST_TICKS)
+                coast = (int(edge_interval_ticks * (0.5 + self.direction * target_fraction))
+                         if edge_interval_ticks > 0 else 0)   # (f = 0: interval // 2)
+                self.coast_left = min(coast, MAX_COAST_TICKS)
                 self.state = COAST if self.coast_left > 0 else HOLD
                 if self.state == HOLD:
                     self.base_a = 0.0

@@ -413,7 +413,9 @@ class JointFirmware:
         fa_state = TRACK
         if cfg.final_approach_enabled:
             fa = self.final_approach
-            err_counts = round(q_d / self._res) - count
+            x_counts = q_d / self._res
+            target = round(x_counts)
+            err_counts = target - count
             was = fa.state
             creep_ff = 0.0
             if cfg.sdfc_enabled:  # the friction the SDFC knows (eq. 12 + its Stribeck extension)
@@ -426,7 +428,8 @@ class JointFirmware:
                 creep_ff = (k_v0 + k_s * math.exp(-x * x) + k_v * v_c) * (1.0 + a_f * (1 if err_counts > 0 else -1))
             ve = v_edge if v_edge >= 0.0 else -v_edge
             interval = int(self._res / (ve * dt)) if ve > 0.0 else 0
-            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval)
+            frac = x_counts - target if cfg.final_approach_in_sector else 0.0   # the target's place in its sector
+            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval, frac)
             if fa_state == TRACK and was != TRACK:
                 # back to the cascade with a clean integrator: the stage's current is creep
                 # friction feedforward (plus its ramp), which the SDFC supplies itself once the
