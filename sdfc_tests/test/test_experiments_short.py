@@ -38,16 +38,16 @@ def test_a_bag_of_the_run_gives_the_same_figures(phase_runs, tmp_path):
     assert metrics.accuracy(back, "J1") == metrics.accuracy(log, "J1")
 
 
-def test_single_axis_steady_state_of_j1_and_j2_stays_within_a_hall_count():
-    # Target 0.1 deg for every joint is not met on J1 (0.11-0.15 deg over short runs: the joint
-    # comes to rest near a Hall sector's edge, see README "Results"); J2 beats the paper's 0.23.
-    session = experiments.Session(seed=1)
-    out = experiments.run_single_axis(session, joints=("J1", "J2"), n_targets=4)
-    assert out["J1"]["n"] == 4 and out["J2"]["n"] == 4
-    res = math.degrees(description.load_motors()["J1"].resolution_rad)   # 0.1875 deg
-    assert out["J1"]["mae_deg"] <= res                              # within one Hall count
-    assert out["J2"]["mae_deg"] <= 0.15                             # paper 0.23 deg
-    assert max(out["J1"]["max_abs_deg"], out["J2"]["max_abs_deg"]) < 0.5
+@pytest.mark.parametrize("seed", [0, 1])
+def test_single_axis_true_mae_of_every_joint_is_within_the_target(seed):
+    # README's experiment 1 row: every joint <= 0.1 deg (true, at the link); 5 targets per joint,
+    # the out-of-sample issue's run length (the README's figures are 20 targets)
+    session = experiments.Session(seed=seed)
+    out = experiments.run_single_axis(session, n_targets=5)
+    for j in description.JOINTS:
+        assert out[j]["n"] == 5, j
+        assert out[j]["mae_deg"] <= 0.1, (j, out[j]["mae_deg"])
+        assert out[j]["max_abs_deg"] < 0.5, (j, out[j]["max_abs_deg"])
 
 
 def test_multi_axis_short_run_keeps_every_joint_within_the_targets():
@@ -59,18 +59,28 @@ def test_multi_axis_short_run_keeps_every_joint_within_the_targets():
         assert out[j]["max_abs_deg"] < 0.5, j                       # target: all errors < 0.5 deg
 
 
-def test_efficiency_and_servo_share_of_j1_and_j2():
+def test_efficiency_and_servo_share_of_every_joint():
     session = experiments.Session(seed=0)
-    out = experiments.run_efficiency(session, joints=("J1", "J2"))
-    for joint in ("J1", "J2"):
+    out = experiments.run_efficiency(session)
+    for joint in description.JOINTS:
         for period in ("I", "II", "III"):
             # eq. (16), every period; J2 period II is the paper's zero-crossing figure (39.7 %)
             assert out[joint]["E_percent"][period] < 10.0, (joint, period)
         assert out[joint]["servo_current_a"] < 0.2, joint
 
 
-def test_tuned_gravity_gain_of_j2_is_within_5_percent_of_the_plant_truth():
+def test_tuned_gravity_gains_are_within_5_percent_of_the_plant_truth_on_every_joint_with_gravity():
     gains = description.load_sdfc_gains(experiments.default_gains_path())
     check = tuning.gravity_truth_check(gains)
-    assert abs(check["J2"]["k_g_error_percent"]) < 5.0
-    assert math.isfinite(check["J3"]["k_g_error_percent"])
+    assert set(check) == {"J2", "J3", "J4", "J5", "J6"}        # J1 and J7 carry no gravity (G_k = 0)
+    for joint, c in check.items():
+        assert abs(c["k_g_error_percent"]) < 5.0, (joint, c)
+
+
+def test_the_tuner_run_on_one_joint_finds_its_gravity_gain_within_5_percent():
+    # section 4.2 through the drivers' own signals (never ground truth); truth only checks it.
+    # (On twin_v0 the same run misses: J4 +9.2 %, J2 -8.7 %; README, "Tuning on the twin".)
+    gains, _ = tuning.tune_all(seed=0, joints=("J4",), initial=description.gains_from_table6(),
+                               progress=lambda *a: None)   # as `sdfc tune --joints J4` (from Table 6)
+    check = tuning.gravity_truth_check(gains)
+    assert abs(check["J4"]["k_g_error_percent"]) < 5.0, check["J4"]

@@ -202,7 +202,8 @@ class ArmPlant:
         # the compiled hot path (kernel.py), bound to this plant's constants and state; None: Python
         from sdfc.plant import kernel as plant_kernel   # here: `python -m sdfc.plant.kernel` runs it as main
         if self._compliance_on:   # (T1) is in the Python loops only (not yet in _kernel.c)
-            if plant_kernel.choice(kernel) == "compiled":
+            plant_kernel.choice(kernel)   # (a bad value is still an error)
+            if kernel == "compiled":      # asked for here; $SDFC_PLANT_KERNEL=compiled means "where it exists"
                 raise ConfigError("kernel: 'compiled' requested, but the compiled kernel has no gear compliance "
                                   "(T1) yet: use kernel 'auto' or 'python' with a compliant gear")
             self._kernel = None
