@@ -79,7 +79,7 @@ def test_tuned_gravity_gains_are_within_5_percent_of_the_plant_truth_on_every_jo
 
 def test_the_tuner_run_on_one_joint_finds_its_gravity_gain_within_5_percent():
     # section 4.2 through the drivers' own signals (never ground truth); truth only checks it.
-    # (On twin_v0 the same run misses: J4 +9.2 %, J2 -8.7 %; README, "Tuning on the twin".)
+    # (On twin_v0 the same run misses: J4 +9.2 %, J2 -8.7 %; README, "On the twin".)
     gains, _ = tuning.tune_all(seed=0, joints=("J4",), initial=description.gains_from_table6(),
                                progress=lambda *a: None)   # as `sdfc tune --joints J4` (from Table 6)
     check = tuning.gravity_truth_check(gains)
