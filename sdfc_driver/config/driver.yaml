@@ -63,6 +63,7 @@
       dynamics_extrapolation_enabled: false
       final_approach_enabled: true
       final_approach_in_sector: true     # stop at the target's place inside its sector, not its centre
+      final_approach_hold_creep_speed: true   # keep the creep ramp while the joint is slower than the creep speed
       final_approach_window_counts: 80   # 15 deg on J1-J4 (0.1875 deg/count); J5-J7 below
       final_approach_settle_ticks: 150
       final_approach_creep_rad_s: 0.02   # ~1.1 deg/s: slow enough to stop within a sector

@@ -93,6 +93,7 @@ PAPER_KEEPS: dict[str, str] = {
     "overcurrent_ticks": "a driver's over-current protection; the paper describes none",
     "current_offset_max_a": "unused: no offset calibration in the paper profile",
     "final_approach_in_sector": "unused: no final approach in the paper profile",
+    "final_approach_hold_creep_speed": "unused: no final approach in the paper profile",
     "final_approach_window_counts": "unused: no final approach in the paper profile",
     "final_approach_settle_ticks": "unused: no final approach in the paper profile",
     "final_approach_creep_rad_s": "unused: no final approach in the paper profile",

@@ -61,6 +61,23 @@ def test_arrival_coasts_to_the_targets_place_in_its_sector(direction, fraction, 
     assert f.coast_left == coast
 
 
+def test_with_the_creep_speed_held_a_slow_edge_keeps_the_ramp_and_a_fast_one_halves_it():
+    def ramp_after(interval_ticks, creep_interval_ticks):
+        f = fa(window_counts=10)
+        f.update(10, 5, 0.0, creep_ff_a=0.5, creep_interval_ticks=creep_interval_ticks)
+        for _ in range(interval_ticks - 1):                    # no edge: the ramp grows at 0.1 A a tick
+            f.update(10, 5, 0.0, creep_ff_a=0.5, creep_interval_ticks=creep_interval_ticks)
+        before = f.ramp_a
+        f.update(10, 4, 0.0, creep_ff_a=0.5, creep_interval_ticks=creep_interval_ticks)   # the edge
+        return before, f.ramp_a
+    before, after = ramp_after(4, creep_interval_ticks=3)     # slower than the creep speed: kept
+    assert after == before > 0.0
+    before, after = ramp_after(2, creep_interval_ticks=3)     # faster: halved, as without it
+    assert after == pytest.approx(0.5 * before)
+    before, after = ramp_after(4, creep_interval_ticks=0)     # off: every edge halves
+    assert after == pytest.approx(0.5 * before)
+
+
 def test_hold_at_entry_bleeds_the_servo_current():
     f = fa(bleed_tau_s=0.01)
     f.update(10, 0, 0.3)

@@ -415,7 +415,7 @@ static inline void fa_start_approach(sdfc_fw_final_approach *f, long long error_
  * and error_counts is not used: only whether the next error differs, which it always does) */
 static int fa_update(sdfc_fw_final_approach *f, long long rest_ticks, long long error_counts, int error_huge,
                      double servo_current_a, double creep_ff_a, long long edge_interval_ticks,
-                     double target_fraction) {
+                     double target_fraction, long long creep_interval_ticks) {
     long long abs_err = error_counts < 0 ? -error_counts : error_counts;
     int inside = rest_ticks >= f->settle_ticks && !error_huge && abs_err <= f->window_counts;
     int edge = f->last_error_huge || error_counts != f->last_error;   /* used only when inside */
@@ -462,7 +462,8 @@ static int fa_update(sdfc_fw_final_approach *f, long long rest_ticks, long long 
     if (f->state == APPROACH || f->state == COAST) {
         if (f->state == APPROACH) {
             if (edge) {
-                f->ramp_a *= 0.5;
+                if (creep_interval_ticks <= 0 || f->ticks_since_edge + 1 < creep_interval_ticks)
+                    f->ramp_a *= 0.5;   /* (else: slower than the creep speed, keep the ramp) */
                 f->ticks_since_edge = 0;
             } else {
                 f->ticks_since_edge += 1;
@@ -540,7 +541,8 @@ typedef struct {
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
         current_offset_calibration_ticks, final_approach_window_counts, final_approach_settle_ticks;
     int filter_velocity_reference, velocity_feedforward_enabled, sdfc_enabled, back_emf_feedforward_enabled,
-        hall_accept_double_step, dynamics_extrapolation_enabled, final_approach_enabled, final_approach_in_sector;
+        hall_accept_double_step, dynamics_extrapolation_enabled, final_approach_enabled, final_approach_in_sector,
+        final_approach_hold_creep_speed;
     int observer_emf, model_sign, hybrid_sign;   /* back_emf_estimate, current_sign_method */
 } fw_config;
 
@@ -574,6 +576,7 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     fw->sdfc_enabled = c->sdfc_enabled;
     fw->final_approach_enabled = c->final_approach_enabled;
     fw->fa_in_sector = c->final_approach_in_sector;
+    fw->fa_speed_held = c->final_approach_hold_creep_speed;
     fw->velocity_feedforward_enabled = c->velocity_feedforward_enabled;
     fw->filter_velocity_reference = c->filter_velocity_reference;
     fw->back_emf_feedforward_enabled = c->back_emf_feedforward_enabled;
@@ -953,17 +956,20 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
                                   : (double)(err_counts < 0 ? -err_counts : err_counts);
         int was = fa->state;
         double creep_ff = 0.0;
+        long long creep_interval = 0;
         if (fw->sdfc_enabled) {   /* the friction the SDFC knows (eq. 12 + its Stribeck extension) */
             double x = v_edge / fw->v_s;
             /* creep speed: the position gain on the remaining error, between the creep speed and 10x it */
             double v_c = fw->kp_pos * abs_err * fw->res;
             v_c = v_c < fw->creep ? fw->creep : (v_c > 10.0 * fw->creep ? 10.0 * fw->creep : v_c);
             creep_ff = (fw->k_v0 + fw->k_s * exp(-x * x) + fw->k_v * v_c) * (1.0 + fw->a_f * (err_counts > 0 ? 1.0 : -1.0));
+            if (fw->fa_speed_held) creep_interval = (long long)(fw->res / (v_c * dt));   /* v_c > 0 */
         }
         double ve = v_edge >= 0.0 ? v_edge : -v_edge;
         long long interval = ve > 0.0 ? (long long)(fw->res / (ve * dt)) : 0;
         double frac = fw->fa_in_sector && !err_huge ? x_counts - r_counts : 0.0;   /* the target's place in its sector */
-        fa_state = fa_update(fa, fw->rest_ticks, err_counts, err_huge, fw->i_servo, creep_ff, interval, frac);
+        fa_state = fa_update(fa, fw->rest_ticks, err_counts, err_huge, fw->i_servo, creep_ff, interval, frac,
+                             creep_interval);
         if (fa_state == TRACK && was != TRACK) {
             /* back to the cascade with a clean integrator (the stage's current was creep feedforward) */
             pi_reset(&fw->velocity_pi, 0.0);
@@ -1142,7 +1148,7 @@ static int read_config(PyObject *cfg, fw_config *c) {
     I(final_approach_settle_ticks);
     B(filter_velocity_reference); B(velocity_feedforward_enabled); B(sdfc_enabled); B(back_emf_feedforward_enabled);
     B(hall_accept_double_step); B(dynamics_extrapolation_enabled); B(final_approach_enabled);
-    B(final_approach_in_sector);
+    B(final_approach_in_sector); B(final_approach_hold_creep_speed);
 #undef F
 #undef I
 #undef B

@@ -128,6 +128,7 @@ struct sdfc_fw {
     double creep;                /* _creep = final_approach_creep_rad_s [rad/s] */
     int extrapolate;             /* _extrapolate = dynamics_extrapolation_enabled */
     int fa_in_sector;            /* cfg.final_approach_in_sector */
+    int fa_speed_held;           /* cfg.final_approach_hold_creep_speed */
     double defl_per_g;           /* _defl_per_g: deflection compensation k_t r k_g / K [rad per G_k count] (0: off) */
     int sdfc_enabled, final_approach_enabled, velocity_feedforward_enabled, filter_velocity_reference,
         back_emf_feedforward_enabled;

@@ -97,6 +97,8 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("final_approach_enabled", _B, "", None, None, "driver", "final-approach / hold stage at the end of a move"),
     FieldSpec("final_approach_in_sector", _B, "", None, None, "driver",
               "final approach: coast from the entering Hall edge to the target's place inside its sector (from the last edge interval), not to the sector centre"),
+    FieldSpec("final_approach_hold_creep_speed", _B, "", None, None, "driver",
+              "final approach: a Hall edge halves the creep ramp only when it came sooner than the creep speed's interval, so a load the SDFC does not know cannot slow the approach"),
     FieldSpec("final_approach_window_counts", _I, "Hall counts", 1, 1000, "driver", "enter the final approach when the Hall error is within this many counts"),
     FieldSpec("final_approach_settle_ticks", _I, "ticks", 0, 1000000, "driver", "ticks the setpoint must have been at rest before the final approach starts"),
     FieldSpec("final_approach_ramp_a_per_s", _F, "A/s", 0.0, 1000.0, "driver", "breakaway ramp rate of the final approach current"),
@@ -180,6 +182,7 @@ class FirmwareConfig:
     current_offset_max_a: float
     final_approach_enabled: bool
     final_approach_in_sector: bool
+    final_approach_hold_creep_speed: bool
     final_approach_window_counts: int
     final_approach_settle_ticks: int
     final_approach_ramp_a_per_s: float

@@ -13,7 +13,10 @@ and the joint is off its target count:
   breakaway term fades with the Hall speed as in eq. 12's extension), plus a slow ramp
   (``ramp_a_per_s`` up to ``ramp_max_a``) that grows only while no Hall edge arrives, for the
   model's errors; each edge halves the ramp. Friction-dominated joints thus move count by count
-  at a speed the friction curve sets, instead of breaking away with a wound-up integrator.
+  at a speed the friction curve sets, instead of breaking away with a wound-up integrator. With
+  ``creep_interval_ticks`` (the creep speed as an edge interval) an edge halves the ramp only if
+  it came sooner than that: a load the model does not know (a cable harness) then raises the
+  current until the joint creeps at the creep speed, instead of slowing it down.
 * COAST: at the edge that enters the target count the true angle is at the sector's border,
   half a resolution from its centre (which the Hall position reports). The creep current is kept
   for the time the last edge interval says the joint needs for half a sector (capped), so the
@@ -74,7 +77,8 @@ class FinalApproach:
         self._ticks_since_edge = 0
 
     def update(self, rest_ticks: int, error_counts: int, servo_current_a: float,
-               creep_ff_a: float = 0.0, edge_interval_ticks: int = 0, target_fraction: float = 0.0) -> int:
+               creep_ff_a: float = 0.0, edge_interval_ticks: int = 0, target_fraction: float = 0.0,
+               creep_interval_ticks: int = 0) -> int:
         """Advance one tick; returns the state. In APPROACH/COAST/HOLD use :attr:`current_a` as I_servo.
 
         ``rest_ticks``: ticks the setpoint has been at rest (0 while it moves);
@@ -83,7 +87,8 @@ class FinalApproach:
         ``creep_ff_a`` [A]: the friction feedforward magnitude for creeping (>= 0), from the SDFC
         gains and the Hall speed; ``edge_interval_ticks``: ticks between the last two Hall edges
         (0: unknown), for the coast to the sector centre; ``target_fraction``: where in the target's
-        sector to stop, counts from its centre in [-0.5, 0.5] (0: the centre).
+        sector to stop, counts from its centre in [-0.5, 0.5] (0: the centre);
+        ``creep_interval_ticks``: the creep speed's edge interval (0: every edge halves the ramp).
         """
         inside = rest_ticks >= self.settle_ticks and abs(error_counts) <= self.window_counts
         edge = error_counts != self._last_error
@@ -125,7 +130,8 @@ class FinalApproach:
         if self.state in (APPROACH, COAST):
             if self.state == APPROACH:
                 if edge:
-                    self.ramp_a *= 0.5
+                    if creep_interval_ticks <= 0 or self._ticks_since_edge + 1 < creep_interval_ticks:
+                        self.ramp_a *= 0.5     # (else: slower than the creep speed, keep the ramp)
                     self._ticks_since_edge = 0
                 else:
                     self._ticks_since_edge += 1

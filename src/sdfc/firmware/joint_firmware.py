@@ -418,6 +418,7 @@ class JointFirmware:
             err_counts = target - count
             was = fa.state
             creep_ff = 0.0
+            creep_interval = 0
             if cfg.sdfc_enabled:  # the friction the SDFC knows (eq. 12 + its Stribeck extension)
                 k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
                 x = v_edge / v_s
@@ -426,10 +427,12 @@ class JointFirmware:
                 v_c = self._kp_pos * abs(err_counts) * self._res
                 v_c = self._creep if v_c < self._creep else (10.0 * self._creep if v_c > 10.0 * self._creep else v_c)
                 creep_ff = (k_v0 + k_s * math.exp(-x * x) + k_v * v_c) * (1.0 + a_f * (1 if err_counts > 0 else -1))
+                if cfg.final_approach_hold_creep_speed:
+                    creep_interval = int(self._res / (v_c * dt))   # the creep speed as an edge interval
             ve = v_edge if v_edge >= 0.0 else -v_edge
             interval = int(self._res / (ve * dt)) if ve > 0.0 else 0
             frac = x_counts - target if cfg.final_approach_in_sector else 0.0   # the target's place in its sector
-            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval, frac)
+            fa_state = fa.update(self._rest_ticks, err_counts, self._i_servo, creep_ff, interval, frac, creep_interval)
             if fa_state == TRACK and was != TRACK:
                 # back to the cascade with a clean integrator: the stage's current is creep
                 # friction feedforward (plus its ramp), which the SDFC supplies itself once the
