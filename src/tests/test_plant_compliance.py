@@ -111,11 +111,9 @@ def test_transmitted_torque_balances_the_motor_side_while_the_arm_moves():
     assert t.gear_deflection_rad[0] == pytest.approx(elastic_deflection(_consts(), tau_s), rel=1e-9)
 
 
-def test_off_by_default_and_the_compiled_kernel_refuses_a_compliant_gear():
+def test_off_by_default():
     pl = ArmPlant(PlantParams.load())
     assert not pl._compliance_on and pl.truth().gear_deflection_rad == [0.0] * 7
-    with pytest.raises(ConfigError, match="compliance"):
-        ArmPlant(PlantParams.load().with_all_joints(**CSF25), kernel="compiled")
 
 
 @pytest.mark.parametrize("fields, message", [

@@ -142,7 +142,7 @@ def _trace(p, kernel, n=4000):
         plant.step(_duty(k))
         t = plant.truth()
         rows.append((tuple(frames), bits(t.q + t.qd + t.i_motor_a + t.tau_motor_joint_nm + t.tau_friction_nm
-                                         + t.tau_cable_nm + t.gear_temperature_rise_k)))
+                                         + t.tau_cable_nm + t.gear_temperature_rise_k + t.gear_deflection_rad)))
     return rows, plant
 
 
@@ -156,6 +156,33 @@ def test_compiled_kernel_reproduces_the_python_effects_bit_for_bit(base):
     assert counts["step"] > 3 * counts["step_python"]   # the compiled effects path really ran
     for k, (a, b) in enumerate(zip(ref, got)):
         assert a == b, f"tick {k}"
+
+
+def _with_compliance(p):
+    return p.with_all_joints(gear_stiffness_k1_nm_per_rad=2.5e4, gear_stiffness_k2_nm_per_rad=3.4e4,
+                             gear_stiffness_k3_nm_per_rad=4.4e4, gear_stiffness_t1_nm=14.0, gear_stiffness_t2_nm=48.0,
+                             gear_hysteresis_loss_rad=2.9e-4, transmission_error_output_rad=1.45e-4,
+                             transmission_error_output_phase_rad=0.9, transmission_error_wg_rad=4.4e-5,
+                             transmission_error_wg_phase_rad=4.0)
+
+
+def test_compiled_kernel_reproduces_the_python_gear_compliance_bit_for_bit(base):
+    if "compiled" not in kernels():
+        pytest.skip("compiled plant kernel unavailable here")
+    p = _with_compliance(all_effects(base))
+    p = p.with_joint("J6", compliance=type(p.joints[5].compliance)())   # one rigid joint among them
+
+    def trace(kernel):
+        rows, plant = _trace(p, kernel, n=3000)
+        return rows, plant
+
+    ref, _ = trace("python")
+    got, plant = trace("compiled")
+    counts = plant._kernel.counts()
+    assert counts["step"] > 3 * counts["step_python"] and counts["frames"] > 3 * counts["frames_python"]
+    for k, (a, b) in enumerate(zip(ref, got)):
+        assert a == b, f"tick {k}"
+    assert any(d != 0.0 for d in plant.truth().gear_deflection_rad)
 
 
 def test_the_python_step_is_the_models_joint_tick(base):

@@ -41,7 +41,7 @@ static const int SECTOR_CODES[6] = {1, 3, 2, 6, 4, 5};   /* hall.SECTOR_CODES */
 static PyObject *s_tick, *s_i, *s_i_avg, *s_tau_motor, *s_tau_fric, *s_faults_on, *s_tau_ext_nonzero,
     *s_guard_q, *s_guard_radius, *s_q_geom, *s_qd_prev, *s_glitch_pending, *s_frames_tick, *s_frames,
     *s_plain_frames, *s_noise_scaled, *s_hall_cache, *s_contact_free, *s_draw_noise_block, *s_draw_glitches,
-    *s_gear_dtemp, *s_lugre_z, *s_cable_h, *s_tau_cable, *s_damping;
+    *s_gear_dtemp, *s_lugre_z, *s_cable_h, *s_tau_cable, *s_damping, *s_defl, *s_play;
 
 /* one joint's effect constants: effects.EffectConsts, in its field order */
 #define NFX 24
@@ -50,6 +50,11 @@ typedef struct {
         gear_breakaway, gear_coulomb, asymmetry, motor_viscous, gear_viscous, inv_vs, lugre, sigma0, sigma1,
         cable_k, cable_q0, cable_h, cable_kh, dt;
 } Effects;
+/* one joint's (T1) constants: compliance.ComplianceConsts, in its field order */
+#define NCO 12
+typedef struct {
+    double k1, k2, k3, t1, t2, half_loss, te_out, te_out_phase, te_wg, te_wg_phase, ratio, delta_m;
+} Compliance;
 static PyObject *math_dist;          /* math.dist: the exact guard decision near a tie */
 static PyTypeObject *np_float64;     /* numpy.float64 (a float subclass with float's layout), or NULL */
 
@@ -79,6 +84,11 @@ typedef struct {
     Py_buffer noise_view;            /* ... here (its rows are read in place) */
     int fx_on;                       /* issue-13 effects on (ArmPlant._effects_on) */
     Effects fx[NJ];
+    int co_on;                       /* (T1) on some joint (ArmPlant._compliance_on; then fx_on too) */
+    int co_joint[NJ];                /* (T1) on this joint */
+    Compliance co[NJ];
+    double armature[NJ];             /* r^2 J_rotor [kg*m^2] (ArmPlant._armature) */
+    int rows_in_order;               /* ArmPlant._friction_rows_in_dof_order */
     unsigned long long n_step, n_step_py, n_free, n_full, n_frames, n_frames_py;
 } Kernel;
 
@@ -208,9 +218,9 @@ static void *mj_pointer(PyObject *obj) {
  *   effects: None (all off) or 7 effects.EffectConsts (24 numbers each). */
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
     PyObject *plant, *model, *model_free, *data, *step_consts, *taus, *sensor_consts, *halls, *frame_type,
-        *effects = Py_None;
-    if (!PyArg_ParseTuple(args, "OOOOOOOOO|O:Kernel", &plant, &model, &model_free, &data, &step_consts, &taus,
-                          &sensor_consts, &halls, &frame_type, &effects))
+        *effects = Py_None, *compliance = Py_None;
+    if (!PyArg_ParseTuple(args, "OOOOOOOOO|OO:Kernel", &plant, &model, &model_free, &data, &step_consts, &taus,
+                          &sensor_consts, &halls, &frame_type, &effects, &compliance))
         return -1;
     if (self->plant_ref != NULL) {
         PyErr_SetString(PyExc_RuntimeError, "kernel: already initialised");
@@ -337,7 +347,64 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds) {
             }
         }
     }
+    /* (T1): (per-joint ComplianceConsts or None, armature list, friction rows in dof order) */
+    self->co_on = compliance != Py_None;
+    if (self->co_on) {
+        PyObject *consts = NULL, *arm = NULL, *in_order = NULL;
+        int ok = self->fx_on && PyTuple_Check(compliance) && PyTuple_GET_SIZE(compliance) == 3;
+        if (ok) {
+            consts = PyTuple_GET_ITEM(compliance, 0);
+            arm = PyTuple_GET_ITEM(compliance, 1);
+            in_order = PyTuple_GET_ITEM(compliance, 2);
+            ok = PySequence_Size(consts) == NJ && PySequence_Size(arm) == NJ && PyBool_Check(in_order);
+        }
+        if (!ok) {
+            if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "kernel: compliance: need (7 consts, 7 armatures, bool) with effects");
+            return -1;
+        }
+        self->rows_in_order = in_order == Py_True;
+        for (Py_ssize_t j = 0; j < NJ; j++) {
+            if (!get_double_item(arm, j, &self->armature[j], "armature")) return -1;
+            PyObject *c = PySequence_GetItem(consts, j);
+            if (c == NULL) return -1;
+            self->co_joint[j] = c != Py_None;
+            int good = 1;
+            if (self->co_joint[j]) {
+                double *dst = (double *)&self->co[j];
+                good = PySequence_Size(c) == NCO;
+                for (Py_ssize_t i = 0; good && i < NCO; i++) good = get_double_item(c, i, &dst[i], "compliance");
+            }
+            Py_DECREF(c);
+            if (!good) {
+                if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "kernel: compliance: need 12 numbers a joint");
+                return -1;
+            }
+        }
+    }
     return 0;
+}
+
+/* -- (T1) gear compliance: compliance.py, the same expressions in the same order -------------------------- */
+static inline double co_elastic(const Compliance *c, double tau) {   /* elastic_deflection */
+    if (!(c->k1 > 0.0)) return 0.0;
+    const double a = fabs(tau);
+    double d = (a < c->t1 ? a : c->t1) / c->k1;   /* min(a, t1): a when equal, the same value */
+    if (a > c->t1) d += ((a < c->t2 ? a : c->t2) - c->t1) / c->k2;
+    if (a > c->t2) d += (a - c->t2) / c->k3;
+    return tau >= 0.0 ? d : -d;
+}
+
+static inline double co_play(double p, double x, double w) {   /* play */
+    if (x - p > w) return x - w;
+    if (p - x > w) return x + w;
+    return p;
+}
+
+static inline double co_te(const Compliance *c, double q) {   /* transmission_error */
+    double te = 0.0;
+    if (c->te_out > 0.0) te += c->te_out * sin(q + c->te_out_phase);
+    if (c->te_wg > 0.0) te += c->te_wg * sin(2.0 * (c->ratio * q + c->delta_m) + c->te_wg_phase);
+    return te;
 }
 
 static int Kernel_traverse(Kernel *self, visitproc visit, void *arg) {
@@ -614,9 +681,12 @@ static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObje
     double q[NJ], qd[NJ], i_new[NJ], i_avg[NJ], tm[NJ], tf[NJ];
     /* issue-13 effect state (start of the tick, updated to its end) and outputs */
     double dtemp[NJ], zs[NJ], hs[NJ], tc[NJ], fl[NJ], damp[NJ];
-    const int fx_on = self->fx_on;
+    const int fx_on = self->fx_on, co_on = self->co_on;
     if (fx_on && (!read_list(dict, s_gear_dtemp, dtemp) || !read_list(dict, s_lugre_z, zs)
                   || !read_list(dict, s_cable_h, hs)))
+        goto python;
+    double defl[NJ], play[NJ];   /* (T1) state at the start of the tick */
+    if (co_on && (!read_list(dict, s_defl, defl) || !read_list(dict, s_play, play)))
         goto python;
     PyObject *i_obj[NJ], *i_avg_obj[NJ];   /* the limit object stored as the current (chopping), or NULL */
     for (int j = 0; j < NJ; j++) {
@@ -661,7 +731,7 @@ static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObje
             }
         }
         if (fx_on) {   /* ArmPlant._step_effects: (M2) at theta_m, then effects.joint_tick */
-            const double theta_m = r * qj + self->fx[j].delta_m;
+            const double theta_m = (co_on ? r * (qj + defl[j]) : r * qj) + self->fx[j].delta_m;   /* (T1) */
             const double a = self->a[j];
             double rf = 1.0;   /* BldcMotor.ripple_factor(theta_m, w_m) */
             if (a != 0.0) {
@@ -754,6 +824,29 @@ static PyObject *step_impl(Kernel *self, PyObject *plant, PyObject *dict, PyObje
     }
     /* _q_geom = q (the configuration geom_xpos now belongs to), _qd_prev = qd */
     if (!store_list(dict, s_q_geom, q, q_list) || !store_list(dict, s_qd_prev, qd, NULL)) goto error;
+    if (co_on) {   /* ArmPlant._after_step_deflection(qd): (T2), then (T1) */
+        const mjData *d = self->d;
+        double cons[NJ] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+        if (self->rows_in_order && d->nf == NJ) {
+            for (int j = 0; j < NJ; j++) cons[j] = d->efc_force[d->ne + j];
+        } else {   /* _friction_constraint_forces: the frictionloss rows, in row order */
+            for (int row = 0; row < d->nefc; row++)
+                if (d->efc_type[row] == mjCNSTR_FRICTION_DOF) cons[d->efc_id[row]] += d->efc_force[row];
+        }
+        double defl_new[NJ];
+        for (int j = 0; j < NJ; j++) {
+            const double v = d->qvel[j];
+            const double fric = cons[j] + tf[j] - damp[j] * v;   /* _friction_total */
+            const double tau_s = tm[j] + fric - self->armature[j] * (v - qd[j]) / self->fx[j].dt;
+            defl_new[j] = 0.0;
+            if (self->co_joint[j]) {   /* compliance.deflection at the link angle after the step */
+                const Compliance *c = &self->co[j];
+                play[j] = co_play(play[j], co_elastic(c, tau_s), c->half_loss);
+                defl_new[j] = play[j] + co_te(c, d->qpos[j]);
+            }
+        }
+        if (!store_list(dict, s_defl, defl_new, NULL) || !store_list(dict, s_play, play, NULL)) goto error;
+    }
     Py_CLEAR(q_list);
     /* the tick that starts now: its sensor noise and Hall glitches (independent of reads) */
     tick += 1;
@@ -887,8 +980,10 @@ static PyObject *frames_impl(Kernel *self, PyObject *dict) {
         return NULL;
     }
     const mjtNum *qpos = self->d->qpos;
+    double defl[NJ];   /* (T1): the Hall sensors see q + delta (ArmPlant._sensor_q) */
+    if (self->co_on && !read_list(dict, s_defl, defl)) goto python_frames;
     for (int j = 0; j < NJ; j++) {
-        const double qj = qpos[j];
+        const double qj = self->co_on ? qpos[j] + defl[j] : qpos[j];
         PyObject *entry = PyList_GET_ITEM(hall, j);
         double lo, hi;
         if (!PyTuple_CheckExact(entry) || PyTuple_GET_SIZE(entry) != 3 || !as_double(PyTuple_GET_ITEM(entry, 0), &lo)
@@ -1076,6 +1171,8 @@ PyMODINIT_FUNC PyInit__ckernel(void) {
     INTERN(s_cable_h, "_cable_h");
     INTERN(s_tau_cable, "_tau_cable");
     INTERN(s_damping, "_damping");
+    INTERN(s_defl, "_defl");
+    INTERN(s_play, "_play");
 #undef INTERN
     PyObject *math = PyImport_ImportModule("math");
     if (math == NULL) return NULL;

@@ -201,14 +201,7 @@ class ArmPlant:
         self.reset(keyframe)
         # the compiled hot path (kernel.py), bound to this plant's constants and state; None: Python
         from sdfc.plant import kernel as plant_kernel   # here: `python -m sdfc.plant.kernel` runs it as main
-        if self._compliance_on:   # (T1) is in the Python loops only (not yet in _kernel.c)
-            plant_kernel.choice(kernel)   # (a bad value is still an error)
-            if kernel == "compiled":      # asked for here; $SDFC_PLANT_KERNEL=compiled means "where it exists"
-                raise ConfigError("kernel: 'compiled' requested, but the compiled kernel has no gear compliance "
-                                  "(T1) yet: use kernel 'auto' or 'python' with a compliant gear")
-            self._kernel = None
-        else:
-            self._kernel = plant_kernel.attach(self, kernel)
+        self._kernel = plant_kernel.attach(self, kernel)
         self._kernel_step = self._kernel.step if self._kernel is not None else None
         self._kernel_frames = self._kernel.sensor_frames if self._kernel is not None else None
 

@@ -212,8 +212,11 @@ def attach(plant, kernel: str | None = None):
     halls = [(h._inv_res, h.resolution_rad, h.edges_per_rev, tuple(h.edge_errors), h.sector_bounds,
               h.phase_offset) for h in plant.halls]
     effects = [tuple(c) for c in plant._effect_consts] if plant._effects_on else None
+    compliance = ((tuple(None if c is None else tuple(c) for c in plant._compliance), list(plant._armature),
+                   bool(plant._friction_rows_in_dof_order)) if plant._compliance_on else None)
     return module.Kernel(plant, plant.model, plant._model_nocontact, plant.data, plant._step_consts,
-                         [m._tau for m in plant._motors], plant._sensor_consts, halls, SensorFrame, effects)
+                         [m._tau for m in plant._motors], plant._sensor_consts, halls, SensorFrame, effects,
+                         compliance)
 
 
 def main(argv=None) -> int:
