@@ -58,6 +58,7 @@ model_feedforward_node:
     initial_posture: home          # homing posture: the pose of tick 0 (no driver state before it)
     queue_depth: 100
     diagnostics_period_s: 1.0
+    sdfc_gains_file: ""            # friction terms from these gains; "" = the committed tuned gains
 bag_recorder:
   ros__parameters:
     use_sim_time: true             # no effect on the stamps: time_source decides them

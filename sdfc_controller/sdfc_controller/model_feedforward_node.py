@@ -36,7 +36,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sdfc_msgs.msg import DriverState
 from std_msgs.msg import Float64MultiArray, Header
 
-from sdfc import bus, bus_messages, description
+from sdfc import bus, bus_messages, compensators, description
 from sdfc.errors import ConfigError, FrameError
 from sdfc_controller.node_common import bus_array, double_param, int_param, param, run_node
 
@@ -53,6 +53,9 @@ PARAMETERS = (
         "Depth of the bus subscriptions and the publisher [messages]", 1, 10000, read_only=True)),
     ("diagnostics_period_s", 1.0, double_param(
         "Period of the /diagnostics summary (compute time, counts) [s]", 0.05, 60.0, read_only=True)),
+    ("sdfc_gains_file", "", param(
+        _P.PARAMETER_STRING, "SDFC gains whose friction terms (k_v0, k_v, a_f) the model adds; '' = the "
+        "committed tuned gains (as the drivers), 'table6' = the paper's Table 6 converted", read_only=True)),
 )
 MAX_PENDING_TICKS = 1000  # setpoints / incomplete driver states kept while waiting
 
@@ -72,7 +75,9 @@ class ModelFeedforwardNode(Node):
         motors = description.load_motors()
         self._joints = description.JOINTS
         self._indices = list(range(len(self._joints)))
-        self._feedforward = RigidBodyFeedforward(motors)
+        gains_path = compensators.gains_path_of_parameter(self.get_parameter("sdfc_gains_file").value)
+        gains = description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6()
+        self._feedforward = RigidBodyFeedforward(motors, gains=gains)
         res = [motors[j].resolution_rad for j in self._joints]
         self._q_initial = [round(q / r) * r for q, r in zip(postures[posture], res)]
         self._lockstep = self.get_parameter("lockstep").value
@@ -93,7 +98,8 @@ class ModelFeedforwardNode(Node):
         self.create_subscription(DriverState, bus.TOPIC_DRIVER_STATE, self._on_driver_state, qos)
         self.create_subscription(Float64MultiArray, bus.TOPIC_SETPOINTS, self._on_setpoints, qos)
         self.create_timer(self.get_parameter("diagnostics_period_s").value, self._publish_diagnostics)
-        self.get_logger().info(f"rigid-body current feedforward (Pinocchio RNEA, {description.urdf_path().name}) "
+        self.get_logger().info(f"rigid-body current feedforward (Pinocchio RNEA, {description.urdf_path().name}, "
+                               f"datasheet rotor inertia, friction of {gains_path or 'Table 6'}) "
                                f"on {bus.TOPIC_FEEDFORWARD}, {'lock-step' if self._lockstep else 'free-running'}")
 
     def _bad(self, exc: Exception) -> None:

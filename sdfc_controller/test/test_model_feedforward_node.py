@@ -18,9 +18,12 @@ N = len(description.JOINTS)
 
 
 def reference():
+    """The in-process `model` compensator with the node's default gains (the committed tuned ones)."""
+    from sdfc import compensators
     from sdfc.rigid_body_feedforward import RigidBodyFeedforward
 
-    return RigidBodyFeedforward(description.load_motors())
+    return RigidBodyFeedforward(description.load_motors(),
+                                gains=description.load_sdfc_gains(compensators.gains_path_of_parameter("")))
 
 
 def states(tick, q, joints=range(N)):

@@ -38,7 +38,7 @@ from sdfc_msgs.msg import DriverState, Dynamics, PlanAck
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import Trigger
 
-from sdfc import bus, bus_messages, description, plan, wiring
+from sdfc import bus, bus_messages, compensators, description, plan, wiring
 from sdfc.outbox import Outbox
 from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
@@ -91,17 +91,6 @@ def _fault_name(code: int) -> str:
         return f"code {code}"
 
 
-def _gains_file(value: str) -> str | None:
-    """The gains file for ``sdfc_gains_file``: '' -> the committed tuned gains when present,
-    'table6' -> None (Table 6 converted), else the path given."""
-    if value == "table6":
-        return None
-    if value:
-        return value
-    path = description.config_path("sdfc_gains_tuned.yaml")
-    return str(path) if path.is_file() else None
-
-
 def _layout(kind: str, n: int) -> MultiArrayLayout:
     return MultiArrayLayout(dim=[MultiArrayDimension(label=lab, size=size, stride=stride)
                                  for lab, size, stride in bus.layout_dims(kind, n)], data_offset=1)
@@ -141,7 +130,7 @@ class DriverNode(Node):
         if self.backend_name not in BACKENDS:
             raise ConfigError(f"backend {self.backend_name!r} is not one of {', '.join(BACKENDS)}")
         self._driver_path = g("config_file").value or None
-        self._gains_path = _gains_file(g("sdfc_gains_file").value)
+        self._gains_path = compensators.gains_path_of_parameter(g("sdfc_gains_file").value)
         self.configs = {}
         for j in self.joint_names:
             base = fw_config.load(j, gains_path=self._gains_path, driver_path=self._driver_path)

@@ -212,6 +212,8 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         ff_args = _p("initial_posture", opts.keyframe)
         if opts.realtime:
             ff_args += _p("lockstep", False)   # free-running: from the newest driver state
+        if opts.gains_path:
+            ff_args += _p("sdfc_gains_file", str(opts.gains_path))
         specs.append(node("sdfc_controller", "model_feedforward_node", ctl_cfg, "model_feedforward_node", ff_args))
     wires = opts.wires()
     if wires not in WIRINGS:

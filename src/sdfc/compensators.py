@@ -128,6 +128,17 @@ def default_gains_path(compensator: str = "sdfc") -> pathlib.Path | None:
     return path if path.is_file() else None
 
 
+def gains_path_of_parameter(value: str) -> str | None:
+    """The gains file a node's ``sdfc_gains_file`` parameter names: '' -> the committed tuned gains
+    when present, 'table6' -> None (Table 6 converted), else the path given."""
+    if value == "table6":
+        return None
+    if value:
+        return value
+    path = default_gains_path("sdfc")
+    return str(path) if path is not None else None
+
+
 def firmware_overrides(compensator: str) -> dict[str, Any]:
     """Firmware fields set on every joint under ``compensator`` (field -> value; ``{}`` for the
     project's defaults); ``sdfc_enabled`` false for ``none`` and ``model``."""

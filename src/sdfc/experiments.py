@@ -100,7 +100,10 @@ class Session:
         self.traj = tj.Trajectory([fw.q_hall_rad for fw in self.firmwares], 0.0)
         self.log = RunLog(meta={"compensator": self.compensator, "seed": self.seed,
                                 "keyframe": self.keyframe, "gains": description.display_path(gains) if gains else "table6"})
-        ff = RigidBodyFeedforward(self.motors) if self.compensator == "model" else None
+        ff = None
+        if self.compensator == "model":   # the same identified friction as the SDFC's (the gains file's)
+            ff = RigidBodyFeedforward(self.motors, gains=description.load_sdfc_gains(gains) if gains
+                                      else description.gains_from_table6())
         self.harness = Harness(self.plant, self.firmwares, self.kinematics, self._setpoints, self.log,
                                feedforward_fn=ff, record_every=self.record_every)
 

@@ -131,3 +131,26 @@ def test_dynamics_extrapolation_continues_the_last_slope_only_while_moving():
     for _ in range(10):
         rest_out = resting.tick(code_of_count(0), 0.0, 0.0, 0.0, 0.0)
     assert rest_out.i_sdfc_a == pytest.approx(k_g * -50)                     # at rest: no extrapolation
+
+
+# --- the fair `model` compensator (sdfc.rigid_body_feedforward) ----------------------------------
+def test_the_model_compensator_adds_datasheet_rotors_and_the_sdfcs_friction_to_rnea():
+    import math
+
+    from sdfc import description
+    from sdfc.rigid_body_feedforward import DATASHEET_ROTOR_INERTIA_KGM2, RigidBodyFeedforward
+
+    motors = description.load_motors()
+    gains = description.load_sdfc_gains(description.config_path("sdfc_gains_tuned.yaml"))
+    bare = RigidBodyFeedforward(motors, gains=None, rotor_inertia=False)
+    fair = RigidBodyFeedforward(motors, gains=gains)
+    q = [0.2, -0.6, 0.1, -0.9, 0.3, 0.4, -0.2]
+    qd = [0.5, -0.3, 0.0, 0.2, -0.4, 0.1, 0.6]
+    qdd = [1.0, 2.0, -1.5, 0.0, 0.5, -2.0, 1.0]
+    a, b = bare(0, q, q, qd, qdd), fair(0, q, q, qd, qdd)
+    for j, name in enumerate(description.JOINTS):
+        m, g = motors[name], gains[name]
+        rotor = m.gear_ratio ** 2 * DATASHEET_ROTOR_INERTIA_KGM2[m.motor_type] * qdd[j] / (m.k_t * m.gear_ratio)
+        s = math.copysign(1.0, qd[j]) if qd[j] else 0.0
+        friction = (g.k_v0 * s + g.k_v * qd[j]) * (1.0 + g.a_f * s) if qd[j] else 0.0
+        assert b[j] == pytest.approx(a[j] + rotor + friction, rel=1e-12, abs=1e-12), name
