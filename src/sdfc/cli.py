@@ -276,6 +276,30 @@ def _cmd_sweep(args) -> int:
     return 0 if done == len(summary["arms"]) else 1
 
 
+def _cmd_twin_compare(args) -> int:
+    """``sdfc twin compare``: the paper's system on an arm, figure by figure against the paper (sdfc.twin)."""
+    import json
+    import pathlib
+
+    from sdfc import twin
+
+    _check_plant(args)
+    if args.cycles < 1 or args.targets < 1:
+        raise ConfigError(f"--cycles and --targets: must be >= 1, got {args.cycles} and {args.targets}")
+    out = pathlib.Path(args.out) if args.out else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    result = twin.compare(args.plant, seed=args.seed, cycles=args.cycles, targets=args.targets,
+                          progress=lambda m: print(m, file=sys.stderr, flush=True))
+    text = twin.markdown(result)
+    print(text, end="")
+    if out is not None:
+        (out / "twin.json").write_text(json.dumps(result, indent=1) + "\n")
+        (out / "twin.md").write_text(text)
+        print(f"written to {out}/ (twin.json, twin.md)")
+    return 0
+
+
 def _cmd_bag(args) -> int:
     from sdfc import bags
 
@@ -397,6 +421,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="base plant file of the family (default sdfc_sim/config/plants/twin_v0.yaml)")
     s.add_argument("--out", metavar="DIR", required=True, help="sweep folder (created; the same DIR resumes)")
     s.set_defaults(fn=_cmd_sweep)
+
+    s = sub.add_parser("twin", help="the twin against the paper: `sdfc twin compare [--plant FILE]`")
+    tw = s.add_subparsers(dest="twin_cmd", required=True, metavar="ACTION")
+    s = tw.add_parser("compare", help="the paper's system (sdfc-paper) on an arm, each of the paper's hardware "
+                      "figures against the twin's with issue 13's tolerance",
+                      description="Figure 12 (none, sdfc-paper), Table 9 (currents, E per period) and Table 8 "
+                      "(Hall-sensed MAE of experiments 1 and 2) of the paper's system on the arm, in-process, "
+                      "against the paper's figures (src/sdfc/twin.py).")
+    s.add_argument("--plant", metavar="FILE", default=None, help=PLANT_HELP)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--cycles", type=int, default=1, help="experiment 2 cycles (the paper: 100; default 1)")
+    s.add_argument("--targets", type=int, default=20, help="experiment 1 targets per joint (default 20, the paper's)")
+    s.add_argument("--out", metavar="DIR", default=None, help="also write twin.json and twin.md into DIR")
+    s.set_defaults(fn=_cmd_twin_compare)
 
     s = sub.add_parser("bag", help="bag info (record/play: the bag_recorder / bag_player nodes)")
     s.add_argument("action", choices=["info", "record", "play"])

@@ -68,6 +68,7 @@ def test_plant_file_changes_the_phase_figure_and_an_empty_one_does_not(tmp_path,
     ["experiment", "phase", "--no-bag", "--mode", "ros"],
     ["demo", "--no-bag"],
     ["tune", "--joints", "J1"],
+    ["twin", "compare"],
 ])
 def test_a_bad_plant_file_is_refused_in_one_line_before_anything_runs(tmp_path, capsys, argv):
     bad = _plant(tmp_path, "      joints:\n        J2:\n          gear_viscous_nms: -2.0\n", "bad.yaml")
@@ -114,3 +115,25 @@ def test_tune_out_in_a_missing_folder_is_created_and_bad_folders_fail_before_tun
     with pytest.raises(AssertionError, match="tuning ran"):     # the folder was fine: created, then tuning
         tuning.main_tune(out_path=tmp_path / "new" / "deeper" / "gains.yaml", joints=("J7",))
     assert (tmp_path / "new" / "deeper").is_dir()
+
+
+def test_twin_compare_sets_the_papers_system_against_every_figure_of_the_paper(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "twin"
+    assert cli.main(["twin", "compare", "--targets", "1", "--out", str(out)]) == 0
+    result = json.loads((out / "twin.json").read_text())
+    rows = result["rows"]
+    assert result["total"] == len(rows) == 2 + 7 * 5 + 2 * 7   # Figure 12 twice, Table 9 x 5, Table 8 x 2
+    assert result["met"] == sum(r["ok"] for r in rows)
+    lag = rows[0]
+    assert lag["figure"].startswith("Figure 12 without SDFC") and lag["ok"]   # sim.yaml lags 12.4 deg, 204 ms
+    totals = {r["joint"]: r for r in rows if r["figure"] == "Table 9 total current [A]"}
+    assert totals["J4"]["paper"] == 1.88 and totals["J4"]["ok"] == (abs(totals["J4"]["twin"] - 1.88) <= 0.47)
+    md = (out / "twin.md").read_text()
+    assert f"{result['met']} of {result['total']} figures within tolerance" in md and md in capsys.readouterr().out
+
+
+def test_twin_compare_refuses_a_run_length_below_one(tmp_path, capsys):
+    assert cli.main(["twin", "compare", "--cycles", "0", "--out", str(tmp_path / "t")]) == 2
+    assert "--cycles and --targets: must be >= 1" in capsys.readouterr().err and not (tmp_path / "t").exists()
