@@ -289,7 +289,7 @@ def _cmd_twin_compare(args) -> int:
     out = pathlib.Path(args.out) if args.out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    result = twin.compare(args.plant, seed=args.seed, cycles=args.cycles, targets=args.targets,
+    result = twin.compare(args.plant, seed=args.seed, cycles=args.cycles, targets=args.targets, gains_path=args.gains,
                           progress=lambda m: print(m, file=sys.stderr, flush=True))
     text = twin.markdown(result)
     print(text, end="")
@@ -433,6 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--cycles", type=int, default=1, help="experiment 2 cycles (the paper: 100; default 1)")
     s.add_argument("--targets", type=int, default=20, help="experiment 1 targets per joint (default 20, the paper's)")
+    s.add_argument("--gains", metavar="FILE", default=None,
+                   help="the paper's system's gains (default: sdfc_gains_paper.yaml, tuned on sim.yaml)")
     s.add_argument("--out", metavar="DIR", default=None, help="also write twin.json and twin.md into DIR")
     s.set_defaults(fn=_cmd_twin_compare)
 

@@ -30,23 +30,27 @@ def _row(figure: str, joint: str, paper, twin, ok: bool, tolerance: str) -> dict
     return {"figure": figure, "joint": joint, "paper": paper, "twin": twin, "ok": bool(ok), "tolerance": tolerance}
 
 
-def compare(plant_file=None, seed: int = 0, cycles: int = 1, targets: int = 20, progress=print) -> dict:
+def compare(plant_file=None, seed: int = 0, cycles: int = 1, targets: int = 20, gains_path=None,
+            progress=print) -> dict:
     """The calibration rows for the arm of ``plant_file`` (None: sim.yaml's): ``{"rows": [...],
     "met": n, "total": n, "wall_seconds": s, "plant_file": ..., "seed": seed}``. ``cycles`` of
-    experiment 2 (the paper: 100) and ``targets`` per joint of experiment 1 (the paper: 20)."""
+    experiment 2 (the paper: 100) and ``targets`` per joint of experiment 1 (the paper: 20);
+    ``gains_path``: the paper's system's gains (None: the committed sdfc_gains_paper.yaml, tuned on
+    sim.yaml; e.g. a file of ``sdfc tune --compensator sdfc-paper --plant F --out G``)."""
     t0 = time.perf_counter()
     paper = report.paper_figures()
     rows = []
     progress("twin: phase (none, sdfc-paper)")
     none, _ = experiments.run("phase", compensator="none", seed=seed, plant_file=plant_file)
-    sp, _ = experiments.run("phase", compensator="sdfc-paper", seed=seed, plant_file=plant_file)
+    sp, _ = experiments.run("phase", compensator="sdfc-paper", seed=seed, plant_file=plant_file, gains_path=gains_path)
     lag, delay = none["joints"]["J1"]["max_dynamic_error_deg"], none["joints"]["J1"]["delay_ms"]
     rows.append(_row("Figure 12 without SDFC: lag [deg], delay [ms]", "J1", "> 10, 50-500",
                      f"{lag:.2f}, {delay:.0f}", lag > 10.0 and 50.0 <= delay <= 500.0, "lag > 10, delay 50-500 ms"))
     err = sp["joints"]["J1"]["max_dynamic_error_deg"]
     rows.append(_row("Figure 12 with SDFC: max dynamic error [deg]", "J1", "< 1", round(err, 3), err < 1.0, "< 1 deg"))
     progress("twin: experiment 3 (sdfc-paper)")
-    eff, _ = experiments.run("efficiency", compensator="sdfc-paper", seed=seed, plant_file=plant_file)
+    eff, _ = experiments.run("efficiency", compensator="sdfc-paper", seed=seed, plant_file=plant_file,
+                             gains_path=gains_path)
     for j in JOINTS:
         p, t = paper["paper_efficiency"][j], eff["joints"][j]
         rows.append(_row("Table 9 total current [A]", j, p["total_a"], round(t["total_current_a"], 3),
@@ -60,7 +64,8 @@ def compare(plant_file=None, seed: int = 0, cycles: int = 1, targets: int = 20, 
     for name, paper_key, kwargs in (("single-axis", "experiment1", {"n_targets": targets}),
                                     ("multi-axis", "experiment2", {"cycles": cycles})):
         progress(f"twin: {name} (sdfc-paper)")
-        r, _ = experiments.run(name, compensator="sdfc-paper", seed=seed, plant_file=plant_file, **kwargs)
+        r, _ = experiments.run(name, compensator="sdfc-paper", seed=seed, plant_file=plant_file, gains_path=gains_path,
+                               **kwargs)
         for j in JOINTS:
             p = paper["paper_results_deg"][paper_key][j]["mae"]
             t = r["joints"][j]["mae_sensed_deg"]
@@ -70,7 +75,8 @@ def compare(plant_file=None, seed: int = 0, cycles: int = 1, targets: int = 20, 
     from sdfc.plant.params import file_info
 
     return {"rows": rows, "met": met, "total": len(rows), "wall_seconds": time.perf_counter() - t0,
-            "plant_file": file_info(plant_file), "seed": seed, "cycles": cycles, "targets": targets}
+            "plant_file": file_info(plant_file), "gains": sp["gains"], "seed": seed, "cycles": cycles,
+            "targets": targets}
 
 
 def markdown(result: dict) -> str:
@@ -81,6 +87,7 @@ def markdown(result: dict) -> str:
                      f"{'yes' if r['ok'] else 'no'} |")
     lines.append("")
     lines.append(f"{result['met']} of {result['total']} figures within tolerance "
-                 f"({result['wall_seconds']:.0f} s wall; seed {result['seed']}, experiment 2: {result['cycles']} "
+                 f"({result['wall_seconds']:.0f} s wall; gains {result['gains']}; seed {result['seed']}, "
+                 f"experiment 2: {result['cycles']} "
                  f"cycle(s), experiment 1: {result['targets']} targets per joint)")
     return "\n".join(lines) + "\n"
