@@ -35,7 +35,9 @@ Supervision: every child's output goes to ``<run dir>/<name>.log``; warnings, er
 node's first line are echoed with a ``[name]`` prefix. One Ctrl-C (SIGINT) or SIGTERM stops
 the graph: SIGINT to the sim first (the arm is not left driven by a half-stopped graph), then
 to the drivers and controller nodes, the recorder last; SIGTERM, then SIGKILL, to any that
-outlive the timeouts. A child that exits on its own is reported (name, exit code, the last
+outlive the timeouts (SIGUSR1 just before SIGKILL: the project's nodes write every thread's stack
+into their log, and bringup prints the end of it). Each node also ends itself within 6 s of the
+signal whatever hangs (:func:`sdfc.process_guard.exit_after_shutdown`). A child that exits on its own is reported (name, exit code, the last
 lines of its log) and brings the rest to the same safe stop; the exit code is then 1. A clean
 stop on request exits 0 when every child exited 0.
 """
