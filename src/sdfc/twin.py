@@ -24,6 +24,7 @@ import time
 
 from sdfc import experiments, report
 from sdfc.description import JOINTS
+from sdfc.plant.params import file_info
 
 
 def _row(figure: str, joint: str, paper, twin, ok: bool, tolerance: str) -> dict:
@@ -72,8 +73,6 @@ def compare(plant_file=None, seed: int = 0, cycles: int = 1, targets: int = 20, 
             rows.append(_row(f"Table 8 {paper_key} MAE, Hall-sensed [deg]", j, p, round(t, 3),
                              p / 1.5 <= t <= 1.5 * p, "factor 1.5"))
     met = sum(r["ok"] for r in rows)
-    from sdfc.plant.params import file_info
-
     return {"rows": rows, "met": met, "total": len(rows), "wall_seconds": time.perf_counter() - t0,
             "plant_file": file_info(plant_file), "gains": sp["gains"], "seed": seed, "cycles": cycles,
             "targets": targets}
