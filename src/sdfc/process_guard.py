@@ -40,6 +40,8 @@ GRACE_S = 4.0   # [s] a healthy rclpy teardown takes milliseconds
 SHUTDOWN_DEADLINE_S = 6.0   # [s] from the context's shutdown to the process's exit, at most: below
                             # sdfc bringup's 8 s between SIGINT and SIGTERM
 STACKS_BEFORE_S = 0.5       # [s] the stacks are written this long before the deadline's _exit
+_stacks_at: list[float] = []   # monotonic time of exit_after_shutdown's stack dump, once armed
+                               # (faulthandler keeps one dump_traceback_later: bounded_teardown re-arms it)
 ENV_SUPERVISOR = "SDFC_SUPERVISOR_PID"
 _PR_SET_PDEATHSIG = 1   # linux/prctl.h
 
@@ -66,6 +68,8 @@ def bounded_teardown(code: int, grace_s: float = GRACE_S):
         timer.cancel()
         faulthandler.cancel_dump_traceback_later()
         cancel()
+        if _stacks_at:   # the node's shutdown deadline stands: its stacks too, should the exit itself hang
+            faulthandler.dump_traceback_later(max(0.001, _stacks_at[0] - time.monotonic()), exit=False)
 
 
 # --- a deadline that needs no GIL -------------------------------------------------------------------
@@ -135,7 +139,8 @@ def exit_after_shutdown(ok: "callable", code: "callable" = lambda: 0,
         while ok():
             time.sleep(poll_s)
         end = time.monotonic() + deadline_s
-        faulthandler.dump_traceback_later(max(0.0, deadline_s - STACKS_BEFORE_S), exit=False)
+        _stacks_at[:] = [end - STACKS_BEFORE_S]
+        faulthandler.dump_traceback_later(max(0.001, deadline_s - STACKS_BEFORE_S), exit=False)
         armed = code()
         cancel = exit_timer(armed, deadline_s)
         while time.monotonic() < end - poll_s:    # the code the node means by then (re-armed while we can run)

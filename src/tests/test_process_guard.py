@@ -225,3 +225,15 @@ def test_a_child_that_outlives_sigint_and_sigterm_is_killed_and_its_stacks_are_s
     out = "\n".join(lines)
     assert "stubborn (-9)" in out
     assert "most recent call first" in out and "stuck_in_teardown" in out, out   # where it hung, from its log
+
+
+def test_a_finished_teardown_keeps_the_shutdown_deadlines_stacks_for_a_hang_after_it():
+    # exit_after_shutdown armed its stack dump; bounded_teardown (one faulthandler timer) must not
+    # drop it when its own block finishes: an exit that hangs afterwards still says where
+    code = ("import sys, time\nfrom sdfc.process_guard import bounded_teardown, exit_after_shutdown\n"
+            "state = {'ok': True}\nexit_after_shutdown(lambda: state['ok'], lambda: 3, deadline_s=1.5)\n"
+            "state['ok'] = False\ntime.sleep(0.2)\n"
+            "with bounded_teardown(3, grace_s=5.0):\n    pass\n"
+            "def hangs_after_the_teardown():\n    time.sleep(60)\nhangs_after_the_teardown()\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 3 and "hangs_after_the_teardown" in out.stderr

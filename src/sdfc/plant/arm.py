@@ -382,7 +382,7 @@ class ArmPlant:
         self._defl = [0.0] * N_JOINTS
         self._play = [0.0] * N_JOINTS
         if self._compliance_on:
-            self._update_deflection(d.qfrc_bias.tolist(), self._play)
+            self._update_deflection(d.qfrc_bias.tolist())
         if self._effects_on:   # the model's friction back to its constructed values
             self._damping = self._base_damping[:]
             for model in (m, self._model_nocontact):
@@ -629,11 +629,11 @@ class ArmPlant:
         return False
 
     # -- (T1) gear compliance ----------------------------------------------------------------------
-    def _update_deflection(self, tau_s: Sequence[float], play_state: Sequence[float]) -> None:
+    def _update_deflection(self, tau_s: Sequence[float]) -> None:
         """delta and the hysteresis state of every compliant joint from the transmitted torques
         ``tau_s`` [N*m] (compliance.py); the link angles are the current ``qpos``."""
         q = self._qpos.tolist()
-        defl, ps = [0.0] * N_JOINTS, list(play_state)
+        defl, ps = [0.0] * N_JOINTS, list(self._play)
         for j, c in enumerate(self._compliance):
             if c is not None:
                 defl[j], ps[j] = deflection(c, ps[j], tau_s[j], q[j])
@@ -646,7 +646,7 @@ class ArmPlant:
         fric = self._friction_total(qd)
         tau_s = [tm + tf - a * (v - v0) / TICK_S
                  for tm, tf, a, v, v0 in zip(self._tau_motor, fric, self._armature, qd, qd_start)]
-        self._update_deflection(tau_s, self._play)
+        self._update_deflection(tau_s)
 
     def _sensor_q(self) -> list[float]:
         """The angles the Hall sensors see, the motor over the ratio [rad]: q, plus delta of (T1)."""
