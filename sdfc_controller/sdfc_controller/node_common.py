@@ -16,7 +16,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from sdfc import bus
 from sdfc.errors import SdfcError
-from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
+from sdfc.process_guard import (bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down,
+                                 sigint_without_keyboard_interrupt)
 
 NS_PER_TICK = 1_000_000  # one bus tick = 1 ms
 
@@ -28,6 +29,7 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
     Returns 0 on a normal or signalled exit, 1 when the node cannot start (bad parameter or
     description file; the reason is printed)."""
     die_with_supervisor()   # no orphan when whoever started us dies
+    sigint_without_keyboard_interrupt()   # Ctrl-C: the context's shutdown, no exception mid-bytecode
     rclpy.init(args=args)
     node = None
     code = 0

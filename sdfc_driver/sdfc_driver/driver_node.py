@@ -40,7 +40,8 @@ from std_srvs.srv import Trigger
 
 from sdfc import bus, bus_messages, compensators, description, plan, wiring
 from sdfc.outbox import Outbox
-from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
+from sdfc.process_guard import (bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down,
+                                 sigint_without_keyboard_interrupt)
 from sdfc.errors import (ConfigError, DescriptionError, FrameError, SdfcError, TransportError, WiringError,
                          WiringTimeout)
 from sdfc.firmware import config as fw_config
@@ -1108,6 +1109,7 @@ def _node_name(argv) -> str:
 def main(args=None) -> int:
     argv = sys.argv if args is None else args
     die_with_supervisor()   # no orphan when whoever started us dies
+    sigint_without_keyboard_interrupt()   # Ctrl-C: the context's shutdown, no exception mid-bytecode
     rclpy.init(args=argv)
     node = None
     rc = 0

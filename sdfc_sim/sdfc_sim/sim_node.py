@@ -70,7 +70,8 @@ from std_srvs.srv import SetBool, Trigger
 from sdfc import bus, bus_messages, wiring
 from sdfc.outbox import Outbox
 from sdfc.description import JOINTS, read_yaml
-from sdfc.process_guard import bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down
+from sdfc.process_guard import (bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down,
+                                 sigint_without_keyboard_interrupt)
 from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, WiringTimeout
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import (ROS_NODE_KEY, default_config_path, file_info, overridden_flat,
@@ -811,6 +812,7 @@ class SimNode(Node):
 
 def main(args=None) -> int:
     die_with_supervisor()   # no orphan when whoever started us dies
+    sigint_without_keyboard_interrupt()   # Ctrl-C: the context's shutdown, no exception mid-bytecode
     rclpy.init(args=args)
     node = None
     code = 0

@@ -23,6 +23,13 @@ run in C (:mod:`faulthandler`'s watchdog thread, a POSIX timer calling ``_exit``
 even when a thread holds the GIL in a middleware call that never returns, which a Python timer
 cannot (CI saw a driver node outlive SIGINT and SIGTERM, Dec 2026). ``kill -USR1 PID`` writes the
 stacks of a running node on demand (:func:`faulthandler.register`).
+
+:func:`sigint_without_keyboard_interrupt`: a SIGINT ends a node through the context that rclpy's
+signal handler shuts down (the executor then raises ``ExternalShutdownException`` between
+callbacks), not also through a ``KeyboardInterrupt`` that Python raises at whatever bytecode the
+main thread is at. That exception, landing inside an object's ``__init__`` (CI, Dec 2026: inside
+``rclpy.task.Future.__init__``, in kinematics_node), leaves a half-built object whose ``__del__``
+writes a traceback to the log, and it can cut a callback off half-way.
 """
 from __future__ import annotations
 
@@ -150,6 +157,26 @@ def exit_after_shutdown(ok: "callable", code: "callable" = lambda: 0,
                 armed = code()
                 cancel = exit_timer(armed, max(0.001, end - time.monotonic()))
     threading.Thread(target=watch, name="exit_after_shutdown", daemon=True).start()
+
+
+def rclpy_handles_sigint() -> bool:
+    """True once rclpy has installed its SIGINT handler (``rclpy.init``'s default options). The
+    import is deferred: this module stays ROS-free for whoever does not call it."""
+    from rclpy.signals import SignalHandlerOptions, get_current_signal_handlers_options
+    return get_current_signal_handlers_options() in (SignalHandlerOptions.ALL, SignalHandlerOptions.SIGINT)
+
+
+def sigint_without_keyboard_interrupt(handled: "callable" = rclpy_handles_sigint) -> None:
+    """Call before ``rclpy.init``: SIGINT's Python-level handler becomes one that raises
+    ``KeyboardInterrupt`` only while ``handled()`` is False (no rclpy signal handler installed yet:
+    Ctrl-C during the imports still stops the process at once). Once rclpy has installed its handler
+    (it chains to this one), a SIGINT only shuts the context down and the node leaves by its
+    executor's ``ExternalShutdownException`` or its ``rclpy.ok()`` loop, at a callback boundary.
+    A SIGINT during the teardown is then ignored too: :func:`exit_after_shutdown` bounds that."""
+    def on_sigint(signum, frame) -> None:
+        if not handled():
+            raise KeyboardInterrupt
+    signal.signal(signal.SIGINT, on_sigint)
 
 
 def shutting_down(ok: "callable", wait_s: float = 0.5) -> bool:

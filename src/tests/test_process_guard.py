@@ -237,3 +237,14 @@ def test_a_finished_teardown_keeps_the_shutdown_deadlines_stacks_for_a_hang_afte
             "def hangs_after_the_teardown():\n    time.sleep(60)\nhangs_after_the_teardown()\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 3 and "hangs_after_the_teardown" in out.stderr
+
+
+def test_sigint_raises_keyboard_interrupt_only_while_nothing_else_handles_it():
+    code = ("import os, signal, time\nfrom sdfc.process_guard import sigint_without_keyboard_interrupt\n"
+            "handled = [False]\nsigint_without_keyboard_interrupt(lambda: handled[0])\n"
+            "try:\n    os.kill(os.getpid(), signal.SIGINT); time.sleep(1); print('not raised')\n"
+            "except KeyboardInterrupt:\n    print('raised')\n"
+            "handled[0] = True\nos.kill(os.getpid(), signal.SIGINT)\ntime.sleep(0.2)\nprint('quiet')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["raised", "quiet"]
