@@ -276,6 +276,24 @@ def _cmd_sweep(args) -> int:
     return 0 if done == len(summary["arms"]) else 1
 
 
+def _cmd_twin_fit(args) -> int:
+    """``sdfc twin fit``: the gear friction levels fitted to Table 9's total currents (sdfc.twin_fit)."""
+    import re
+
+    from sdfc import twin_fit
+
+    _check_plant(args)
+    if args.iterations < 1 or args.rounds < 1:
+        raise ConfigError(f"--iterations and --rounds: must be >= 1, got {args.iterations} and {args.rounds}")
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", args.name):
+        raise ConfigError(f"--name: letters, digits, '_', '.', '-' only, got {args.name!r}")
+    record = twin_fit.fit(args.plant, args.out, gains_path=args.gains, seed=args.seed, iterations=args.iterations,
+                          rounds=args.rounds, name=args.name, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    print(twin_fit.markdown(record), end="")
+    print(f"written to {args.out}/ ({args.name}.yaml, fit.json, iterations/)")
+    return 0
+
+
 def _cmd_twin_compare(args) -> int:
     """``sdfc twin compare``: the paper's system on an arm, figure by figure against the paper (sdfc.twin)."""
     import json
@@ -437,6 +455,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the paper's system's gains (default: sdfc_gains_paper.yaml, tuned on sim.yaml)")
     s.add_argument("--out", metavar="DIR", default=None, help="also write twin.json and twin.md into DIR")
     s.set_defaults(fn=_cmd_twin_compare)
+    s = tw.add_parser("fit", help="fit each joint's gear friction level to the paper's Table 9 total currents "
+                      "(the paper's system, experiment 3)",
+                      description="Scales each joint's gear breakaway, Coulomb and viscous friction by one factor "
+                      "s_j in [0.5, 2.5] until the paper's system draws Table 9's total current in experiment 3 "
+                      "(src/sdfc/twin_fit.py: the procedure). Writes DIR/<name>.yaml (the fitted arm, a plant "
+                      "file), DIR/fit.json and DIR/iterations/.")
+    s.add_argument("--plant", metavar="FILE", required=True, help="the base arm: " + PLANT_HELP)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--iterations", type=int, default=5, help="experiment-3 runs per round at most (default 5)")
+    s.add_argument("--rounds", type=int, default=1,
+                   help="fit, then tune the paper's system on the fitted arm and fit again: R rounds (default 1)")
+    s.add_argument("--gains", metavar="FILE", default=None,
+                   help="the paper's system's gains (default: sdfc_gains_paper.yaml)")
+    s.add_argument("--name", default="twin_fitted", help="the fitted arm's file name in DIR, without .yaml")
+    s.add_argument("--out", metavar="DIR", required=True, help="a new (or empty) folder")
+    s.set_defaults(fn=_cmd_twin_fit)
 
     s = sub.add_parser("bag", help="bag info (record/play: the bag_recorder / bag_player nodes)")
     s.add_argument("action", choices=["info", "record", "play"])

@@ -15,8 +15,9 @@ tolerance:
 | Table 8 experiments 1 and 2 MAE, Hall-sensed (as the paper measured) | within a factor of 1.5 |
 
 :func:`compare` runs them (in-process, lock-step) and returns the rows; :func:`markdown` lays them
-out. A fit of the twin's free parameters to these rows is the next step of the issue; this is
-what it would minimise, and the README's calibration table comes from ``sdfc twin compare``.
+out. :mod:`sdfc.twin_fit` fits the one free parameter these rows fix most directly (each joint's gear
+friction level, to Table 9's total currents); the README's calibration table comes from
+``sdfc twin compare`` on the arms before and after that fit.
 """
 from __future__ import annotations
 

@@ -69,6 +69,7 @@ def test_plant_file_changes_the_phase_figure_and_an_empty_one_does_not(tmp_path,
     ["demo", "--no-bag"],
     ["tune", "--joints", "J1"],
     ["twin", "compare"],
+    ["twin", "fit"],
 ])
 def test_a_bad_plant_file_is_refused_in_one_line_before_anything_runs(tmp_path, capsys, argv):
     bad = _plant(tmp_path, "      joints:\n        J2:\n          gear_viscous_nms: -2.0\n", "bad.yaml")
