@@ -24,6 +24,7 @@ sim_node:
     hold_ticks: 10            # realtime: a late duty is held at most 10 ticks, then 0 (safe state)
     driver_timeout_ms: 20.0   # realtime: a driver silent for 20 ms is lost: its joints at duty 0 at once
     lockstep_timeout_s: 2.0   # lockstep: warn (and keep waiting) when a tick's duties take longer
+    realtime_start_wait_s: 10.0  # realtime: wait up to 10 s for every joint's driver before the first tick (0 = start at once)
     realtime_priority: 50     # realtime: SCHED_FIFO priority asked for the tick loop (0 = don't ask)
     helper_priority: 1        # SCHED_FIFO priority of the node's other Python threads while the tick loop has realtime_priority (0 = leave them)
     # fault injection (all off; may be changed at run time with `ros2 param set`)

@@ -135,6 +135,10 @@ NODE_PARAMETERS = {
                              "threads (executor, outbox) while the tick loop runs at realtime_priority, below it: a "
                              "thread holding the GIL when the tick thread wakes is then not preempted by ordinary load "
                              "(0 = leave them at the default scheduler)", True, 0, 98),
+    "realtime_start_wait_s": _desc(_P.PARAMETER_DOUBLE, "realtime, wiring: shm: before the first tick, wait at "
+                                   "most this long for a driver on every joint (0 = start at once); joints still "
+                                   "without one start at the safe state (duty 0) and are named in the log [s]",
+                                   True, 0.0, 600.0),
     "realtime_priority": _desc(_P.PARAMETER_INTEGER, "realtime: SCHED_FIFO priority asked for the 1 kHz loop "
                                "(0 = the default scheduler); the start-up line says what was granted", True, 0, 99),
     "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
@@ -484,6 +488,28 @@ class SimNode(Node):
                 self._outbox_guard.trigger()
                 raise
 
+    def _wait_for_drivers(self, timeout_s: float) -> None:
+        """(tick thread, real time) Hold the physics until every joint has a live driver, at most
+        ``timeout_s`` [s]: a graph started all at once (``sdfc bringup --realtime``) then begins with
+        its drivers attached, without a start-up delay chosen by guess."""
+        if timeout_s <= 0:
+            return
+        t0 = time.monotonic()
+        while True:                     # in short waits: a shutdown meanwhile is seen at once
+            try:
+                self.harness.wait_attached(timeout_s=0.1)
+                kind, text = "log", f"every joint's driver attached after {time.monotonic() - t0:.2f} s: ticking"
+                break
+            except WiringTimeout as exc:
+                if self._rt_stop.is_set():
+                    return
+                if time.monotonic() - t0 >= timeout_s:
+                    kind, text = "warn", (f"no driver for {', '.join(exc.joints)} after {timeout_s:g} s "
+                                          "(realtime_start_wait_s): ticking, those joints at the safe state (duty 0)")
+                    break
+        self._outbox.append((kind, text))
+        self._outbox_guard.trigger()
+
     def _shm_realtime_loop(self) -> None:
         """At each 1 ms deadline: the newest duties (safe rule of sdfc.wiring), step, publish."""
         h = self.harness
@@ -492,6 +518,7 @@ class SimNode(Node):
         self.sched += self._boost_helpers(prio)
         self._outbox.append(("log", f"real-time tick loop: {self.sched}"))
         self._outbox_guard.trigger()
+        self._wait_for_drivers(self.get_parameter("realtime_start_wait_s").value)
         clock = wiring.TickClock()
         stats = self.lateness
         with self._lock:

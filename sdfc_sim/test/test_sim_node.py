@@ -255,11 +255,13 @@ def test_shm_lockstep_matches_the_in_process_plant_bit_for_bit_and_follows_pause
 
 def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_counts_timing_faults(rig):
     name = f"t_simrt_{os.getpid()}"
-    proc = start_sim(f"wiring_name:={name}", "mode:=realtime", "diagnostics_period_s:=0.5", "realtime_priority:=0")
+    proc = start_sim(f"wiring_name:={name}", "mode:=realtime", "diagnostics_period_s:=0.5", "realtime_priority:=0",
+                     "realtime_start_wait_s:=1.0")
     diags = []
     rig.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
     try:
-        rig.spin_until(lambda: len(diags) >= 3, 30.0, "three /diagnostics")
+        rig.spin_until(lambda: len(diags) >= 3 and int(_diag_values(diags)[0]["tick"]) > 500, 30.0,
+                       "/diagnostics after 500 ticks")
         values, st = _diag_values(diags)
         assert values["mode"] == "realtime" and values["wiring"] == "shm"
         assert int(values["lost_ticks"]) > 100 and int(values["late_ticks"]) == 0      # no driver: lost
@@ -272,6 +274,34 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
     finally:
         code, out = stop_sim(proc)
     assert code == 0, out
+    assert "no driver for J1, J2, J3, J4, J5, J6, J7 after 1 s (realtime_start_wait_s)" in out, out
+
+
+def test_shm_realtime_holds_its_first_tick_until_every_joint_has_a_driver(rig):
+    name = f"t_simrw_{os.getpid()}"
+    proc = start_sim(f"wiring_name:={name}", "mode:=realtime", "diagnostics_period_s:=0.5", "realtime_priority:=0",
+                     "realtime_start_wait_s:=60.0")
+    diags = []
+    rig.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    drv = None
+    try:
+        rig.spin_until(lambda: len(diags) >= 3, 30.0, "three /diagnostics")
+        assert int(_diag_values(diags)[0]["tick"]) == 0          # no driver: no physics yet
+        drv = wiring.HarnessDriver.attach(name, joints=range(7), timeout_s=10)
+        end = time.monotonic() + 10
+        ticks = set()
+        while time.monotonic() < end and len(ticks) < 200:
+            f = drv.wait_frame(timeout_s=0.5)
+            if f is not None:
+                ticks.add(f.tick)
+                drv.answer([0.0] * 7)
+        assert len(ticks) >= 200 and min(ticks) == 0             # it starts once attached, from tick 0
+    finally:
+        if drv is not None:
+            drv.close()
+        code, out = stop_sim(proc)
+    assert code == 0, out
+    assert "every joint's driver attached after" in out, out
 
 
 # --- in-process: parameters and faults ------------------------------------------------------------

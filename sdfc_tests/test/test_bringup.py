@@ -60,7 +60,10 @@ def test_per_joint_realtime_no_sdfc_command_lines():
         assert "wait_for_dynamics" not in d      # wiring shm: the driver reads the sim's mode from each frame
         assert not any(k.endswith("sdfc_enabled") and not k.startswith(j) for k in d)
     assert _args(by["sim_node"])["mode"] == "realtime"
-    assert specs[-1].name == "sim_node" and specs[-1].stage == 1      # real time: physics starts last
+    # real time on shm: one stage; the sim holds its first tick for the drivers (realtime_start_wait_s)
+    assert all(s.stage == 0 for s in specs)
+    dds = bringup.graph_specs(bringup.GraphOptions(realtime=True, driver_layout="bus", wiring="dds"))
+    assert dds[-1].name == "sim_node" and dds[-1].stage == 1 and all(s.stage == 0 for s in dds[:-1])
     assert by["bag_recorder"].rank > by["driver_J1"].rank > by["sim_node"].rank
     assert _args(by["bag_recorder"])["path"] == "/tmp/x.bag"
 

@@ -26,10 +26,13 @@ environment with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Lock-step by defau
 steps when every duty of the tick is in); ``--realtime`` runs the sim on the wall clock at
 1 kHz and lets the drivers use the newest dynamics instead of waiting for them.
 
-Start order: every node but one at once; when each has printed its first line (its node is
-built) and a settle time has passed, the last one: trajectory_node in lock-step (nothing can
-happen at tick 0 before its setpoints(0), so every one-shot message of tick 0 finds its
-subscribers), sim_node in real time (the physics starts with the graph complete).
+Start order: lock-step, every node but trajectory_node at once, and when each has printed its
+first line (its node is built) and a settle time has passed, trajectory_node (nothing can happen
+at tick 0 before its setpoints(0), so every one-shot message of tick 0 finds its subscribers).
+Real time on the shm wiring: every node at once; the sim holds its first tick until every joint's
+driver has attached to the harness (``realtime_start_wait_s``), so the physics starts with its
+drivers and the start-ups overlap. Real time on the dds wiring: sim_node last, as trajectory_node
+in lock-step.
 
 Supervision: every child's output goes to ``<run dir>/<name>.log``; warnings, errors and each
 node's first line are echoed with a ``[name]`` prefix. One Ctrl-C (SIGINT) or SIGTERM stops
@@ -181,7 +184,7 @@ def _unique_harness_name() -> str:
 
 def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     """The processes of the graph; stage 1 (started last): trajectory_node in lock-step, the sim
-    in real time."""
+    in real time on the dds wiring, none in real time on the shm wiring (the module docstring)."""
     if opts.driver_layout not in LAYOUTS:
         raise BringupError(f"driver layout must be one of {', '.join(LAYOUTS)}, got {opts.driver_layout!r}")
     sim_cfg = params_file("sdfc_sim", "sim.yaml")
@@ -259,7 +262,9 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     if opts.hold_at_tick is not None:
         sim_args += _p("hold_at_tick", int(opts.hold_at_tick))
     specs.append(node("sdfc_sim", "sim_node", sim_cfg, "sim_node", sim_args, RANK_SIM))
-    last = "sim_node" if opts.realtime else "trajectory_node"
+    # real time on the shm wiring: one stage, the sim holds its first tick until every joint's driver
+    # has attached (realtime_start_wait_s) and its start-up overlaps the others'
+    last = None if opts.realtime and wires == "shm" else "sim_node" if opts.realtime else "trajectory_node"
     for spec in specs:
         spec.stage = 1 if spec.name == last else 0
     return sorted(specs, key=lambda sp: sp.stage)
