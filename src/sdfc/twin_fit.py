@@ -21,8 +21,12 @@ Procedure (:func:`fit`), re-run by ``sdfc twin fit --plant BASE --out DIR``:
 4. repeat until every |r_j| <= TOLERANCE (the calibration table asks +-25 %; the fit aims at 5 %),
    a joint stops moving at a bound, or ``iterations`` runs were made. A joint that drew no
    current (it did not move: a latched fault) keeps its factor and is reported so.
-
-5. with ``--rounds R`` > 1, tune the paper's system again on the fitted arm (section 4.2, as the
+5. a joint that reaches a bound still outside the tolerance keeps the base file's level (s_j = 1):
+   the figure barely answers to this parameter there, and a level at the bound would add an
+   effect without evidence for it (J2 on twin_v1: 2.5x friction brought its current from -57 %
+   to -48 % of the paper's, and left the arm unable to lift itself from the horizontal within the
+   3.6 A rating on arms of the family a little heavier or rougher). Reported as such.
+6. with ``--rounds R`` > 1, tune the paper's system again on the fitted arm (section 4.2, as the
    paper's users would on their arm) and fit again from there with those gains, R rounds in all.
 
 Every iterate is a plant file in ``DIR/iterations/`` (re-runnable alone), ``DIR/fit.json`` holds
@@ -161,9 +165,7 @@ def fit(base, out, gains_path=None, seed: int = 0, iterations: int = 5, name: st
             f"Fields scaled per joint by s_j: {', '.join(FIT_FIELDS)}; bounds [{S_MIN}, {S_MAX}]; the paper's system "
             f"(sdfc-paper, gains {_gains_shown(r['gains'], out)}), experiment 3, seed {seed}, round {rnd + 1} of "
             f"{rounds}.",
-            *[f"  {j}: s {best[j]['factor']:.4f}, total current {best[j]['total_current_a']:.3f} A against the paper's "
-              f"{paper[j]:.2f} A ({100 * best[j]['residual']:+.1f} %)" + (", at its bound" if best[j]["at_bound"] else "")
-              for j in JOINTS],
+            *[_header_line(j, best[j], paper[j]) for j in JOINTS],
             f"Every other value, and its reason: {_shown(base)} (its header and comments).",
             "A plant file (--plant FILE), validated like sim.yaml."])
         progress(f"twin fit: checking {fitted_path}")
@@ -208,9 +210,20 @@ def _fit_round(params, base_over, paper, factors, gains, seed, iterations, out, 
         best[j] = {"factor": it["factors"][j], "total_current_a": it["total_current_a"][j],
                    "residual": it["residual"][j], "iteration": k,
                    "at_bound": it["factors"][j] in (S_MIN, S_MAX), "fitted": abs(it["residual"][j]) <= TOLERANCE,
-                   "no_current": it["total_current_a"][j] <= 0.0}
+                   "no_current": it["total_current_a"][j] <= 0.0, "kept_base": False}
+        if best[j]["at_bound"] and not best[j]["fitted"]:     # step 5: no evidence for the bound's level
+            best[j].update(factor=1.0, kept_base=True, bound_reached=it["factors"][j],
+                           bound_residual=it["residual"][j], total_current_a=None, residual=None, iteration=None)
     r["result"] = best
     return r
+
+
+def _header_line(j: str, b: dict, paper_a: float) -> str:
+    if b["kept_base"]:
+        return (f"  {j}: s 1 (the base level): not fitted, at the bound s {b['bound_reached']:g} the current was still "
+                f"{100 * b['bound_residual']:+.1f} % off the paper's {paper_a:.2f} A")
+    return (f"  {j}: s {b['factor']:.4f}, total current {b['total_current_a']:.3f} A against the paper's "
+            f"{paper_a:.2f} A ({100 * b['residual']:+.1f} %)")
 
 
 def _gains_shown(gains: str, out: pathlib.Path) -> str:
@@ -235,8 +248,10 @@ def markdown(record: dict) -> str:
     for j in JOINTS:
         b, c = record["result"][j], record["check"]
         note = ("fitted" if b["fitted"] else "no current: the joint did not move (a latched fault)" if b["no_current"]
-                else "at its bound" if b["at_bound"] else "not converged")
-        lines.append(f"| {j} | {b['factor']:.3f} | {b['total_current_a']:.3f} | {c['total_current_a'][j]:.3f} | "
+                else f"not fitted: {100 * b['bound_residual']:+.1f} % at the bound s {b['bound_reached']:g}, "
+                     "kept at the base level" if b["kept_base"] else "not converged")
+        at = "–" if b["total_current_a"] is None else f"{b['total_current_a']:.3f}"
+        lines.append(f"| {j} | {b['factor']:.3f} | {at} | {c['total_current_a'][j]:.3f} | "
                      f"{record['paper_total_current_a'][j]:.2f} | {100 * c['residual'][j]:+.1f} % | {note} |")
     lines.append("")
     n = sum(len(r["iterations"]) for r in record["rounds"])

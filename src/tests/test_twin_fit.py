@@ -51,8 +51,9 @@ def test_the_fit_converges_on_a_linear_arm_and_writes_a_valid_plant_file(tmp_pat
         r = rec["result"][j]
         if roots[j] <= twin_fit.S_MAX:
             assert r["fitted"] and abs(r["factor"] - roots[j]) < 0.05 * roots[j], (j, r)
-        else:
-            assert r["at_bound"] and r["factor"] == twin_fit.S_MAX and not r["fitted"], (j, r)
+        else:     # the bound reached, still off: the base level kept (step 5)
+            assert r["kept_base"] and r["bound_reached"] == twin_fit.S_MAX and r["factor"] == 1.0, (j, r)
+            assert not r["fitted"] and r["bound_residual"] < -twin_fit.TOLERANCE
     assert len(calls) == len(rec["iterations"]) + 1          # the fitted arm measured once more
     fitted = yaml.safe_load((tmp_path / "fit" / "twin_fitted.yaml").read_text())
     joints = fitted[ROS_NODE_KEY]["ros__parameters"]["plant"]["joints"]
@@ -117,7 +118,7 @@ def test_twin_v2_is_twin_v1_with_only_the_gear_friction_scaled_by_the_factors_in
     v1 = PlantParams.load(overrides=plants / "twin_v1.yaml").to_flat()
     v2 = PlantParams.load(overrides=plants / "twin_v2.yaml").to_flat()
     header = (plants / "twin_v2.yaml").read_text()
-    factors = {j: float(s) for j, s in re.findall(r"#   (J\d): s ([0-9.]+),", header)}
+    factors = {j: float(s) for j, s in re.findall(r"#   (J\d): s ([0-9.]+)[ ,]", header)}
     assert sorted(factors) == list(JOINTS)
     changed = {k for k in v1 if v1[k] != v2[k]}
     assert changed == {f"plant.joints.{j}.{f}" for j in JOINTS for f in twin_fit.FIT_FIELDS if factors[j] != 1.0}

@@ -2,11 +2,11 @@
 # total currents by `sdfc twin fit` (src/sdfc/twin_fit.py: the procedure; fit.json: every iterate).
 # Fields scaled per joint by s_j: gear_breakaway_nm, gear_coulomb_nm, gear_viscous_nms; bounds [0.5, 2.5]; the paper's system (sdfc-paper, gains <fit folder>/gains/round-2.yaml), experiment 3, seed 0, round 3 of 3.
 #   J1: s 1.1437, total current 1.627 A against the paper's 1.67 A (-2.6 %)
-#   J2: s 2.5000, total current 0.734 A against the paper's 1.51 A (-51.4 %), at its bound
-#   J3: s 1.4618, total current 2.391 A against the paper's 2.32 A (+3.1 %)
-#   J4: s 2.1410, total current 1.883 A against the paper's 1.88 A (+0.2 %)
-#   J5: s 1.2896, total current 0.911 A against the paper's 0.91 A (+0.2 %)
-#   J6: s 1.4303, total current 1.072 A against the paper's 1.07 A (+0.2 %)
+#   J2: s 1 (the base level): not fitted, at the bound s 2.5 the current was still -46.6 % off the paper's 1.51 A
+#   J3: s 1.4618, total current 2.381 A against the paper's 2.32 A (+2.6 %)
+#   J4: s 2.1410, total current 1.909 A against the paper's 1.88 A (+1.6 %)
+#   J5: s 1.2844, total current 0.911 A against the paper's 0.91 A (+0.1 %)
+#   J6: s 1.7152, total current 1.222 A against the paper's 1.07 A (+14.2 %)
 #   J7: s 1.0000, total current 1.375 A against the paper's 1.41 A (-2.5 %)
 # Every other value, and its reason: sdfc_sim/config/plants/twin_v1.yaml (its header and comments).
 # A plant file (--plant FILE), validated like sim.yaml.
@@ -79,9 +79,9 @@ sim_node:
           cable_neutral_rad: 0.0
           cable_hysteresis_nm: 0.5
           cable_hysteresis_angle_rad: 0.05
-          gear_breakaway_nm: 13.75
-          gear_coulomb_nm: 10.0
-          gear_viscous_nms: 6.25
+          gear_breakaway_nm: 5.5
+          gear_coulomb_nm: 4.0
+          gear_viscous_nms: 2.5
         J3:
           gear_stiffness_k1_nm_per_rad: 25000.0
           gear_stiffness_k2_nm_per_rad: 34000.0
@@ -154,9 +154,9 @@ sim_node:
           lugre_stiffness_nm_per_rad: 10000.0
           lugre_damping_nms: 8.0
           hall_phase_offset: 0.29
-          gear_breakaway_nm: 1.6765334147072333
-          gear_coulomb_nm: 1.2251590338245164
-          gear_viscous_nms: 0.25792821764726664
+          gear_breakaway_nm: 1.669779059456693
+          gear_coulomb_nm: 1.220223158833737
+          gear_viscous_nms: 0.25688908607026045
         J6:
           gear_stiffness_k1_nm_per_rad: 6700.0
           gear_stiffness_k2_nm_per_rad: 11000.0
@@ -179,9 +179,9 @@ sim_node:
           lugre_stiffness_nm_per_rad: 20000.0
           lugre_damping_nms: 30.0
           hall_phase_offset: 0.93
-          gear_breakaway_nm: 4.576971868282974
-          gear_coulomb_nm: 3.4327289012122297
-          gear_viscous_nms: 1.4303037088384292
+          gear_breakaway_nm: 5.488681901883024
+          gear_coulomb_nm: 4.116511426412267
+          gear_viscous_nms: 1.715213094338445
         J7:
           gear_stiffness_k1_nm_per_rad: 2900.0
           gear_stiffness_k2_nm_per_rad: 3700.0
