@@ -17,6 +17,7 @@
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>sdfc_msgs</exec_depend>
   <exec_depend>sdfc_description</exec_depend>
+  <exec_depend>sdfc_driver</exec_depend>  <!-- node_container hosts driver nodes -->
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

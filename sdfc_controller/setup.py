@@ -27,6 +27,7 @@ setup(
             'joint_state_node = sdfc_controller.joint_state_node:main',
             'model_feedforward_node = sdfc_controller.model_feedforward_node:main',
             'robot_state_node = sdfc_controller.robot_state_node:main',
+            'node_container = sdfc_controller.node_container:main',
             'bag_recorder = sdfc_controller.tools.recorder_node:main',
             'bag_player = sdfc_controller.tools.player_node:main',
             'sdfc = sdfc.cli:main',  # the front door: ros2 run sdfc_controller sdfc tune / experiment ...

@@ -8,6 +8,7 @@ import sys
 from typing import Callable, Sequence
 
 import rclpy
+import rclpy.executors
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import ParameterException
@@ -28,15 +29,25 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
 
     Returns 0 on a normal or signalled exit, 1 when the node cannot start (bad parameter or
     description file; the reason is printed)."""
+    return run_nodes([make_node], args)
+
+
+def run_nodes(makers: Sequence[Callable[[], "rclpy.node.Node"]], args=None, label: str = "") -> int:
+    """:func:`run_node` for several nodes in one process (node_container): built in order, spun by
+    one SingleThreadedExecutor, destroyed in reverse order. A node that cannot start stops the
+    process with exit code 1 (``label`` and its reason printed) after the ones built are destroyed."""
     die_with_supervisor()   # no orphan when whoever started us dies
     sigint_without_keyboard_interrupt()   # Ctrl-C: the context's shutdown, no exception mid-bytecode
     rclpy.init(args=args)
-    node = None
+    nodes = []
     code = 0
     exit_after_shutdown(rclpy.ok, lambda: code)   # gone within 6 s of a SIGINT/SIGTERM whatever hangs
     try:
-        node = make_node()
-        rclpy.spin(node)
+        executor = rclpy.executors.SingleThreadedExecutor()
+        for make in makers:
+            nodes.append(make())
+            executor.add_node(nodes[-1])
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -45,11 +56,11 @@ def run_node(make_node: Callable[[], "rclpy.node.Node"], args=None) -> int:
         # SIGINT shut the context down while the executor was taking a message: rclpy raises from
         # the take ("Unable to convert call argument"); that is the signalled exit, not a failure
     except (SdfcError, ParameterException, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{label}error: {exc}", file=sys.stderr)
         code = 1
     finally:
         with bounded_teardown(code):   # (a hung middleware teardown: leave, do not wait for SIGKILL)
-            if node is not None:
+            for node in reversed(nodes):
                 node.destroy_node()
             rclpy.try_shutdown()
     return code

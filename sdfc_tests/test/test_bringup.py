@@ -122,6 +122,35 @@ def test_plant_file_goes_to_the_sim_only_as_an_absolute_path_and_a_bad_one_is_re
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "logs").exists()
 
 
+def test_compose_puts_the_drivers_and_the_controller_nodes_in_one_container_each():
+    from sdfc_controller import node_container
+
+    for realtime in (True, False):
+        specs = bringup.graph_specs(bringup.GraphOptions(realtime=realtime, driver_layout="per-joint", compose=True))
+        by = {s.name: s for s in specs}
+        # lock-step: trajectory_node stays alone and last (its setpoints(0) find every subscriber)
+        assert set(by) == {"sim_node", "drivers", "controllers"} | (set() if realtime else {"trajectory_node"})
+        glob, nodes = node_container.split_argv(by["drivers"].argv[1:])
+        assert [k for k, _ in nodes] == ["driver"] * len(JOINTS)
+        for (kind, args), j in zip(nodes, JOINTS):
+            assert args[:2] == ["-r", f"__node:=sdfc_driver_{j.lower()}"] and f"joint:={j}" in args
+        assert "--params-file" in glob and "use_sim_time:=true" in glob
+        _, ctl = node_container.split_argv(by["controllers"].argv[1:])
+        assert [k for k, _ in ctl] == ["joint_state", "robot_state", "kinematics"] + (["trajectory"] if realtime else [])
+        assert specs[-1].stage == (0 if realtime else 1)
+
+
+def test_node_container_refuses_a_malformed_command_line(capsys):
+    from sdfc_controller import node_container
+
+    assert node_container.main(["node_container", "--ros-args", "-p", "a:=1"]) == 2
+    assert "no --node KIND given" in capsys.readouterr().err
+    assert node_container.main(["node_container", "--node", "simulator"]) == 2
+    assert "--node simulator: not a node kind" in capsys.readouterr().err
+    assert node_container.main(["node_container", "--node", "-p", "x:=1"]) == 2
+    assert "--node needs a kind" in capsys.readouterr().err
+
+
 def test_unknown_layout_is_refused():
     with pytest.raises(bringup.BringupError, match="driver layout"):
         bringup.graph_specs(bringup.GraphOptions(driver_layout="star"))
@@ -313,3 +342,32 @@ def test_one_sigint_stops_every_process_with_exit_code_0(tmp_path):
     assert all(_gone(p) for p in pids.values())
     for name in pids:
         assert "Traceback" not in (log_dir / f"{name}.log").read_text(), name
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_composed_realtime_graph_ticks_and_stops_on_one_sigint_with_exit_code_0(tmp_path):
+    """--compose: seven driver nodes in one process, the controller nodes in another; every node
+    still its own (its log line, its name), the arm ticking in real time."""
+    proc, log_dir = _bringup(tmp_path, "--realtime", "--driver-layout", "per-joint", "--compose")
+    deadline = time.monotonic() + 90
+    while True:
+        assert proc.poll() is None, proc.communicate()[0]
+        assert time.monotonic() < deadline, "the composed graph did not start ticking"
+        sim = log_dir / "sim_node.log"
+        if sim.exists() and "every joint's driver attached" in sim.read_text():
+            break
+        time.sleep(0.2)
+    time.sleep(2.0)
+    pids = _pids(log_dir)
+    assert set(pids) == {"sim_node", "drivers", "controllers"}
+    drivers = (log_dir / "drivers.log").read_text()
+    for j in JOINTS:
+        assert f"[sdfc_driver_{j.lower()}]: driving {j}" in drivers
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert "all 3 processes stopped (exit code 0)" in out
+    for name in pids:
+        text = (log_dir / f"{name}.log").read_text()
+        assert "Traceback" not in text and "fault HALL" not in text, name

@@ -138,7 +138,9 @@ class GraphOptions:
     ``max_ticks`` > 0 makes the sim stop and exit after that many ticks; ``plant_file``: a plant
     file merged over sim.yaml's plant (the sim's ``plant_file``, as an absolute path); ``wiring``: the motors'
     wires, ``shm`` (shared memory, sdfc.wiring) or ``dds`` (a topic per tick); ``extra`` adds
-    ``-p name:=value`` arguments per process name.
+    ``-p name:=value`` arguments per process name; ``compose`` True runs the driver nodes in one
+    process and the controller nodes in another (``node_container``: the same nodes, names,
+    parameters and topics, one interpreter each group instead of one per node).
     """
 
     realtime: bool = False
@@ -158,6 +160,7 @@ class GraphOptions:
     robot_state: bool = True
     plant_file: str | None = None
     extra: dict = field(default_factory=dict)
+    compose: bool = False
 
     def wires(self) -> str:
         """The motors' wires this graph uses: ``shm`` unless asked for ``dds`` or the model
@@ -182,6 +185,23 @@ def _unique_harness_name() -> str:
     return f"sdfc_{domain}_{os.getpid()}_{next(_HARNESS_COUNT)}"
 
 
+CONTAINER_KINDS = {"driver_node": ("drivers", "driver"), "joint_state_node": ("controllers", "joint_state"),
+                   "kinematics_node": ("controllers", "kinematics"), "trajectory_node": ("controllers", "trajectory"),
+                   "robot_state_node": ("controllers", "robot_state"),
+                   "model_feedforward_node": ("controllers", "model_feedforward")}
+"""``compose``: executable -> (container process, node kind of sdfc_controller.node_container)."""
+
+
+def _driver_node_name(args: list[str]) -> str:
+    """The node name driver_node's main gives itself (sdfc_driver_<joint>, sdfc_driver_bus)."""
+    for a in args:
+        if a.startswith("joints:="):
+            return "sdfc_driver_bus"
+        if a.startswith("joint:="):
+            return "sdfc_driver_" + a.split(":=", 1)[1].lower()
+    return "sdfc_driver"
+
+
 def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     """The processes of the graph; stage 1 (started last): trajectory_node in lock-step, the sim
     in real time on the dds wiring, none in real time on the shm wiring (the module docstring)."""
@@ -192,13 +212,27 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     ctl_cfg = params_file("sdfc_controller", "controller.yaml")
     sim_time = _p("use_sim_time", True)
 
-    def node(pkg, exe, cfg, name, args, rank=RANK_NODES):
-        argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *sim_time, *args]
+    def own_args(exe, name, args):
+        out = list(args)
         for key, value in opts.extra.get(name, {}).items():
-            argv += _p(key, value)
+            out += _p(key, value)
         if exe == "driver_node":   # extra["driver_node"]: parameters for every driver node
             for key, value in opts.extra.get("driver_node", {}).items():
-                argv += _p(key, value)
+                out += _p(key, value)
+        return out
+
+    composed: dict[str, list] = {"drivers": [], "controllers": []}   # (kind, node ROS args) per container
+
+    def node(pkg, exe, cfg, name, args, rank=RANK_NODES):
+        # (lock-step, and real time on dds: trajectory_node stays a process of its own, started last)
+        alone = exe == "trajectory_node" and not (opts.realtime and opts.wires() == "shm")
+        if opts.compose and exe in CONTAINER_KINDS and not alone:
+            group, kind = CONTAINER_KINDS[exe]
+            remap = ["-r", f"__node:={_driver_node_name(args)}"] if exe == "driver_node" else []
+            composed[group].append((kind, cfg, remap + own_args(exe, name, args)))
+            return None
+        argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *sim_time,
+                *own_args(exe, name, args)]
         return ProcessSpec(name, argv, rank)
 
     specs = []
@@ -262,6 +296,17 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     if opts.hold_at_tick is not None:
         sim_args += _p("hold_at_tick", int(opts.hold_at_tick))
     specs.append(node("sdfc_sim", "sim_node", sim_cfg, "sim_node", sim_args, RANK_SIM))
+    for group, entries in composed.items():     # compose: one node_container per group
+        if entries:
+            cfgs = list(dict.fromkeys(str(cfg) for _, cfg, _ in entries))
+            argv = [str(executable("sdfc_controller", "node_container")), "--ros-args"]
+            for cfg in cfgs:
+                argv += ["--params-file", cfg]
+            argv += [*sim_time, "--"]
+            for kind, _, args in entries:
+                argv += ["--node", kind, *args]
+            specs.append(ProcessSpec(group, argv, RANK_NODES))
+    specs = [sp for sp in specs if sp is not None]
     # real time on the shm wiring: one stage, the sim holds its first tick until every joint's driver
     # has attached (realtime_start_wait_s) and its start-up overlaps the others'
     last = None if opts.realtime and wires == "shm" else "sim_node" if opts.realtime else "trajectory_node"
@@ -583,6 +628,9 @@ def add_arguments(p) -> None:
     p.add_argument("--wiring", choices=WIRINGS, default="shm",
                    help="the motors' wires between sim and drivers: shm (shared memory, default) or dds (a "
                         "topic message per tick, slow: for inspection); --compensator model needs dds")
+    p.add_argument("--compose", action="store_true",
+                   help="the driver nodes in one process and the controller nodes in another "
+                        "(sdfc_controller node_container; the same nodes, names and topics): a faster start-up")
     p.add_argument("--max-ticks", type=int, default=0, help="lock-step: stop the graph after this many "
                    "ticks (0 = run until Ctrl-C)")
     p.add_argument("--log-dir", default=None, help="folder for the per-process logs "
@@ -612,7 +660,8 @@ def options_from_args(args) -> GraphOptions:
                         model_feedforward=compensator == "model",
                         firmware=compensators.firmware_overrides(compensator),
                         record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks,
-                        wiring=args.wiring, plant_file=getattr(args, "plant", None))
+                        wiring=args.wiring, plant_file=getattr(args, "plant", None),
+                        compose=getattr(args, "compose", False))
 
 
 def cmd_bringup(args) -> int:
@@ -627,7 +676,8 @@ def cmd_bringup(args) -> int:
                      finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset())
     mode = "real time" if opts.realtime else "lock-step"
     comp = compensator_of(args)
-    print(f"bringup: {len(specs)} processes, {mode}, {opts.driver_layout} drivers, wiring {opts.wires()}, "
+    print(f"bringup: {len(specs)} processes{' (composed)' if opts.compose else ''}, {mode}, "
+          f"{opts.driver_layout} drivers, wiring {opts.wires()}, "
           f"compensator {comp}, keyframe {opts.keyframe}, "
           f"gains {opts.gains_path or 'Table 6'}, plant {opts.plant_file or 'sim.yaml'}; logs in {run_dir}/ "
           f"(Ctrl-C stops all)", file=sys.stderr)

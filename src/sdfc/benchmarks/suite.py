@@ -90,6 +90,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "every stage runs on that arm (the graphs' sim plant_file); its path and sha256 go into bench.json")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID of the benchmark's graphs (default: a free one, not the environment's)")
+    p.add_argument("--compose", action="store_true",
+                   help="the graphs composed (sdfc bringup --compose): the drivers in one process, the "
+                        "controller nodes in another; bench.json says which")
 
 
 # --- helpers -------------------------------------------------------------------------------------------
@@ -247,6 +250,12 @@ class Probe:
         msg = JointTrajectory(joint_names=list(JOINTS), points=[JointTrajectoryPoint(positions=[float(x) for x in q])])
         self._pub_traj.publish(msg)
 
+    def matched(self) -> bool:
+        """True once the probe hears the graph and the graph hears it: the trajectory node's status
+        and the sim's ground truth have arrived and the trajectory topic has a subscriber. (A
+        target published before that is lost, and a status read before it is not the graph's.)"""
+        return self.status is not None and bool(self.truth) and self._pub_traj.get_subscription_count() >= 1
+
     def snapshot_diag(self) -> dict:
         with self._lock:
             return dict(self.diag)
@@ -310,6 +319,9 @@ def _sleep_until(t: float, graph: _Graph) -> bool:
             return False
         time.sleep(min(0.05, max(0.0, t - time.monotonic())))
     return graph.poll()
+
+
+DISCOVERY_TIMEOUT_S = 20.0   # [s] the probe's wait for the graph's status, truth and trajectory subscriber
 
 
 def _first_tick_wall(probe: Probe) -> float | None:
@@ -386,13 +398,13 @@ def _wait_fresh_diagnostics(probe: Probe, graph: _Graph, names: list[str], timeo
 
 # --- stage 1: real time ----------------------------------------------------------------------------------
 def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, echo: _Echo,
-                 probe: Probe, plant_file=None) -> dict:
+                 probe: Probe, plant_file=None, compose: bool = False) -> dict:
     from sdfc import bringup, description
 
     postures = description.load_postures()
     home, p1 = postures["home"], postures["P1"]
     opts = bringup.GraphOptions(realtime=True, driver_layout=layout, gains_path=bringup.default_gains(),
-                                plant_file=plant_file)
+                                plant_file=plant_file, compose=compose)
     graph = _Graph(opts, _run_dir(out, f"realtime-{layout}"), domain, echo)
     probe.reset()
     load_before = os.getloadavg()
@@ -416,7 +428,11 @@ def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, ec
         res["startup_s"] = t_first - graph.t_start
         t_end = t_first + seconds
         moves = []
-        if _sleep_until(t_first + 1.0, graph):        # hold home 1 s, then P1 and back
+        end = time.monotonic() + DISCOVERY_TIMEOUT_S   # the graph may tick before DDS has matched us
+        while not probe.matched() and time.monotonic() < end and graph.poll():
+            time.sleep(0.02)
+        res["probe_matched_after_first_tick_s"] = time.monotonic() - t_first
+        if _sleep_until(max(t_first, time.monotonic()) + 1.0, graph):   # hold home 1 s, then P1 and back
             moves.append(_move(probe, graph, p1, "P1"))
             if moves[-1]["outcome"].startswith("trajectory_node does not advance"):
                 moves.append({"target": "home", "goal_id": None, "outcome": "not sent (the first move did not run)",
@@ -552,13 +568,13 @@ def _realtime_figures(diag: dict, sim_name: str, drv_names: list[str], probe: Pr
 
 # --- stage 2: lock-step ------------------------------------------------------------------------------------
 def lockstep_run(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: _Echo, probe: Probe,
-                 attempts: int = 2, plant_file=None) -> dict:
+                 attempts: int = 2, plant_file=None, compose: bool = False) -> dict:
     """One ``--max-ticks`` graph; a graph that stalls (no /clock progress for LOCKSTEP_STALL_S) is
     stopped and started once more (each attempt is kept in ``attempts``)."""
     tries = []
     for i in range(attempts):
         r = _lockstep_once(ticks, layout, domain, out, echo, probe, f"lockstep-{layout}" + (f"-retry{i}" if i else ""),
-                           plant_file=plant_file)
+                           plant_file=plant_file, compose=compose)
         tries.append(r)
         if r.get("rtf") is not None and not r.get("error"):
             break
@@ -570,11 +586,11 @@ def lockstep_run(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: 
 
 
 def _lockstep_once(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: _Echo, probe: Probe,
-                   name: str, plant_file=None) -> dict:
+                   name: str, plant_file=None, compose: bool = False) -> dict:
     from sdfc import bringup
 
     opts = bringup.GraphOptions(max_ticks=int(ticks), driver_layout=layout, gains_path=bringup.default_gains(),
-                                plant_file=plant_file)
+                                plant_file=plant_file, compose=compose)
     graph = _Graph(opts, _run_dir(out, name), domain, echo, finish_on={"sim_node"})
     probe.reset()
     res: dict = {"layout": layout, "ticks_asked": ticks, "processes": len(graph.specs), "log_dir": name}
@@ -656,7 +672,8 @@ def run(args) -> dict:
     domain = pick_domain(args.domain_id)
     echo = _Echo()
     plant_file = getattr(args, "plant", None)
-    detail: dict = {"driver_layout": args.driver_layout, "domain_id": domain, "out": str(out),
+    compose = bool(getattr(args, "compose", False))
+    detail: dict = {"driver_layout": args.driver_layout, "composed": compose, "domain_id": domain, "out": str(out),
                     "plant_file": file_info(plant_file),
                     "started": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": list(os.getloadavg())}
     figures: dict = {}
@@ -668,8 +685,9 @@ def run(args) -> dict:
 
     probe = Probe(domain)
     try:
-        t = stage(f"real time, {args.seconds:g} s, {args.driver_layout} drivers (domain {domain})")
-        rt = realtime_run(args.seconds, args.driver_layout, domain, out, echo, probe, plant_file=plant_file)
+        t = stage(f"real time, {args.seconds:g} s, {args.driver_layout} drivers{', composed' if compose else ''} (domain {domain})")
+        rt = realtime_run(args.seconds, args.driver_layout, domain, out, echo, probe, plant_file=plant_file,
+                          compose=compose)
         detail["realtime"] = rt
         detail["realtime_stage_wall_s"] = time.perf_counter() - t
         figures.update(
@@ -681,7 +699,8 @@ def run(args) -> dict:
         detail["jitter"] = rt.get("jitter")
         for layout, key in (("bus", "ros_lockstep_rtf_bus"), ("per-joint", "ros_lockstep_rtf_per_joint")):
             stage(f"lock-step graph, {args.lockstep_ticks} ticks, {layout} drivers")
-            ls = lockstep_run(args.lockstep_ticks, layout, domain, out, echo, probe, plant_file=plant_file)
+            ls = lockstep_run(args.lockstep_ticks, layout, domain, out, echo, probe, plant_file=plant_file,
+                              compose=compose)
             detail[f"lockstep_{layout}"] = ls
             figures[key] = ls.get("rtf")
     finally:
