@@ -255,6 +255,15 @@ def _bringup(tmp_path, *extra):
     return proc, log_dir
 
 
+def _wait_for_line(proc, log, text, what, timeout_s=90.0):
+    """Until ``text`` is in the child log ``log`` (bringup still running; at most ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    while not (log.exists() and text in log.read_text()):
+        assert proc.poll() is None, proc.communicate()[0]
+        assert time.monotonic() < deadline, what
+        time.sleep(0.2)
+
+
 def _pids(log_dir):
     return {i["name"]: i["pid"] for i in json.loads((log_dir / "graph.json").read_text())}
 
@@ -324,14 +333,8 @@ def test_lockstep_graph_runs_and_a_killed_child_stops_it(tmp_path):
 @pytest.mark.slow
 def test_one_sigint_stops_every_process_with_exit_code_0(tmp_path):
     proc, log_dir = _bringup(tmp_path, "--driver-layout", "per-joint")
-    deadline = time.monotonic() + 90
-    while True:   # every node up: the trajectory node (started last) has logged its first line
-        assert proc.poll() is None
-        assert time.monotonic() < deadline, "the graph did not come up"
-        log = log_dir / "trajectory_node.log"
-        if log.exists() and "holding posture" in log.read_text():
-            break
-        time.sleep(0.2)
+    # every node up: the trajectory node (started last) has logged its first line
+    _wait_for_line(proc, log_dir / "trajectory_node.log", "holding posture", "the graph did not come up")
     time.sleep(1.0)
     pids = _pids(log_dir)
     assert len(pids) == 5 + len(JOINTS)   # sim, 4 controller nodes incl. robot_state_node, 7 drivers
@@ -350,14 +353,8 @@ def test_a_composed_realtime_graph_ticks_and_stops_on_one_sigint_with_exit_code_
     """--compose: seven driver nodes in one process, the controller nodes in another; every node
     still its own (its log line, its name), the arm ticking in real time."""
     proc, log_dir = _bringup(tmp_path, "--realtime", "--driver-layout", "per-joint", "--compose")
-    deadline = time.monotonic() + 90
-    while True:
-        assert proc.poll() is None, proc.communicate()[0]
-        assert time.monotonic() < deadline, "the composed graph did not start ticking"
-        sim = log_dir / "sim_node.log"
-        if sim.exists() and "every joint's driver attached" in sim.read_text():
-            break
-        time.sleep(0.2)
+    _wait_for_line(proc, log_dir / "sim_node.log", "every joint's driver attached",
+                   "the composed graph did not start ticking")
     time.sleep(2.0)
     pids = _pids(log_dir)
     assert set(pids) == {"sim_node", "drivers", "controllers"}
