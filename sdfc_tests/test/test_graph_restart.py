@@ -84,6 +84,16 @@ class Graph:
         self.node.create_subscription(GroundTruth, bus.TOPIC_GROUND_TRUTH, self._on_truth, 100)
         self.client = ActionClient(self.node, FollowJointTrajectory, ACTION)
 
+    def start(self):
+        """Start the graph, then wait until the probe has discovered what it listens to (a lock-step
+        graph can finish its first 2 s goal in 1.6 s of wall time, before DDS discovery matched the
+        probe's dynamics subscription or the action's feedback: CI saw 0 dynamics and 1 feedback)."""
+        self.sup.start()
+        topics = ("/sdfc/trajectory/status", "/joint_states", bus.TOPIC_DYNAMICS, bus.TOPIC_GROUND_TRUTH,
+                  ACTION + "/_action/feedback")
+        self.spin_until(lambda: all(self.node.count_publishers(t) >= 1 for t in topics)
+                        and self.client.server_is_ready(), 120.0, "the probe to discover the graph")
+
     def _on_truth(self, msg):
         self.truth.append((int(msg.tick), list(msg.q)))
 
@@ -197,7 +207,7 @@ def test_every_node_restarted_mid_run_rejoins(tmp_path, realtime):
                 assert (c - a) / (b - a) > 0.5, (what, a, b, c)
 
     try:
-        g.sup.start()
+        g.start()
         g.states_after(0, 300)
         goal(target, "the first goal")
 
@@ -248,7 +258,7 @@ def test_one_of_seven_per_joint_drivers_restarted_mid_move_rejoins(tmp_path):
     a[1] += 6 * DEG
     a[0] += 5 * DEG
     try:
-        g.sup.start()
+        g.start()
         g.states_after(0, 300)
         assert g.move(a) == (GoalStatus.STATUS_SUCCEEDED, FollowJointTrajectory.Result.SUCCESSFUL)
         n, last, q_before = len(g.states), g.states[-1][0], g.states[-1][1]
@@ -283,7 +293,7 @@ def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
         return max(abs(q[i] - ref[i]) for i in joints) < tol_deg * DEG
 
     try:
-        g.sup.start()
+        g.start()
         g.states_after(0, 300)
         a = list(home)
         a[0] += 12 * DEG
