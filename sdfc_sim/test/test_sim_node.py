@@ -253,12 +253,18 @@ def test_shm_lockstep_matches_the_in_process_plant_bit_for_bit_and_follows_pause
     assert not wiring.inspect(name), "the harness was not removed at exit"
 
 
-def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_counts_timing_faults(rig):
-    name = f"t_simrt_{os.getpid()}"
+def _realtime_sim(rig, name, start_wait_s):
+    """A real-time shm sim (default scheduler, /diagnostics at 2 Hz) and the list its /diagnostics fill."""
     proc = start_sim(f"wiring_name:={name}", "mode:=realtime", "diagnostics_period_s:=0.5", "realtime_priority:=0",
-                     "realtime_start_wait_s:=1.0")
+                     f"realtime_start_wait_s:={start_wait_s}")
     diags = []
     rig.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    return proc, diags
+
+
+def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_counts_timing_faults(rig):
+    name = f"t_simrt_{os.getpid()}"
+    proc, diags = _realtime_sim(rig, name, start_wait_s=1.0)
     try:
         rig.spin_until(lambda: len(diags) >= 3 and int(_diag_values(diags)[0]["tick"]) > 500, 30.0,
                        "/diagnostics after 500 ticks")
@@ -279,10 +285,7 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
 
 def test_shm_realtime_holds_its_first_tick_until_every_joint_has_a_driver(rig):
     name = f"t_simrw_{os.getpid()}"
-    proc = start_sim(f"wiring_name:={name}", "mode:=realtime", "diagnostics_period_s:=0.5", "realtime_priority:=0",
-                     "realtime_start_wait_s:=60.0")
-    diags = []
-    rig.probe.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 10)
+    proc, diags = _realtime_sim(rig, name, start_wait_s=60.0)
     drv = None
     try:
         rig.spin_until(lambda: len(diags) >= 3, 30.0, "three /diagnostics")
