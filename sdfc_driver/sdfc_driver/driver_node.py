@@ -1093,19 +1093,6 @@ class DriverNode(Node):
         return super().destroy_node()
 
 
-def _node_name(argv) -> str:
-    """sdfc_driver_<joint> from '-p joint:=J2' on the command line (remap __node to override)."""
-    joint, joints = None, False
-    for a in argv:
-        if a.startswith("joint:="):
-            joint = a.split(":=", 1)[1].strip().lower()
-        elif a.startswith("joints:="):
-            joints = True
-    if joints:
-        return "sdfc_driver_bus"
-    return f"sdfc_driver_{joint}" if joint else "sdfc_driver"
-
-
 def main(args=None) -> int:
     argv = sys.argv if args is None else args
     die_with_supervisor()   # no orphan when whoever started us dies
@@ -1115,7 +1102,7 @@ def main(args=None) -> int:
     rc = 0
     exit_after_shutdown(rclpy.ok, lambda: rc)   # gone within 6 s of a SIGINT/SIGTERM whatever hangs
     try:
-        node = DriverNode(node_name=_node_name(argv))
+        node = DriverNode(node_name=bus.driver_node_name(argv))
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

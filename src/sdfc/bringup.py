@@ -60,7 +60,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace as dataclass_replace
 
-from sdfc import compensators, process_guard
+from sdfc import bus, compensators, process_guard
 from sdfc.description import JOINTS
 from sdfc.errors import BringupError, ConfigError
 
@@ -192,16 +192,6 @@ CONTAINER_KINDS = {"driver_node": ("drivers", "driver"), "joint_state_node": ("c
 """``compose``: executable -> (container process, node kind of sdfc_controller.node_container)."""
 
 
-def _driver_node_name(args: list[str]) -> str:
-    """The node name driver_node's main gives itself (sdfc_driver_<joint>, sdfc_driver_bus)."""
-    for a in args:
-        if a.startswith("joints:="):
-            return "sdfc_driver_bus"
-        if a.startswith("joint:="):
-            return "sdfc_driver_" + a.split(":=", 1)[1].lower()
-    return "sdfc_driver"
-
-
 def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     """The processes of the graph; stage 1 (started last): trajectory_node in lock-step, the sim
     in real time on the dds wiring, none in real time on the shm wiring (the module docstring)."""
@@ -228,7 +218,7 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
         alone = exe == "trajectory_node" and not (opts.realtime and opts.wires() == "shm")
         if opts.compose and exe in CONTAINER_KINDS and not alone:
             group, kind = CONTAINER_KINDS[exe]
-            remap = ["-r", f"__node:={_driver_node_name(args)}"] if exe == "driver_node" else []
+            remap = ["-r", f"__node:={bus.driver_node_name(args)}"] if exe == "driver_node" else []
             composed[group].append((kind, cfg, remap + own_args(exe, name, args)))
             return None
         argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *sim_time,

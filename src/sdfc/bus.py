@@ -39,6 +39,21 @@ TOPIC_FEEDFORWARD = "/sdfc/bus/current_feedforward"   # optional: model_feedforw
 KINEMATICS_PERIOD_TICKS = 20  # section 3.3: M_k, G_k every 20 ms
 
 
+def driver_node_name(args) -> str:
+    """The name a driver node gives itself from its ROS arguments: sdfc_driver_<joint> for
+    ``joint:=J2`` (sdfc_driver_j2), sdfc_driver_bus for ``joints:=[...]``, else sdfc_driver
+    (``-r __node:=NAME`` overrides it). driver_node's main and ``sdfc bringup --compose`` use it."""
+    joint, joints = None, False
+    for a in args:
+        if a.startswith("joint:="):
+            joint = a.split(":=", 1)[1].strip().lower()
+        elif a.startswith("joints:="):
+            joints = True
+    if joints:
+        return "sdfc_driver_bus"
+    return f"sdfc_driver_{joint}" if joint else "sdfc_driver"
+
+
 def layout_dims(kind: str, n_records: int) -> list[tuple[str, int, int]]:
     """(label, size, stride) triples for MultiArrayLayout.dim; data_offset is 1 (the tick)."""
     fields = {"sensor_frames": SENSOR_FIELDS, "duty": DUTY_FIELDS, "setpoints": SETPOINT_FIELDS,
