@@ -42,9 +42,6 @@ PAPER_PROFILE: dict[str, Any] = {
     # section 6.1: the SDFC and the low-gain loops alone reach the accuracy; no final-approach /
     # hold stage is described
     "final_approach_enabled": False,
-    # section 2, Table 2: the position is the Hall sector count, one edge per step; a +-2 sector
-    # jump within one sample is not taken as two steps
-    "hall_accept_double_step": False,
     # section 3.3: M_k, G_k come from the robot controller every 20 ms and are used as they come
     "dynamics_extrapolation_enabled": False,
     # section 2.1: three LPFs, on the current feedback, the velocity feedback and the velocity
@@ -86,6 +83,9 @@ PAPER_KEEPS: dict[str, str] = {
     "current_sign_hysteresis_a": "unused: the winding observer's (model/hybrid sign only)",
     "current_observer_tau_s": "unused: the winding observer's (model/hybrid sign only)",
     "current_observer_anchor_tau_s": "unused: the winding observer's (model/hybrid sign only)",
+    "hall_accept_double_step": ("sections 2, 5.3: the FPGA decodes the Hall lines in its logic, at its own clock, so it "
+                                "counts every edge; a +-2 sector jump within the emulation's 1 ms sample is two edges "
+                                "it would have counted (taken when the velocity estimate makes it plausible)"),
     "hall_error_limit": "a driver's Hall fault protection; the paper describes none, it does not act on a healthy sensor",
     "hall_error_window_ticks": "a driver's Hall fault protection (as hall_error_limit)",
     "watchdog_ticks": "a driver's command watchdog; the paper describes none, it does not act while commands come",

@@ -3,9 +3,11 @@
 The profile switches exactly the firmware fields PAPER_PROFILE lists (every other field of
 driver.yaml's defaults is decided in PAPER_KEEPS), its built firmware runs eq. (12) exactly
 (k_s = a_f = 0), a Session of it uses the paper gains file, and the ROS graph's drivers get the
-same fields as per-joint parameters. Fast: no closed-loop run.
+same fields as per-joint parameters, and its Hall decoding counts the edges the FPGA would have
+counted. Fast: one closed-loop move (J6, ~1 s), the rest without.
 """
 import argparse
+import pathlib
 import dataclasses
 
 import pytest
@@ -134,3 +136,29 @@ def test_readme_table_lists_the_profile_as_the_code_has_it():
         assert rows[name][1] == text(value), name
         assert rows[name][0] == (f"`{text(defaults[name])}`" if name in defaults else "tuned"), name
     assert set(re.findall(r"`(\w+)`", kept_text)) == set(compensators.PAPER_KEEPS)
+
+
+@pytest.mark.slow
+def test_the_paper_profile_counts_the_hall_edges_the_fpga_would_have_seen():
+    """J6 (ratio 120) at 60 deg/s makes about one Hall edge per 1 ms sample, so a small overshoot puts
+    two edges in one sample. The paper's FPGA counts edges at its own clock and never misses one;
+    the paper profile takes a plausible +-2 jump as two edges. Refusing them (the old profile) latches
+    a Hall fault on the same move: the check that the scenario exercises it (experiment 3's J6 move
+    on twin_v2 with the committed paper gains, in-process; ~1 s)."""
+    from sdfc.firmware.status import Fault
+    from sdfc.plant.params import load_plant
+
+    assert "hall_accept_double_step" not in compensators.PAPER_PROFILE   # the project's decoding: true
+    plant = load_plant(pathlib.Path(__file__).resolve().parents[2] / "sdfc_sim/config/plants/twin_v2.yaml")
+    results = {}
+    for accept in (True, False):
+        s = experiments.Session(compensator="sdfc-paper", plant_params=plant,
+                                firmware_overrides={"J6": {"hall_accept_double_step": accept}})
+        assert s.gains_path.name == "sdfc_gains_paper.yaml"
+        experiments.run_efficiency(s, ["J6"])
+        fw = s.firmwares[5]
+        results[accept] = (fw.counters(), fw.fault)
+    counted, fault = results[True]
+    assert counted["hall_double_steps"] > 0 and counted["hall_jumps"] == 0 and fault == Fault.NONE, results
+    refused, fault = results[False]
+    assert refused["hall_jumps"] > 0 and fault == Fault.HALL, results
