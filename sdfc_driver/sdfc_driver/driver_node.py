@@ -264,7 +264,9 @@ class DriverNode(Node):
         self.epoch = 0
         self.epochs_seen = 0
         self.sched = "default scheduler"
-        self.lateness = wiring.LatenessStats()
+        self.lateness = wiring.LatenessStats()   # real time: wake-up against the tick's deadline [ns]
+        self.release = wiring.LatenessStats()    # wake-up against the sim's publication of the frame [ns]
+        self.work = wiring.LatenessStats()       # wake-up to the written answer [ns]
         self._output_thread = None
         if self._cloop is not None:
             self._tick_thread = threading.Thread(target=self._compiled_loop, name="driver_wiring", daemon=True)
@@ -390,7 +392,9 @@ class DriverNode(Node):
                 k = f.tick
                 realtime = f.mode == "realtime"
                 if realtime:
-                    self.lateness.record((time.monotonic_ns() - f.deadline_ns + 1_000_000) if f.deadline_ns else 0)
+                    t_wake = time.monotonic_ns()
+                    self.lateness.record((t_wake - f.deadline_ns + 1_000_000) if f.deadline_ns else 0)
+                    self.release.record(t_wake - f.published_ns if f.published_ns else 0)
                 if not rt_asked:                 # the first frame: SCHED_FIFO for this thread in real time
                     rt_asked = True
                     self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority and realtime
@@ -423,6 +427,8 @@ class DriverNode(Node):
                 if self._debug_delay_s:
                     time.sleep(self._debug_delay_s)
                 drv.answer(duties)
+                if realtime:
+                    self.work.record(time.monotonic_ns() - t_wake)
                 self._after_tick(k, states, setpoints)
         except Exception as exc:  # noqa: BLE001 (report, do not die silently)
             if not self._stop.is_set():
@@ -548,6 +554,8 @@ class DriverNode(Node):
                         epoch = row.epoch
                     if row.flags & tick_loop.ROW_REALTIME:
                         self.lateness.record(row.lateness_ns)
+                        self.release.record(row.release_ns)
+                        self.work.record(row.work_ns)
                     self.ticks_done += 1
                     self.last_tick = k
                     if self._faulted or any(row.status(i) & _FAULT_BIT for i in range(len(idx))):
@@ -1061,10 +1069,12 @@ class DriverNode(Node):
                "plans_rejected": self.plans_rejected}
         if self._cloop is not None:   # lock-step: the time the 1 kHz loop waited for M_k, G_k (section 3.3's 20 ms grid)
             out.update(dynamics_waits=c["dynamics_waits"], dynamics_wait_s=f"{c['dynamics_wait_s']:.3f}")
-        st = self.lateness.summary()
-        if st["ticks"]:
-            out.update(wake_lateness_p50_us=f"{st['p50_us']:.0f}", wake_lateness_p99_us=f"{st['p99_us']:.0f}",
-                       wake_lateness_max_us=f"{st['max_us']:.0f}")
+        for key, stats in (("wake_lateness", self.lateness), ("release_latency", self.release),
+                           ("tick_work", self.work)):
+            st = stats.summary()
+            if st["ticks"]:
+                out.update({f"{key}_p50_us": f"{st['p50_us']:.0f}", f"{key}_p99_us": f"{st['p99_us']:.0f}",
+                            f"{key}_max_us": f"{st['max_us']:.0f}"})
         drv = self.harness_driver
         if drv is not None:
             for c in drv.sim_counters():

@@ -84,6 +84,7 @@ WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/sim/telemetry"
 TELEMETRY_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STALL_LOG_NS = 20_000_000   # real time: a tick loop waking this late [ns] writes a WARN line (one a second at most)
 MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
 _P = ParameterType
 
@@ -288,7 +289,8 @@ class SimNode(Node):
         self._rt_thread = None
         self._rt_stop = threading.Event()
         self.sched = "default scheduler"
-        self.lateness = wiring.LatenessStats()
+        self.lateness = wiring.LatenessStats()     # real time: the tick thread's wake-up against its deadline
+        self.tick_work = wiring.LatenessStats()    # its wake-up to the next frames published (duties, step, frames)
         if self.wiring == "dds":
             self._pub_frames = self.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, 10)
             self.create_subscription(Float64MultiArray, bus.TOPIC_DUTY, self._on_duty, 50)
@@ -520,7 +522,8 @@ class SimNode(Node):
         self._outbox_guard.trigger()
         self._wait_for_drivers(self.get_parameter("realtime_start_wait_s").value)
         clock = wiring.TickClock()
-        stats = self.lateness
+        stats, work = self.lateness, self.tick_work
+        self._stall_logged = -1.0
         with self._lock:
             self._frames_and_publish(clock.deadline_ns)
         try:
@@ -535,9 +538,16 @@ class SimNode(Node):
                         if self.paused or self.finished:
                             continue
                         stats.record(late)
+                        if late >= STALL_LOG_NS and time.monotonic() - self._stall_logged >= 1.0:
+                            self._stall_logged = time.monotonic()    # one line a second at most
+                            self._outbox.append(("warn", f"tick {self.plant.tick}: the tick loop woke "
+                                                 f"{late / 1e6:.1f} ms after its deadline (a stall: the "
+                                                 "deadlines between were skipped, sim time fell behind by as much)"))
+                            self._outbox_guard.trigger()
                         duties = h.take_duties()
                         self._shm_step(duties)
                         self._frames_and_publish(clock.deadline_ns)
+                        work.record(time.monotonic_ns() - clock.tick_deadline_ns - late)
         except Exception as exc:  # noqa: BLE001
             if not self._rt_stop.is_set():
                 self._outbox.append(("warn", f"tick loop stopped: {type(exc).__name__}: {exc}"))
@@ -776,6 +786,9 @@ class SimNode(Node):
                 st = self.lateness.summary()
                 values.update(tick_lateness_p50_us=f"{st['p50_us']:.0f}", tick_lateness_p99_us=f"{st['p99_us']:.0f}",
                               tick_lateness_max_us=f"{st['max_us']:.0f}", deadlines_missed=st["missed"])
+                st = self.tick_work.summary()
+                values.update(tick_work_p50_us=f"{st['p50_us']:.0f}", tick_work_p99_us=f"{st['p99_us']:.0f}",
+                              tick_work_max_us=f"{st['max_us']:.0f}")
             if self._first_tick_wall is not None:
                 values["startup_s"] = f"{self._first_tick_wall - self._started_wall:.3f}"
             for j, name in enumerate(JOINTS):

@@ -4,6 +4,7 @@ publisher), services, parameters and fault injection."""
 import math
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -274,6 +275,7 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
         assert all("safe=True" in values[f"{j}.timing"] for j in JOINTS)
         assert "HALL" not in str(values)
         assert float(values["tick_lateness_max_us"]) >= float(values["tick_lateness_p99_us"]) >= 0
+        assert float(values["tick_work_max_us"]) >= float(values["tick_work_p99_us"]) >= float(values["tick_work_p50_us"]) > 0
         assert values["scheduler"].startswith("default scheduler")
         info = wiring.inspect(name)
         assert info is not None and info["mode"] == 1      # sdfc.wiring: 1 = real time
@@ -281,6 +283,26 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
         code, out = stop_sim(proc)
     assert code == 0, out
     assert "no driver for J1, J2, J3, J4, J5, J6, J7 after 1 s (realtime_start_wait_s)" in out, out
+
+
+def test_a_stalled_real_time_tick_loop_says_so_in_one_log_line(rig):
+    """The sim process stopped for 0.3 s (SIGSTOP): its next wake-up is that late, and it writes one
+    WARN line naming the tick and the lateness (not one per deadline it skipped)."""
+    name = f"t_simst_{os.getpid()}"
+    proc, diags = _realtime_sim(rig, name, start_wait_s=0.1)
+    try:
+        rig.spin_until(lambda: diags and int(_diag_values(diags)[0]["tick"]) > 300, 30.0, "300 ticks")
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGCONT)
+        n = len(diags)
+        rig.spin_until(lambda: len(diags) >= n + 2, 30.0, "/diagnostics after the stall")
+        assert float(_diag_values(diags)[0]["tick_lateness_max_us"]) >= 250_000
+    finally:
+        code, out = stop_sim(proc)
+    assert code == 0, out
+    stalls = re.findall(r"tick \d+: the tick loop woke ([0-9.]+) ms after its deadline", out)
+    assert len(stalls) == 1 and float(stalls[0]) >= 250.0, out
 
 
 def test_shm_realtime_holds_its_first_tick_until_every_joint_has_a_driver(rig):

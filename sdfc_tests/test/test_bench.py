@@ -49,6 +49,15 @@ def test_sdfc_bench_short_run_writes_every_figure(tmp_path):
     assert len(result["loadavg"]) == 3
     j = result["detail"]["jitter"]
     assert set(j) == {"sim", "drivers"}
+    for key in ("realtime_driver_release_p50_us", "realtime_driver_release_p99_us", "realtime_driver_release_max_us"):
+        v = result[key]                                      # measured in the drivers: >= 0 us, finite
+        assert isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0, (key, v)
+    prof = result["detail"]["tick_profile"]                  # where a real-time tick's time goes
+    assert set(prof) == {"sim_lateness", "sim_work", "driver_release", "driver_work", "driver_from_deadline"}
+    for part in prof.values():
+        assert all(isinstance(part[p], (int, float)) and part[p] >= 0 for p in ("p50", "p99", "max")), prof
+    assert prof["sim_work"]["p50"] > 0 and prof["driver_work"]["p50"] > 0   # a step and a firmware tick take time
+    assert "where a real-time tick goes" in proc.stdout
     assert "realtime_jitter_p99_us" in proc.stdout          # the table is printed
 
 

@@ -33,7 +33,8 @@ field naturally aligned, size 128 + 128 n bytes (1024 for n = 7 joints)::
     36 u32 state            0 initialising, 1 running, 2 closed
     40 u32 sim_pid
     44 u32 hold_ticks       N: a late duty is held at most N ticks, then 0 (real time)
-    48 u64 sim_heartbeat_ns CLOCK_MONOTONIC [ns] of the last publish
+    48 u64 sim_heartbeat_ns CLOCK_MONOTONIC [ns] of the last publish, written last before the seqlock ends
+                             (a driver's release latency is measured from it)
     56 u64 deadline_ns      CLOCK_MONOTONIC [ns] deadline of tick k (real time; 0 in lock-step)
     64 u64 driver_timeout_ns T [ns]: a driver whose heartbeat is older -> its joints safe
     72 u64 instance         random id of this creation (a replaced harness has another)
@@ -678,7 +679,6 @@ class HarnessSim:
         q[2] = self._epoch                   # H_EPOCH
         q[3] = tick                          # H_TICK
         u[8] = self._mode                    # H_MODE
-        q[6] = time.monotonic_ns()           # H_SIM_HEARTBEAT
         q[7] = deadline_ns                   # H_DEADLINE
         for (ti, ci, hi, fi, ai), h, c, sf, a in zip(self._s_rec, hall_codes, currents_a, self._safe, self._applied):
             q[ti] = tick
@@ -706,6 +706,7 @@ class HarnessSim:
                 for k in range(len(COUNTERS)):
                     u[base + k] = c[k] & _U32
             self._counts_dirty = False
+        q[6] = time.monotonic_ns()           # H_SIM_HEARTBEAT: the frame's publication, just before the seqlock ends
         q[1] = seq + 1                       # even: done
         self._tick = tick
         self._wake_refresh -= 1
@@ -924,14 +925,15 @@ class Frame:
     """What a driver reads for one tick: its joints' values in the order it attached them.
     One instance per driver, refilled by every :meth:`HarnessDriver.wait_frame`."""
 
-    __slots__ = ("tick", "epoch", "mode", "deadline_ns", "hall_codes", "currents_a", "safe", "new_epoch",
-                 "hall_history")
+    __slots__ = ("tick", "epoch", "mode", "deadline_ns", "published_ns", "hall_codes", "currents_a", "safe",
+                 "new_epoch", "hall_history")
 
     def __init__(self, n: int):
         self.tick = -1
         self.epoch = 0
         self.mode = "lockstep"
         self.deadline_ns = 0            # CLOCK_MONOTONIC deadline of the tick [ns] (0: lock-step)
+        self.published_ns = 0           # CLOCK_MONOTONIC [ns] the sim finished writing the frame
         self.hall_codes = [0] * n       # 3-bit codes 0..7
         self.currents_a = [0.0] * n     # [A]
         self.safe = [False] * n         # the sim held the joint at 0 in the step into this tick
@@ -1153,6 +1155,7 @@ class HarnessDriver:
                 return False                  # no frame yet, or nothing new (no need to copy)
             mode = u[8]                       # H_MODE
             deadline = q[7]                   # H_DEADLINE
+            published = q[6]                  # H_SIM_HEARTBEAT
             k = 0
             for hi, ci, fi, yi in self._s_rec:
                 halls[k] = i[hi]
@@ -1175,6 +1178,7 @@ class HarnessDriver:
         f.epoch = epoch
         f.mode = MODES[mode]
         f.deadline_ns = deadline
+        f.published_ns = published
         self._last_tick = tick
         self._last_epoch = epoch
         return True

@@ -8,6 +8,7 @@ answers from a thread. Assertions are on values, never on speed."""
 import math
 import os
 import threading
+import time
 
 import pytest
 
@@ -80,7 +81,7 @@ def test_a_malformed_plan_is_refused():
 def test_row_flags_agree_with_the_module():
     assert (tick_loop.ROW_POST, tick_loop.ROW_HOMED, tick_loop.ROW_REALTIME) == \
         (CMOD.ROW_POST, CMOD.ROW_HOMED, CMOD.ROW_REALTIME)
-    assert (CMOD.ROW_FIXED, CMOD.ROW_PER_JOINT) == (4, 11)
+    assert (CMOD.ROW_FIXED, CMOD.ROW_PER_JOINT) == (tick_loop.ROW_FIXED, 11)
 
 
 class ToyJoint:
@@ -144,6 +145,31 @@ def _reference(joints, q0, n_ticks, plans):
     return duties_trace, states_trace
 
 
+def _tick_thread(loop, q0, events):
+    """The driver node's tick thread around ``loop.run`` (events appended to ``events``), started."""
+    def run():
+        while True:
+            ev = loop.run(0.5)
+            events.append(ev[0])
+            if ev[0] == "new_epoch":
+                loop.set_home(q0)
+            elif ev[0] in ("stopped", "sim_gone", "idle"):
+                return
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    return t
+
+
+def _stop(loop, thread, drv) -> list:
+    """Stop the tick thread, detach, close the driver's harness; the rows still in the ring."""
+    loop.request_stop()
+    thread.join(5)
+    loop.detach()
+    drv.close()
+    return list(tick_loop.rows(loop.drain(0.0), loop.row_width))
+
+
 def _compiled(name, joints, q0, n_ticks, plans):
     cfgs = {j: fw_config.load(description.JOINTS[j]) for j in joints}
     fws = [kernel.make_firmware(cfgs[j], kernel="compiled") for j in joints]
@@ -157,17 +183,7 @@ def _compiled(name, joints, q0, n_ticks, plans):
         drv = wiring.HarnessDriver.attach(name, joints, timeout_s=5)
         loop.attach(name, joints, 7, drv._slice_s, drv._instance)
 
-        def tick_thread():
-            while True:
-                ev = loop.run(0.5)
-                events.append(ev[0])
-                if ev[0] == "new_epoch":
-                    loop.set_home(q0)
-                elif ev[0] in ("stopped", "sim_gone", "idle"):
-                    return
-
-        t = threading.Thread(target=tick_thread, daemon=True)
-        t.start()
+        t = _tick_thread(loop, q0, events)
         duties_trace = []
         rows = []
         for k in range(n_ticks):
@@ -182,11 +198,7 @@ def _compiled(name, joints, q0, n_ticks, plans):
                 loop.push_dynamics(k, *_dynamics(k))
             duties_trace.append([duties[j] for j in joints])
             rows += list(tick_loop.rows(loop.drain(0.0), loop.row_width))
-        loop.request_stop()
-        t.join(5)
-        loop.detach()
-        drv.close()
-    rows += list(tick_loop.rows(loop.drain(0.0), loop.row_width))
+        rows += _stop(loop, t, drv)
     return duties_trace, rows, events, loop.counters()
 
 
@@ -244,3 +256,39 @@ def test_lock_step_waits_for_the_dynamics_of_the_grid_tick(name):
     assert sorted({e[1] for e in waits}) == [1, 21]
     assert all(e[2] <= 0.1 + 1e-9 for e in waits)     # released as soon as they came
     assert fw.dynamics_updates == 2 and fw.M_k == 21
+
+
+def test_real_time_rows_carry_the_wake_up_the_release_and_the_work(name):
+    """Real time: each row says how late the loop woke against the tick's start (deadline - 1 ms), how
+    long after the sim's publication of the frame (its stamp, written last), and how long its tick
+    took to the written answer. The 'sim' here publishes 300 us after each tick's start, and the
+    loop sleeps 400 us inside each tick (debug_delay_ns), so wake-up - release >= 300 us and
+    work >= 400 us."""
+    j = 1
+    q0 = description.load_postures()["home"]
+    cfg = fw_config.load(description.JOINTS[j])
+    loop = CMOD.DriverLoop([kernel.make_firmware(cfg, kernel="compiled")], q0)
+    loop.configure(debug_delay_ns=400_000)
+    toy = ToyJoint(cfg, q0[j])
+    events = []
+    with wiring.HarnessSim.create(name, n_joints=7, mode="realtime", expected=[j]) as sim:
+        drv = wiring.HarnessDriver.attach(name, [j], timeout_s=5)
+        loop.attach(name, [j], 7, drv._slice_s, drv._instance)
+
+        t = _tick_thread(loop, q0, events)
+        rows = []
+        for k in range(60):
+            t0 = time.monotonic_ns()
+            while time.monotonic_ns() < t0 + 300_000:    # the sim's step before it publishes
+                pass
+            halls, currents = [0] * 7, [0.0] * 7
+            halls[j], currents[j] = toy.sensors()
+            sim.publish(k, halls, currents, deadline_ns=t0 + 1_000_000)
+            time.sleep(0.003)                            # the loop answers within this (400 us of work)
+            toy.step(sim.take_duties()[j])
+            rows += list(tick_loop.rows(loop.drain(0.0), loop.row_width))
+        rows += _stop(loop, t, drv)
+    assert len(rows) >= 50 and all(r.flags & tick_loop.ROW_REALTIME for r in rows)
+    for r in rows:
+        assert r.release_ns > 0 and r.lateness_ns - r.release_ns >= 300_000, r
+        assert r.work_ns >= 400_000, r

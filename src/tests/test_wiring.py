@@ -124,9 +124,12 @@ def lockstep_sim_main(name, n_joints, n_ticks, conn):
 def test_layout_round_trip_at_the_documented_offsets(name):
     with wiring.HarnessSim.create(name, n_joints=3, hold_ticks=7, driver_timeout_ms=33) as sim:
         with wiring.HarnessDriver.attach(name, ["J2", "J3"], timeout_s=2) as drv:
+            t0 = time.monotonic_ns()
             sim.publish(41, [5, 0, 7], [1.25, -2.5, 1e-300])
+            t1 = time.monotonic_ns()
             f = drv.wait_frame(2)
             assert (f.tick, f.epoch, f.mode, f.new_epoch) == (41, 1, "lockstep", True)
+            assert t0 <= f.published_ns <= t1               # the publication's stamp (a driver's release is from it)
             assert f.hall_codes == [0, 7] and f.currents_a == [-2.5, 1e-300]
             drv.answer([-1.0, 0.1 + 0.2])
             with open(f"/dev/shm/{name}", "rb") as fh:
@@ -137,6 +140,7 @@ def test_layout_round_trip_at_the_documented_offsets(name):
                 wiring.MAGIC, wiring.LAYOUT_VERSION, 3, 1, 41, 0, 1, os.getpid(), 7)
             assert raw[:4] == b"SDFW" and seq % 2 == 0
             assert struct.unpack_from("=Q", raw, 64)[0] == 33_000_000
+            assert struct.unpack_from("=Q", raw, 48)[0] == f.published_ns    # H_SIM_HEARTBEAT
             for j, (h, c) in enumerate([(5, 1.25), (0, -2.5), (7, 1e-300)]):
                 s = wiring.sim_record(j)
                 assert s == 128 + 64 * j

@@ -47,6 +47,11 @@ KEYS = ("realtime_ticks", "realtime_late_ticks", "realtime_missed_ticks", "realt
         "ros_lockstep_rtf_bus", "ros_lockstep_rtf_per_joint", "inprocess_rtf", "startup_s",
         "firmware_us_per_joint_tick", "kinematics_us_per_update", "pinocchio_rnea_us", "pinocchio_gravity_us",
         "experiment2_full_wall_s")
+# beside the issue's keys: the arm's final error, and the drivers' own scheduling latency (the
+# wake-up after the sim published the frames; realtime_jitter_* measure the drivers from the
+# tick's deadline, so they contain the sim's wake-up and step before the publication)
+EXTRA_KEYS = ("realtime_final_error_deg", "realtime_driver_release_p50_us", "realtime_driver_release_p99_us",
+              "realtime_driver_release_max_us")
 COUNT_KEYS = ("realtime_ticks", "realtime_late_ticks", "realtime_missed_ticks", "realtime_faults")
 # issue 11's targets (2 cores), printed beside the figures
 TARGETS = {
@@ -59,6 +64,7 @@ TARGETS = {
     "realtime_sched": "SCHED_FIFO where granted",
     "realtime_faults": "0",
     "realtime_final_error_deg": "arm holds and tracks",
+    "realtime_driver_release_p99_us": "(the drivers' own share of the jitter)",
     "ros_lockstep_rtf_bus": ">= 2",
     "ros_lockstep_rtf_per_joint": ">= 1",
     "inprocess_rtf": "~9 (anchor)",
@@ -525,7 +531,8 @@ def _realtime_figures(diag: dict, sim_name: str, drv_names: list[str], probe: Pr
     sim = diag.get(sim_name, (0, {}, 0, ""))[1]
     out["sim"] = {k: sim.get(k) for k in ("tick", "real_time_factor", "scheduler", "late_ticks", "missing_ticks",
                                           "lost_ticks", "tick_lateness_p50_us", "tick_lateness_p99_us",
-                                          "tick_lateness_max_us", "deadlines_missed", "startup_s", "epoch")}
+                                          "tick_lateness_max_us", "tick_work_p50_us", "tick_work_p99_us",
+                                          "tick_work_max_us", "deadlines_missed", "startup_s", "epoch")}
     out["sim_message"] = diag.get(sim_name, (0, {}, 0, "(none)"))[3]
     out["sim_joint_timing"] = {j: sim.get(f"{j}.timing") for j in JOINTS}
     drivers = {}
@@ -536,6 +543,8 @@ def _realtime_figures(diag: dict, sim_name: str, drv_names: list[str], probe: Pr
                 "level": level, "message": message, "fault": v.get("fault"), "fault_latches": v.get("fault_latches"),
                 "ticks_done": v.get("ticks_done"), "scheduler": v.get("scheduler"), "safe": v.get("safe"),
                 **{k: v.get(k) for k in ("wake_lateness_p50_us", "wake_lateness_p99_us", "wake_lateness_max_us",
+                                         "release_latency_p50_us", "release_latency_p99_us", "release_latency_max_us",
+                                         "tick_work_p50_us", "tick_work_p99_us", "tick_work_max_us",
                                          "late_ticks", "missing_ticks", "lost_ticks", "driver_losses")}}
     out["drivers"] = drivers
     out["ticks"] = _int(sim, "tick", 0)
@@ -543,13 +552,22 @@ def _realtime_figures(diag: dict, sim_name: str, drv_names: list[str], probe: Pr
     out["missed_ticks"] = _int(sim, "missing_ticks", 0) + _int(sim, "lost_ticks", 0)
     out["deadlines_missed"] = _int(sim, "deadlines_missed", 0)
     jitter = {"sim": {p: _num(sim, f"tick_lateness_{p}_us") for p in ("p50", "p99", "max")}}
-    dj = {}
-    for p in ("p50", "p99", "max"):
-        vals = [_num(d, f"wake_lateness_{p}_us") for d in drivers.values()]
-        vals = [v for v in vals if v is not None]
-        dj[p] = max(vals) if vals else None
-    jitter["drivers"] = dj   # the worst driver per figure
+
+    def worst(key):   # the worst driver per figure
+        got = {}
+        for p in ("p50", "p99", "max"):
+            vals = [v for v in (_num(d, f"{key}_{p}_us") for d in drivers.values()) if v is not None]
+            got[p] = max(vals) if vals else None
+        return got
+    dj = worst("wake_lateness")
+    jitter["drivers"] = dj
     out["jitter"] = jitter
+    # where a real-time tick's time goes [us]: the sim's wake-up (above), its work to the frames'
+    # publication, each driver's wake-up after that publication, its work to the written answer
+    out["tick_profile"] = {"sim_lateness": jitter["sim"],
+                           "sim_work": {p: _num(sim, f"tick_work_{p}_us") for p in ("p50", "p99", "max")},
+                           "driver_release": worst("release_latency"), "driver_work": worst("tick_work"),
+                           "driver_from_deadline": dj}
     for p in ("p50", "p99", "max"):
         vals = [v for v in (jitter["sim"][p], dj[p]) if v is not None]
         out[f"jitter_{p}_us"] = max(vals) if vals else None
@@ -697,6 +715,9 @@ def run(args) -> dict:
             realtime_sched=rt.get("sched"), realtime_faults=rt.get("faults"), startup_s=rt.get("startup_s"),
             realtime_final_error_deg=rt.get("final_error_deg"))
         detail["jitter"] = rt.get("jitter")
+        detail["tick_profile"] = rt.get("tick_profile")
+        release = (rt.get("tick_profile") or {}).get("driver_release") or {}
+        figures.update({f"realtime_driver_release_{p}_us": release.get(p) for p in ("p50", "p99", "max")})
         for layout, key in (("bus", "ros_lockstep_rtf_bus"), ("per-joint", "ros_lockstep_rtf_per_joint")):
             stage(f"lock-step graph, {args.lockstep_ticks} ticks, {layout} drivers")
             ls = lockstep_run(args.lockstep_ticks, layout, domain, out, echo, probe, plant_file=plant_file,
@@ -733,7 +754,8 @@ def run(args) -> dict:
     detail["log_warnings"] = echo.warnings
     detail["log_warning_lines"] = echo.lines
     result = {k: figures.get(k) for k in KEYS}
-    result["realtime_final_error_deg"] = figures.get("realtime_final_error_deg")
+    for k in EXTRA_KEYS:
+        result[k] = figures.get(k)
     result["loadavg"] = list(os.getloadavg())
     result["loadavg_realtime"] = rt.get("loadavg_end")
     result["nproc"] = os.cpu_count()
@@ -756,7 +778,7 @@ def _fmt(v) -> str:
 
 def table(result: dict) -> str:
     rows = [("figure", "value", "target (issue 11)")]
-    for k in KEYS + ("realtime_final_error_deg",):
+    for k in KEYS + EXTRA_KEYS:
         rows.append((k, _fmt(result.get(k)), TARGETS.get(k, "")))
     w0 = max(len(r[0]) for r in rows)
     w1 = min(60, max(len(r[1]) for r in rows))
@@ -768,6 +790,16 @@ def table(result: dict) -> str:
     lines.append("")
     lines.append(f"jitter [us] sim tick lateness p50/p99/max: {j.get('sim')}; drivers' wake lateness (worst): "
                  f"{j.get('drivers')}")
+    prof = d.get("tick_profile") or {}
+    if prof:
+        lines.append("where a real-time tick goes [us, p50/p99/max; drivers: the worst driver node]:")
+        for key, what in (("sim_lateness", "sim tick thread's wake-up after the deadline"),
+                          ("sim_work", "sim: duties, step, frames published"),
+                          ("driver_release", "driver's wake-up after the frames' publication"),
+                          ("driver_work", "driver: firmware tick to the answer written"),
+                          ("driver_from_deadline", "driver's wake-up after the deadline (the sum)")):
+            v = prof.get(key) or {}
+            lines.append(f"  {what:48} {_fmt(v.get('p50'))} / {_fmt(v.get('p99'))} / {_fmt(v.get('max'))}")
     for m in rt.get("moves", []):
         lines.append(f"move to {m['target']}: {m['outcome']} in {m['move_wall_s']} s, true error after "
                      f"{SETTLE_S:g} s {_fmt(m['error_deg'])} deg")

@@ -59,7 +59,7 @@
 #define MAX_PLANS 64
 #define MAX_DYN 64
 #define DYN_SLICE_S 0.05       /* driver_node._take_dynamics_shm's wait slice */
-#define ROW_FIXED 4            /* tick, lateness_ns, flags, epoch */
+#define ROW_FIXED 6            /* tick, lateness_ns, flags, epoch, release_ns, work_ns */
 #define ROW_PER_JOINT 11       /* q_hall, qd_f, i_servo, i_sdfc, i_total, i_meas, duty, status, q_d, qd_d, qdd_d */
 
 /* wiring.py layout (version 2) */
@@ -76,6 +76,7 @@
 #define H_STATE 36
 #define H_SIM_PID 40
 #define H_DEADLINE 56
+#define H_SIM_HEARTBEAT 48     /* the sim's stamp, written as the frame's last field before the seqlock ends */
 #define H_INSTANCE 72
 #define S_CURRENT 8
 #define S_HALL 16
@@ -226,12 +227,12 @@ typedef struct {
     int pending;                    /* a frame is read and not yet answered */
     int pending_stage;              /* 0 fresh, 1 realtime told, 2 epoch told, 3 sampled, 4 waiting for dynamics */
     int new_epoch;                  /* Frame.new_epoch */
-    unsigned long long f_tick, f_epoch, f_deadline;
+    unsigned long long f_tick, f_epoch, f_deadline, f_published;
     int f_mode;
     int f_hall[MAXJ];
     double f_cur[MAXJ];
     unsigned int f_hist[MAXJ];
-    long long f_lateness;
+    long long f_lateness, f_release, f_woke, f_work;   /* [ns] (real time; 0 in lock-step) */
     double f_q[NJ_ARM], f_qd[NJ_ARM], f_qdd[NJ_ARM];   /* the plan's setpoints of this tick */
     double dyn_waited;
     int realtime_told;
@@ -378,7 +379,7 @@ static int dyn_has(const DriverLoop *s, long long t) {
 /* ---------------------------------------------------------------- frame read (HarnessDriver._read) */
 /* 1: a new frame is in s->f_*, 0: nothing new */
 static int read_frame(DriverLoop *s) {
-    unsigned long long s1, epoch = 0, tick = 0, deadline = 0;
+    unsigned long long s1, epoch = 0, tick = 0, deadline = 0, published = 0;
     unsigned int mode = 0;
     int ok = 0;
     for (int attempt = 0; attempt < SEQLOCK_RETRIES; attempt++) {
@@ -393,6 +394,7 @@ static int read_frame(DriverLoop *s) {
         if (epoch == 0 || (s->have_last && tick == s->last_tick && epoch == s->last_epoch)) return 0;
         mode = ld32(s, H_MODE);
         deadline = ld64(s, H_DEADLINE);
+        published = ld64(s, H_SIM_HEARTBEAT);
         for (int k = 0; k < s->n; k++) {
             size_t r = sim_rec(s->idx[k]);
             s->f_hall[k] = (int)ld32(s, r + S_HALL);
@@ -417,6 +419,7 @@ static int read_frame(DriverLoop *s) {
     s->f_epoch = epoch;
     s->f_mode = (int)mode;
     s->f_deadline = deadline;
+    s->f_published = published;
     s->last_tick = tick;
     s->last_epoch = epoch;
     s->have_last = 1;
@@ -490,7 +493,10 @@ static int run_pending(DriverLoop *s) {
     long long k = (long long)s->f_tick;
     int realtime = s->f_mode == MODE_REALTIME;
     if (s->pending_stage == 0) {
-        s->f_lateness = (realtime && s->f_deadline) ? mono_ns() - (long long)s->f_deadline + 1000000LL : 0;
+        long long now = mono_ns();
+        s->f_lateness = (realtime && s->f_deadline) ? now - (long long)s->f_deadline + 1000000LL : 0;
+        s->f_release = (realtime && s->f_published) ? now - (long long)s->f_published : 0;
+        s->f_woke = now;
         s->pending_stage = 1;
         if (!s->realtime_told) {             /* the first frame, lock-step or real time */
             s->realtime_told = 1;
@@ -590,6 +596,7 @@ static int run_pending(DriverLoop *s) {
         while (nanosleep(&d, &d) == -1 && errno == EINTR) {}
     }
     answer(s, duties);
+    s->f_work = realtime ? mono_ns() - s->f_woke : 0;
     /* the output row (driver_node._after_tick's state and telemetry) */
     int post = (k % s->state_every == 0) || (k % s->kin_period == 0) || (k == s->epoch_first_tick);
     if (post) flags |= ROW_POST;
@@ -599,6 +606,8 @@ static int run_pending(DriverLoop *s) {
     row[1] = (double)s->f_lateness;
     row[2] = (double)flags;
     row[3] = (double)s->f_epoch;
+    row[4] = (double)s->f_release;
+    row[5] = (double)s->f_work;
     for (int i = 0; i < s->n; i++) {
         double *r = row + ROW_FIXED + ROW_PER_JOINT * i;
         int j = s->idx[i];

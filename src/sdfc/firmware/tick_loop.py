@@ -12,13 +12,15 @@ compiled one, ROS-free:
 * :func:`rows`: the loop's output rows (bytes of float64) as per-tick records with the driver
   states and setpoints, for the node's driver-state and telemetry messages.
 
-Row layout (``DriverLoop.row_width`` = 4 + 11 n floats for n owned joints)::
+Row layout (``DriverLoop.row_width`` = 6 + 11 n floats for n owned joints)::
 
-    [tick, lateness_ns, flags, epoch, (q_hall_rad, qd_filtered_rad_s, i_servo_a, i_sdfc_a,
+    [tick, lateness_ns, flags, epoch, release_ns, work_ns, (q_hall_rad, qd_filtered_rad_s, i_servo_a, i_sdfc_a,
      i_total_a, i_measured_a, duty, status, q_d_rad, qd_d_rad_s, qdd_d_rad_s) x n]
 
 ``flags``: ROW_POST (publish this tick's driver state), ROW_HOMED (homed on this tick),
-ROW_REALTIME (a real-time frame: lateness_ns is the wake-up against the tick's deadline).
+ROW_REALTIME (a real-time frame: lateness_ns is the wake-up against the tick's deadline,
+release_ns against the sim's stamp of the frame, written last before its publication, and
+work_ns from the wake-up to the written answer; all three 0 in lock-step).
 """
 from __future__ import annotations
 
@@ -98,6 +100,8 @@ class Row:
     lateness_ns: int
     flags: int
     epoch: int
+    release_ns: int             # wake-up after the frame's publication [ns] (real time)
+    work_ns: int                # wake-up to the written answer [ns] (real time)
     values: memoryview          # 11 floats per owned joint (module docstring)
 
     def status(self, i: int) -> int:
@@ -131,8 +135,10 @@ def rows(buf: bytes, width: int) -> Iterator[Row]:
     v = memoryview(buf).cast("d")
     for r in range(len(v) // width):
         b = r * width
-        yield Row(int(v[b]), int(v[b + 1]), int(v[b + 2]), int(v[b + 3]), v[b + 4:b + width])
+        yield Row(int(v[b]), int(v[b + 1]), int(v[b + 2]), int(v[b + 3]), int(v[b + 4]), int(v[b + 5]),
+                  v[b + ROW_FIXED:b + width])
 
 
+ROW_FIXED = 6   # the fixed floats before the joints' (the C module's ROW_FIXED; a test checks they agree)
 # row flags (the C module's ROW_POST, ROW_HOMED, ROW_REALTIME; a test checks they agree)
 ROW_POST, ROW_HOMED, ROW_REALTIME = 1, 2, 4
