@@ -413,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, required=True, help="member seed, an integer >= 0")
     s.add_argument("--out", metavar="FILE", required=True, help="plant file to write (must not exist)")
     s.add_argument("--base", metavar="FILE", default=None,
-                   help="base plant file the family is drawn around (default sdfc_sim/config/plants/twin_v0.yaml)")
+                   help="base plant file the family is drawn around (default sdfc_sim/config/plants/twin_v2.yaml)")
     s.set_defaults(fn=_cmd_arm_draw)
 
     s = sub.add_parser("sweep", help="run experiments on N arms of the family in parallel (sweep.json, sweep.md)",
@@ -436,7 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--workers", type=int, default=None, metavar="N",
                    help="parallel arms (default: the cores; ray without --address: the local instance's CPUs)")
     s.add_argument("--base", metavar="FILE", default=None,
-                   help="base plant file of the family (default sdfc_sim/config/plants/twin_v0.yaml)")
+                   help="base plant file of the family (default sdfc_sim/config/plants/twin_v2.yaml)")
     s.add_argument("--out", metavar="DIR", required=True, help="sweep folder (created; the same DIR resumes)")
     s.set_defaults(fn=_cmd_sweep)
 

@@ -115,7 +115,7 @@ def _sha256(path) -> str:
 @dataclass(frozen=True)
 class SweepSpec:
     """What a sweep is (its identity, stored in ``sweep_args.json``). ``gains``/``base``: file
-    paths (None: tune on the base / the family's default base twin_v0.yaml); ``joints``: restrict
+    paths (None: tune on the base / the family's default base twin_v2.yaml); ``joints``: restrict
     efficiency, single-axis and tuning to these joints (None: all; for short test sweeps)."""
 
     arms: int

@@ -1,7 +1,8 @@
 """A family of arms (issue 14): a documented distribution of plants around a base plant file,
 drawn by seed, each member a plant file (``--plant FILE``) so that any result can be re-run alone.
 
-A member is another unit off the same line as the base arm (default ``config/plants/twin_v0.yaml``),
+A member is another unit off the same line as the base arm (default ``config/plants/twin_v2.yaml``,
+the twin fitted to Table 9; ``twin_v0.yaml`` until Dec 24),
 in another state: friction level and its load and temperature dependence, warm-up, the link masses
 and centres of mass as built, a payload on link 7, its motors' constants, its Hall sensors'
 placement and its current sensors' offsets and gains. Every draw is uniform over a tolerance band (the
@@ -46,7 +47,7 @@ SPAWN_KEY = 14
 """First spawn-key word of every family generator (issue 14); keeps them apart from the plant's
 own streams (noise: ``SeedSequence(seed)`` spawned; as built: spawn_key (13,))."""
 _REPO = pathlib.Path(__file__).resolve().parents[3]
-DEFAULT_BASE = _REPO / "sdfc_sim" / "config" / "plants" / "twin_v0.yaml"
+DEFAULT_BASE = _REPO / "sdfc_sim" / "config" / "plants" / "twin_v2.yaml"
 
 # -- spreads: each a named constant with its physical reason --------------------------------------
 FRICTION_LEVEL = 0.20
@@ -176,10 +177,10 @@ def _load_base(base: str, base_sha: str, cfg: str, cfg_sha: str):
 
 def draw(seed: int, base=None, spreads: Spreads = Spreads()) -> tuple[dict, list[str]]:
     """Member ``seed`` (an integer >= 0) of the family around ``base`` (a plant file, default
-    twin_v0.yaml): ``(plant mapping, clipped)``. The mapping is a plant file's ``plant`` mapping
+    twin_v2.yaml): ``(plant mapping, clipped)``. The mapping is a plant file's ``plant`` mapping
     over sim.yaml (the base file's overrides with the drawn values over them), validated with
     :meth:`PlantParams.with_overrides`; ``clipped`` lists the dotted fields a band would have
-    carried outside the field's range, clipped to it (empty with the default spreads on twin_v0)."""
+    carried outside the field's range, clipped to it (empty with the default spreads on twin_v2)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed: must be an integer >= 0, got {seed!r}")
     seed = int(seed)
