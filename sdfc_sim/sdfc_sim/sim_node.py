@@ -335,10 +335,11 @@ class SimNode(Node):
         loop = self._shm_lockstep_loop if mode == "lockstep" else self._shm_realtime_loop
         self._rt_thread = threading.Thread(target=loop, name="sim_wiring", daemon=True)
 
-    def _frames_and_publish(self, deadline_ns: int = 0) -> None:
+    def _frames_and_publish(self, deadline_ns: int = 0, trigger: bool = True) -> bool:
         """Put the plant's frames of the current tick k on the wires, and queue tick k's telemetry
         row (frames and truth at the start of tick k, as the in-process RunLog records them) and
-        its decimated ground truth (lock held)."""
+        its decimated ground truth (lock held). Whether something was queued; ``trigger`` False
+        leaves waking the outbox to the caller."""
         plant = self.plant
         k = plant.tick
         frames = plant.sensor_frames()
@@ -346,7 +347,7 @@ class SimNode(Node):
         currents = [f.current_a for f in frames]
         self.harness.publish(k, halls, currents, deadline_ns=deadline_ns)
         if k == self._last_row_tick:   # a re-publish of the same tick (a late driver): queued already
-            return
+            return False
         self._last_row_tick = k
         post = False
         if self._batch_ticks or (self._truth_every and k % self._truth_every == 0):
@@ -361,11 +362,13 @@ class SimNode(Node):
             if self._truth_every and k % self._truth_every == 0:
                 self._outbox.append(("truth", truth))
                 post = True
-        if post:
+        if post and trigger:
             self._outbox_guard.trigger()
+        return post
 
-    def _shm_step(self, duties) -> None:
-        """The plant's step from tick k into k+1 with the drivers' duties; /clock (lock held)."""
+    def _shm_step(self, duties, trigger: bool = True) -> bool:
+        """The plant's step from tick k into k+1 with the drivers' duties; /clock (lock held).
+        Whether something was queued for the outbox (``trigger`` as :meth:`_frames_and_publish`)."""
         self.plant.step(duties)
         now = time.monotonic()
         if self._first_tick_wall is None:
@@ -382,8 +385,9 @@ class SimNode(Node):
             self._flush_batch()
             post = True
             self._outbox.append(("log", f"max_ticks {max_ticks} reached: stopped"))
-        if post:
+        if post and trigger:
             self._outbox_guard.trigger()
+        return post
 
     def _flush_batch(self) -> None:
         if self._batch:
@@ -545,9 +549,13 @@ class SimNode(Node):
                                                  "deadlines between were skipped, sim time fell behind by as much)"))
                             self._outbox_guard.trigger()
                         duties = h.take_duties()
-                        self._shm_step(duties)
-                        self._frames_and_publish(clock.deadline_ns)
+                        # the outbox is woken once the frames are out: its publishes then run while this
+                        # thread sleeps, instead of taking the GIL from it mid-tick (a switch interval each)
+                        post = self._shm_step(duties, trigger=False)
+                        post |= self._frames_and_publish(clock.deadline_ns, trigger=False)
                         work.record(time.monotonic_ns() - clock.tick_deadline_ns - late)
+                        if post:
+                            self._outbox_guard.trigger()
         except Exception as exc:  # noqa: BLE001
             if not self._rt_stop.is_set():
                 self._outbox.append(("warn", f"tick loop stopped: {type(exc).__name__}: {exc}"))
