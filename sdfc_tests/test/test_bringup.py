@@ -270,10 +270,10 @@ def _pids(log_dir):
 
 def _gone(pid, wait_s=5.0):
     """The process has ended (a zombie counts: killed, only waiting for a parent to reap it)."""
-    from sdfc.wiring import _pid_alive
+    from sdfc.process_guard import pid_alive
 
     end = time.monotonic() + wait_s
-    while _pid_alive(pid):
+    while pid_alive(pid):
         if time.monotonic() > end:
             return False
         time.sleep(0.05)

@@ -159,6 +159,24 @@ def exit_after_shutdown(ok: "callable", code: "callable" = lambda: 0,
     threading.Thread(target=watch, name="exit_after_shutdown", daemon=True).start()
 
 
+def pid_alive(pid: int) -> bool:
+    """The process ``pid`` exists and has not died (not a zombie, killed and not yet reaped, nor
+    dead); one that exists under another user counts as alive."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
+    except (OSError, IndexError):
+        return True
+
+
 def rclpy_handles_sigint() -> bool:
     """True once rclpy has installed its SIGINT handler (``rclpy.init``'s default options). The
     import is deferred: this module stays ROS-free for whoever does not call it."""

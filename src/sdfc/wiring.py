@@ -171,6 +171,7 @@ import posix_ipc
 
 from sdfc.description import JOINTS
 from sdfc.errors import ConfigError, WiringError, WiringTimeout
+from sdfc.process_guard import pid_alive
 
 # --- layout ---------------------------------------------------------------------------------------
 MAGIC = 0x57464453            # b"SDFW" little-endian
@@ -298,23 +299,6 @@ def _check_timeout(timeout_s, what="timeout_s"):
     if timeout_s is not None and (isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float))
                                   or not timeout_s >= 0):
         raise ConfigError(f"{what} {timeout_s!r}: must be a number of seconds >= 0, or None")
-
-
-def _pid_alive(pid: int) -> bool:
-    """The process exists and is not a zombie (killed, not yet reaped)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            return fh.read().rsplit(b")", 1)[1].split()[0] != b"Z"
-    except (OSError, IndexError):
-        return True
 
 
 def _shm_path(name):
@@ -541,7 +525,7 @@ class HarnessSim:
                 if pid == os.getpid():
                     in_use = any(s.name == name and not s.closed for s in _LIVE_SIMS)
                 else:
-                    in_use = _pid_alive(pid)
+                    in_use = pid_alive(pid)
                 if magic == MAGIC and state != CLOSED and in_use:
                     raise WiringError(f"wiring harness {name!r} is in use by the simulator with pid {pid}") from None
             unlink(name)                       # stale: its creator is gone
@@ -873,7 +857,7 @@ class HarnessSim:
                 parts.append(f"{JOINTS[j]} (no driver attached)")
             else:
                 age_ms = (now - q[self._d_hb[j]]) / 1e6
-                alive = "" if _pid_alive(pid) else ", process gone"
+                alive = "" if pid_alive(pid) else ", process gone"
                 last = self._new_tick[j]
                 parts.append(f"{JOINTS[j]} (driver pid {pid}{alive}, heartbeat {age_ms:.0f} ms ago, "
                              f"last answered tick {last if last >= 0 else 'none'} of this epoch)")
@@ -1030,7 +1014,7 @@ class HarnessDriver:
             r = driver_record(j, n)
             pid = u[(r + D_PID) // 4]
             mine = (self.name, inst, j) in _CLAIMED
-            if mine or (pid and pid != self._pid and _pid_alive(pid) and now - q[(r + D_HEARTBEAT) // 8] < hb_age_limit):
+            if mine or (pid and pid != self._pid and pid_alive(pid) and now - q[(r + D_HEARTBEAT) // 8] < hb_age_limit):
                 wake.close()
                 done.close()
                 m.close()
@@ -1105,7 +1089,7 @@ class HarnessDriver:
 
     def _sim_gone(self) -> bool:
         u = self._m.u
-        return u[H_STATE // 4] == CLOSED or not _pid_alive(u[H_SIM_PID // 4])
+        return u[H_STATE // 4] == CLOSED or not pid_alive(u[H_SIM_PID // 4])
 
     @property
     def connected(self) -> bool:

@@ -4,6 +4,8 @@ import subprocess
 import sys
 import time
 
+from sdfc.process_guard import pid_alive
+
 CODE = """
 import sys, time
 from sdfc.process_guard import bounded_teardown
@@ -121,12 +123,6 @@ time.sleep(120)
 """
 
 
-def _alive(pid: int) -> bool:
-    import pathlib
-    try:
-        return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except OSError:
-        return False
 
 
 def test_a_node_started_by_a_supervisor_gets_sigterm_when_the_supervisor_is_killed(tmp_path):
@@ -147,13 +143,13 @@ def test_a_node_started_by_a_supervisor_gets_sigterm_when_the_supervisor_is_kill
             elif line.startswith("child "):
                 armed = line
         assert "SIGTERM when the supervisor dies" in armed, armed
-        assert _alive(child_pid)
+        assert pid_alive(child_pid)
         os.kill(sup.pid, signal.SIGKILL)      # no clean-up can run: only the kernel's signal stops the child
         sup.wait(10)
         end = time.monotonic() + 20
-        while _alive(child_pid) and time.monotonic() < end:
+        while pid_alive(child_pid) and time.monotonic() < end:
             time.sleep(0.05)
-        assert not _alive(child_pid), "the child outlived its supervisor"
+        assert not pid_alive(child_pid), "the child outlived its supervisor"
         assert marker.read_text() == "SIGTERM"
     finally:
         sup.kill()
@@ -190,7 +186,7 @@ def test_a_ctrl_c_during_the_clean_up_hurries_it_instead_of_aborting_it(tmp_path
                          timeout=60)
     assert out.returncode == 0, out.stderr
     _, pid, code = out.stdout.split()
-    assert not _alive(int(pid)) and int(code) == -15          # SIGTERM after the hurried SIGINT wait
+    assert not pid_alive(int(pid)) and int(code) == -15          # SIGTERM after the hurried SIGINT wait
     assert time.monotonic() - t0 < 25                          # not the 30 s SIGINT timeout
 
 
@@ -248,3 +244,22 @@ def test_sigint_raises_keyboard_interrupt_only_while_nothing_else_handles_it():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["raised", "quiet"]
+
+
+def test_pid_alive_tells_a_running_process_from_a_zombie_and_a_reaped_one():
+    import os
+    import signal
+
+    assert pid_alive(os.getpid()) and not pid_alive(0) and not pid_alive(-1)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        assert pid_alive(child.pid)
+        os.kill(child.pid, signal.SIGKILL)
+        end = time.monotonic() + 10
+        while pid_alive(child.pid) and time.monotonic() < end:   # killed, not reaped: a zombie
+            time.sleep(0.01)
+        assert not pid_alive(child.pid) and child.returncode is None
+    finally:
+        child.kill()
+        child.wait()
+    assert not pid_alive(child.pid)

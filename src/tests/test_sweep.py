@@ -18,6 +18,7 @@ import yaml
 
 from sdfc import cli, experiments, sweep
 from sdfc.plant import family
+from sdfc.process_guard import pid_alive
 
 GAINS = str(experiments.default_gains_path())   # committed gains: no tuning in the fast tests
 SHORT = ("J7",)                                  # efficiency / single-axis / tuning on one joint
@@ -178,11 +179,6 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-def _alive(pid: int) -> bool:
-    try:
-        return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except OSError:
-        return False
 
 
 def test_a_killed_sweep_takes_its_workers_along_and_resumes_to_the_same_numbers(tmp_path):
@@ -200,9 +196,9 @@ def test_a_killed_sweep_takes_its_workers_along_and_resumes_to_the_same_numbers(
     proc.wait(timeout=30)
     assert workers, "no worker processes seen"
     t0 = time.monotonic()
-    while any(_alive(w) for w in workers) and time.monotonic() - t0 < 20:
+    while any(pid_alive(w) for w in workers) and time.monotonic() - t0 < 20:
         time.sleep(0.1)
-    assert not any(_alive(w) for w in workers), "a worker outlived the killed sweep"
+    assert not any(pid_alive(w) for w in workers), "a worker outlived the killed sweep"
     assert not (out / "sweep.json").exists()
     run = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
@@ -216,13 +212,13 @@ def test_a_pool_worker_dies_with_the_process_that_started_it():
               "stdout=subprocess.PIPE, text=True); p.stdout.readline(); print(p.pid, flush=True); time.sleep(60)")
     proc = subprocess.Popen([sys.executable, "-c", parent], stdout=subprocess.PIPE, text=True)
     pid = int(proc.stdout.readline())
-    assert _alive(pid)
+    assert pid_alive(pid)
     proc.kill()
     proc.wait(timeout=10)
     t0 = time.monotonic()
-    while _alive(pid) and time.monotonic() - t0 < 10:
+    while pid_alive(pid) and time.monotonic() - t0 < 10:
         time.sleep(0.05)
-    assert not _alive(pid), "the worker outlived its killed parent"
+    assert not pid_alive(pid), "the worker outlived its killed parent"
 
 
 def test_a_second_sweep_into_a_running_ones_folder_is_refused(tmp_path, capsys):

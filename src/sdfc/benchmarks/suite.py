@@ -41,6 +41,7 @@ import time
 from sdfc.description import JOINTS
 from sdfc.errors import ConfigError
 from sdfc.plant.params import file_info, load_plant
+from sdfc.process_guard import pid_alive
 
 KEYS = ("realtime_ticks", "realtime_late_ticks", "realtime_missed_ticks", "realtime_jitter_p50_us",
         "realtime_jitter_p99_us", "realtime_jitter_max_us", "realtime_sched", "realtime_faults",
@@ -102,12 +103,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 # --- helpers -------------------------------------------------------------------------------------------
-def _pid_alive(pid: int) -> bool:
-    from sdfc.wiring import _pid_alive as alive   # one rule: exists and is not a zombie
-
-    return alive(pid)
-
-
 def pick_domain(requested: int | None = None) -> int:
     """``requested``, else a domain (1..100) that is not this environment's and has no live
     wiring harness (another graph)."""
@@ -125,7 +120,7 @@ def pick_domain(requested: int | None = None) -> int:
             hdr = wiring.inspect(f"sdfc_wiring_{dom}")
         except Exception:  # noqa: BLE001 - an unreadable leftover: take another domain
             continue
-        if hdr is None or not _pid_alive(int(hdr.get("sim_pid", 0) or 0)):
+        if hdr is None or not pid_alive(int(hdr.get("sim_pid", 0) or 0)):
             return dom
     raise RuntimeError("no free ROS domain found for the benchmark")
 
