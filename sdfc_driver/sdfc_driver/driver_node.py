@@ -1071,10 +1071,7 @@ class DriverNode(Node):
             out.update(dynamics_waits=c["dynamics_waits"], dynamics_wait_s=f"{c['dynamics_wait_s']:.3f}")
         for key, stats in (("wake_lateness", self.lateness), ("release_latency", self.release),
                            ("tick_work", self.work)):
-            st = stats.summary()
-            if st["ticks"]:
-                out.update({f"{key}_p50_us": f"{st['p50_us']:.0f}", f"{key}_p99_us": f"{st['p99_us']:.0f}",
-                            f"{key}_max_us": f"{st['max_us']:.0f}"})
+            out.update(stats.diagnostic_values(key))
         drv = self.harness_driver
         if drv is not None:
             for c in drv.sim_counters():

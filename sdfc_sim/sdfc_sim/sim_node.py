@@ -542,16 +542,17 @@ class SimNode(Node):
                         if self.paused or self.finished:
                             continue
                         stats.record(late)
+                        post = False
                         if late >= STALL_LOG_NS and time.monotonic() - self._stall_logged >= 1.0:
                             self._stall_logged = time.monotonic()    # one line a second at most
                             self._outbox.append(("warn", f"tick {self.plant.tick}: the tick loop woke "
                                                  f"{late / 1e6:.1f} ms after its deadline (a stall: the "
                                                  "deadlines between were skipped, sim time fell behind by as much)"))
-                            self._outbox_guard.trigger()
+                            post = True
                         duties = h.take_duties()
                         # the outbox is woken once the frames are out: its publishes then run while this
                         # thread sleeps, instead of taking the GIL from it mid-tick (a switch interval each)
-                        post = self._shm_step(duties, trigger=False)
+                        post |= self._shm_step(duties, trigger=False)
                         post |= self._frames_and_publish(clock.deadline_ns, trigger=False)
                         work.record(time.monotonic_ns() - clock.tick_deadline_ns - late)
                         if post:
@@ -791,12 +792,9 @@ class SimNode(Node):
             values.update(harness=self.harness.name, epoch=self.harness.epoch, scheduler=self.sched,
                           **{f"{key}_ticks": v for key, v in timing.items() if key != "per_joint"})
             if self.mode == "realtime":
-                st = self.lateness.summary()
-                values.update(tick_lateness_p50_us=f"{st['p50_us']:.0f}", tick_lateness_p99_us=f"{st['p99_us']:.0f}",
-                              tick_lateness_max_us=f"{st['max_us']:.0f}", deadlines_missed=st["missed"])
-                st = self.tick_work.summary()
-                values.update(tick_work_p50_us=f"{st['p50_us']:.0f}", tick_work_p99_us=f"{st['p99_us']:.0f}",
-                              tick_work_max_us=f"{st['max_us']:.0f}")
+                values.update(self.lateness.diagnostic_values("tick_lateness"),
+                              deadlines_missed=self.lateness.summary()["missed"])
+                values.update(self.tick_work.diagnostic_values("tick_work"))
             if self._first_tick_wall is not None:
                 values["startup_s"] = f"{self._first_tick_wall - self._started_wall:.3f}"
             for j, name in enumerate(JOINTS):

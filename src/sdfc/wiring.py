@@ -1401,6 +1401,14 @@ class LatenessStats:
         return dict(ticks=self.count, p50_us=self.percentile_us(50), p99_us=self.percentile_us(99),
                     max_us=self.max_ns / 1000, late=self.late, missed=self.missed)
 
+    def diagnostic_values(self, key: str) -> dict[str, str]:
+        """``{key}_p50_us``, ``{key}_p99_us``, ``{key}_max_us`` as /diagnostics strings [us, whole];
+        empty before the first record."""
+        st = self.summary()
+        if not st["ticks"]:
+            return {}
+        return {f"{key}_{p}_us": f"{st[f'{p}_us']:.0f}" for p in ("p50", "p99", "max")}
+
 
 def try_realtime(priority: int | None = 50, lock_memory: bool = False, timer_slack_ns: int | None = 1) -> str:
     """Ask for SCHED_FIFO at ``priority`` (None: keep the scheduler) for the calling thread (Linux:

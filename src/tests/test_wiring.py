@@ -497,6 +497,9 @@ def test_lateness_stats_percentiles_and_counts():
     s = st.summary()
     assert s["ticks"] == 104 and s["late"] == 3 and s["missed"] == 2 and s["max_us"] == 250_000
     assert s["p50_us"] == 52 and s["p99_us"] == 5050     # upper edges of the 1 us and 50 us bins
+    assert st.diagnostic_values("tick_work") == {"tick_work_p50_us": "52", "tick_work_p99_us": "5050",
+                                                 "tick_work_max_us": "250000"}
+    assert wiring.LatenessStats().diagnostic_values("x") == {}   # nothing recorded: no keys
     other = wiring.LatenessStats(late_us=100, missed_us=1000)
     other.record(10_000_000)                            # 10 ms: late and missed
     st.merge(other)
