@@ -43,6 +43,7 @@ from sdfc import wiring, bringup, bus, description  # noqa: E402
 DEG = math.pi / 180
 ACTION = "/sdfc_arm_controller/follow_joint_trajectory"
 TOL_DEG = 0.5   # the goal tolerance the goals ask for (checked by the node on the Hall angles) [deg]
+SETTLE_TICKS = 500   # lock-step: the true angles are read this long after a goal's result [ticks of 1 ms]
 JOINTS = list(description.JOINTS)
 
 
@@ -162,6 +163,14 @@ class Graph:
         status, code, _ = self.result(self.send(q_goal, seconds=seconds, tol=tol)[0])
         return status, code
 
+    def after_ticks(self, ticks):
+        """Wait until the arm (the wiring harness' tick) is ``ticks`` past where it is now."""
+        if not self.harness:
+            raise AssertionError("no wiring harness to read the arm's tick from")
+        tick = lambda: int((wiring.inspect(self.harness) or {}).get("tick", -1))  # noqa: E731
+        k0 = tick()
+        self.spin_until(lambda: tick() >= k0 + ticks, 60.0, f"{ticks} ticks after tick {k0}")
+
     def true_q(self):
         """The arm's true joint angles [rad] at (or just after) the tick the arm is at when this is
         called: read from the wiring harness, so a backlog of ground-truth messages in this probe
@@ -195,6 +204,8 @@ def test_every_node_restarted_mid_run_rejoins(tmp_path, realtime):
         truly moves most of the way there."""
         start = g.true_q()
         status, code = g.move(q_goal)
+        if not realtime:      # where the arm ends: settled, 0.5 s after the result (the final approach)
+            g.after_ticks(SETTLE_TICKS)
         q = g.true_q()
         if not realtime:
             assert (status, code) == (GoalStatus.STATUS_SUCCEEDED, R.SUCCESSFUL), what
