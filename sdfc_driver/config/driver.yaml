@@ -28,7 +28,8 @@
 #    cold 20 degC figure of a winding that runs ~25 K warmer (copper +0.39 %/K).
 /**:
   ros__parameters:
-    use_sim_time: true        # the graph runs on sim_node's /clock (lock-step and real time alike)
+    use_sim_time: false       # a driver's time is its tick (the frames' tick number): it stamps with it and never needs
+                              # /clock, which at 100 Hz costs each driver's executor ~3 % of a core (measured on the graph)
     defaults:
       dt_s: 0.001
       position_gain_per_s: 4.0

@@ -24,10 +24,12 @@ import sys
 import threading
 import time
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -60,6 +62,7 @@ _PTYPE = {"float": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETE
 _WARN_BITS = int(Status.WATCHDOG | Status.DYNAMICS_STALE | Status.HALL_INVALID | Status.HALL_JUMP |
                  Status.OVERCURRENT_WARN | Status.NOT_HOMED | Status.LINK_ERROR)
 _FAULT_BIT = int(Status.FAULT)
+
 # setpoints(k) may legitimately arrive before sensor_frames(k) (the trajectory answers the same
 # frame); one for a tick further ahead of the newest sensor frame than this is rejected
 SETPOINT_LEAD_TICKS = 20
@@ -188,7 +191,8 @@ class DriverNode(Node):
         if self.current_feedforward:
             self.create_subscription(Float64MultiArray, bus.TOPIC_FEEDFORWARD, self._on_feedforward, qos)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
-        self.create_timer(g("diagnostics_period_s").value, self._publish_diagnostics)
+        self.create_timer(g("diagnostics_period_s").value, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))   # wall time, sim time or not
         self.ticks_done = 0
         self.bad_messages = 0
         self.last_tick = -1
@@ -393,8 +397,8 @@ class DriverNode(Node):
                 realtime = f.mode == "realtime"
                 if realtime:
                     t_wake = time.monotonic_ns()
-                    self.lateness.record((t_wake - f.deadline_ns + 1_000_000) if f.deadline_ns else 0)
-                    self.release.record(t_wake - f.published_ns if f.published_ns else 0)
+                    self.lateness.record(t_wake - f.release_ns if f.release_ns else 0)   # from the tick's start
+                    self.release.record(t_wake - max(f.published_ns, f.release_ns) if f.published_ns else 0)
                 if not rt_asked:                 # the first frame: SCHED_FIFO for this thread in real time
                     rt_asked = True
                     self.sched = (wiring.try_realtime(self._rt_priority) if self._rt_priority and realtime
@@ -530,51 +534,58 @@ class DriverNode(Node):
     def _output_loop(self) -> None:
         """(plain thread, compiled tick loop) The loop's rows -> driver state, telemetry batches,
         lateness statistics, fault log lines; what :meth:`_after_tick` and :meth:`_tick_core` do
-        after each tick of the Python loop."""
+        after each tick of the Python loop. A drained block is handled with numpy (lateness
+        histograms, telemetry rows) and only the rows to publish one by one; a block with a fault
+        in it (or while a joint is faulted) row by row, as the fault log needs."""
         loop = self._cloop
         idx = self.backend.joint_indices
         width = loop.row_width
-        batch, epoch = [], None
+        out = tick_loop.TelemetryBatches(self._batch_ticks)
+        epoch = None
         try:
             while not self._stop.is_set():
                 buf = loop.drain(0.02)
-                post = False
                 if not buf:
-                    if batch:                            # idle (a held or paused sim): flush what we have
-                        self._outbox.append(("telemetry", batch))
-                        batch = []
+                    data = out.flush()                   # idle (a held or paused sim): flush what we have
+                    if data is not None:
+                        self._outbox.append(("telemetry", data))
                         self._outbox_guard.trigger()
                     continue
-                for row in tick_loop.rows(buf, width):
-                    k = row.tick
-                    if row.epoch != epoch:
-                        if batch:
-                            self._outbox.append(("telemetry", batch))
-                            batch = []
-                        epoch = row.epoch
-                    if row.flags & tick_loop.ROW_REALTIME:
-                        self.lateness.record(row.lateness_ns)
-                        self.release.record(row.release_ns)
-                        self.work.record(row.work_ns)
-                    self.ticks_done += 1
-                    self.last_tick = k
-                    if self._faulted or any(row.status(i) & _FAULT_BIT for i in range(len(idx))):
-                        self._track_faults(k, row.driver_states(idx))
-                    if row.flags & tick_loop.ROW_POST:   # published from here: one thread hop less
-                        self._last_state = row.driver_state_array(idx)
-                        self._last_state_sent = time.monotonic()
-                        try:
-                            self.pub_state.publish(bus_messages.msg_of_array("driver_state", self._last_state,
-                                                                             DriverState))
-                        except Exception:  # noqa: BLE001 - a context shut down by a signal meanwhile
-                            if self.context.ok():
-                                raise
-                    if self._batch_ticks:
-                        batch.append(row.telemetry_row(idx))
-                        if len(batch) >= self._batch_ticks:
-                            self._outbox.append(("telemetry", batch))
-                            batch = []
-                            post = True
+                a = tick_loop.block(buf, width)
+                post = False
+                cuts = [0, *(np.flatnonzero(a[1:, 3] != a[:-1, 3]) + 1), len(a)]
+                for s0, s1 in zip(cuts[:-1], cuts[1:]):  # one segment per epoch
+                    seg = a[s0:s1]
+                    if int(seg[0, 3]) != epoch:
+                        data = out.flush()
+                        if data is not None:
+                            self._outbox.append(("telemetry", data))
+                        epoch = int(seg[0, 3])
+                    flags = seg[:, 2].astype(np.int64)
+                    rt = (flags & tick_loop.ROW_REALTIME) != 0
+                    if rt.any():
+                        self.lateness.record_many(seg[rt, 1])
+                        self.release.record_many(seg[rt, 4])
+                        self.work.record_many(seg[rt, 5])
+                    self.ticks_done += len(seg)
+                    self.last_tick = int(seg[-1, 0])
+                    slow = self._faulted or bool((tick_loop.status_columns(seg, len(idx)) & _FAULT_BIT).any())
+                    for r in (range(len(seg)) if slow else np.flatnonzero(flags & tick_loop.ROW_POST)):
+                        row = next(tick_loop.rows(seg[r].tobytes(), width))
+                        if slow and (self._faulted or any(row.status(i) & _FAULT_BIT for i in range(len(idx)))):
+                            self._track_faults(row.tick, row.driver_states(idx))
+                        if row.flags & tick_loop.ROW_POST:   # published from here: one thread hop less
+                            self._last_state = row.driver_state_array(idx)
+                            self._last_state_sent = time.monotonic()
+                            try:
+                                self.pub_state.publish(bus_messages.msg_of_array("driver_state", self._last_state,
+                                                                                 DriverState))
+                            except Exception:  # noqa: BLE001 - a context shut down by a signal meanwhile
+                                if self.context.ok():
+                                    raise
+                    for data in out.add(tick_loop.telemetry_block(seg, idx) if self._batch_ticks else None):
+                        self._outbox.append(("telemetry", data))
+                        post = True
                 if post:
                     self._outbox_guard.trigger()
         except Exception as exc:  # noqa: BLE001
@@ -693,8 +704,9 @@ class DriverNode(Node):
                 continue
             if kind == "state":
                 self.pub_state.publish(bus_messages.msg_of_array("driver_state", payload, DriverState))
-            elif kind == "telemetry":
-                self.pub_telemetry.publish(Float64MultiArray(data=bus.pack_batch(payload)))
+            elif kind == "telemetry":      # rows (the Python loop) or packed (TelemetryBatches)
+                data = bus.pack_batch(payload) if isinstance(payload, list) else payload
+                self.pub_telemetry.publish(Float64MultiArray(data=data))
             elif kind == "log":
                 self.get_logger().info(payload)
             elif kind == "warn":
@@ -1018,7 +1030,8 @@ class DriverNode(Node):
 
     def _publish_diagnostics(self) -> None:
         arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
+        k = max(self.last_tick, 0)                  # stamped with the tick (sim time): no /clock needed
+        arr.header.stamp.sec, arr.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
         ff_missing_now = self.gate.feedforward_missing - self._ff_missing_reported
         self._ff_missing_reported = self.gate.feedforward_missing
         for name in self.joint_names:

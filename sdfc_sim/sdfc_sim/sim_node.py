@@ -140,6 +140,11 @@ NODE_PARAMETERS = {
                                    "most this long for a driver on every joint (0 = start at once); joints still "
                                    "without one start at the safe state (duty 0) and are named in the log [s]",
                                    True, 0.0, 600.0),
+    "duty_window_us": _desc(_P.PARAMETER_INTEGER, "realtime, wiring: shm: the sim takes the drivers' duties of "
+                            "a tick this long after the tick starts on their clock, steps, and publishes the next "
+                            "tick's frames ahead of its start; each driver sleeps to that start on its own 1 kHz "
+                            "clock (as the paper's FPGA boards), so its timing does not wait for the sim's step. "
+                            "1000 = one tick: the drivers act when the frames are published [us]", True, 100, 1000),
     "realtime_priority": _desc(_P.PARAMETER_INTEGER, "realtime: SCHED_FIFO priority asked for the 1 kHz loop "
                                "(0 = the default scheduler); the start-up line says what was granted", True, 0, 99),
     "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
@@ -301,6 +306,10 @@ class SimNode(Node):
                 self._rt_thread = threading.Thread(target=self._realtime_loop, name="sim_realtime", daemon=True)
         else:
             self._start_shm(mode)
+        if self.get_parameter("use_sim_time").value:
+            self.get_logger().warning("use_sim_time is true on the node that publishes /clock: it takes its own "
+                                      "/clock back through DDS at 100 Hz for nothing (its stamps are its ticks), "
+                                      "at about a fifth of a core; leave use_sim_time false for sim_node")
         self.get_logger().info(f"{mode} at keyframe {self.get_parameter('keyframe').value!r}, "
                                f"seed {self.get_parameter('seed').value}, model {params.model_path or 'scene.xml'}, "
                                f"wiring {self.wiring}" + (f" {self.harness.name!r}" if self.wiring == "shm" else "") +
@@ -322,7 +331,7 @@ class SimNode(Node):
         self._batch_ticks = g("telemetry_batch_ticks")
         self._truth_every = g("ground_truth_every_ticks")
         self._outbox: collections.deque = collections.deque()   # (kind, payload) for the executor
-        self._batch: list[list[float]] = []
+        self._batch = bus.SimTelemetryBatch(self._batch_ticks) if self._batch_ticks else None
         self._last_row_tick = -1
         # drained by a plain thread, not the executor (sdfc.outbox says why)
         self._outbox_guard = Outbox(self._drain_outbox, "sim_outbox", on_error=self._outbox_failed)
@@ -335,8 +344,10 @@ class SimNode(Node):
         loop = self._shm_lockstep_loop if mode == "lockstep" else self._shm_realtime_loop
         self._rt_thread = threading.Thread(target=loop, name="sim_wiring", daemon=True)
 
-    def _frames_and_publish(self, deadline_ns: int = 0, trigger: bool = True) -> bool:
-        """Put the plant's frames of the current tick k on the wires, and queue tick k's telemetry
+    def _frames_and_publish(self, deadline_ns: int = 0, release_ns: int = 0, trigger: bool = True) -> bool:
+        """Put the plant's frames of the current tick k on the wires (real time: ``deadline_ns``, when
+        this loop takes their answers, and ``release_ns``, when the drivers' tick k starts; sdfc.wiring),
+        and queue tick k's telemetry
         row (frames and truth at the start of tick k, as the in-process RunLog records them) and
         its decimated ground truth (lock held). Whether something was queued; ``trigger`` False
         leaves waking the outbox to the caller."""
@@ -345,22 +356,19 @@ class SimNode(Node):
         frames = plant.sensor_frames()
         halls = [f.hall_code for f in frames]
         currents = [f.current_a for f in frames]
-        self.harness.publish(k, halls, currents, deadline_ns=deadline_ns)
+        self.harness.publish(k, halls, currents, deadline_ns=deadline_ns, release_ns=release_ns)
         if k == self._last_row_tick:   # a re-publish of the same tick (a late driver): queued already
             return False
         self._last_row_tick = k
         post = False
-        if self._batch_ticks or (self._truth_every and k % self._truth_every == 0):
-            t = plant.truth()
-            truth = bus.pack_ground_truth(k, t.q, t.qd, t.i_motor_a, t.tau_motor_joint_nm)
-            if self._batch_ticks:
-                self._batch.append(bus.pack_sensor_frames(k, halls, currents) + truth[1:])
-                if len(self._batch) >= self._batch_ticks:
-                    self._outbox.append(("telemetry", self._batch))
-                    self._batch = []
-                    post = True
-            if self._truth_every and k % self._truth_every == 0:
-                self._outbox.append(("truth", truth))
+        truth_now = self._truth_every and k % self._truth_every == 0
+        if self._batch is not None or truth_now:
+            q, qd, i_motor, tau = plant.truth_vectors()
+            if self._batch is not None and self._batch.add(k, halls, currents, q, qd, i_motor, tau):
+                self._outbox.append(("telemetry", self._batch.take()))
+                post = True
+            if truth_now:
+                self._outbox.append(("truth", bus.pack_ground_truth(k, q, qd, i_motor, tau)))
                 post = True
         if post and trigger:
             self._outbox_guard.trigger()
@@ -390,9 +398,9 @@ class SimNode(Node):
         return post
 
     def _flush_batch(self) -> None:
-        if self._batch:
-            self._outbox.append(("telemetry", self._batch))
-            self._batch = []
+        data = self._batch.take() if self._batch is not None else None
+        if data is not None:
+            self._outbox.append(("telemetry", data))
 
     def _outbox_failed(self, exc: BaseException) -> None:
         print(f"sim_node: publishing from the tick thread failed: {type(exc).__name__}: {exc}", file=sys.stderr)
@@ -407,7 +415,7 @@ class SimNode(Node):
             if kind == "clock":
                 self._pub_clock.publish(ClockMsg(clock=_time_of_tick(payload)))
             elif kind == "telemetry":
-                self._pub_telemetry.publish(Float64MultiArray(data=bus.pack_batch(payload)))
+                self._pub_telemetry.publish(Float64MultiArray(data=payload))   # SimTelemetryBatch.take()
             elif kind == "truth":
                 self._pub_truth.publish(bus_messages.msg_of_array("ground_truth", payload, GroundTruth))
             elif kind == "log":
@@ -425,7 +433,8 @@ class SimNode(Node):
         self._reset_request = False
         self.plant.reset(self.get_parameter("keyframe").value, seed=self.get_parameter("seed").value)
         self.harness.reset_epoch()
-        self._batch = []
+        if self._batch is not None:
+            self._batch.clear()
         self._last_row_tick = -1
         self.finished = False
         self._outbox.append(("clock", 0))
@@ -526,10 +535,11 @@ class SimNode(Node):
         self._outbox_guard.trigger()
         self._wait_for_drivers(self.get_parameter("realtime_start_wait_s").value)
         clock = wiring.TickClock()
+        window_ns = self.get_parameter("duty_window_us").value * 1000
         stats, work = self.lateness, self.tick_work
         self._stall_logged = -1.0
         with self._lock:
-            self._frames_and_publish(clock.deadline_ns)
+            self._frames_and_publish(clock.deadline_ns, clock.deadline_ns - window_ns)
         try:
             with wiring.gc_paused():
                 while not self._rt_stop.is_set():
@@ -537,7 +547,7 @@ class SimNode(Node):
                     with self._lock:
                         if self._reset_request:
                             self._do_reset()
-                            self._frames_and_publish(clock.deadline_ns)
+                            self._frames_and_publish(clock.deadline_ns, clock.deadline_ns - window_ns)
                             continue
                         if self.paused or self.finished:
                             continue
@@ -553,7 +563,8 @@ class SimNode(Node):
                         # the outbox is woken once the frames are out: its publishes then run while this
                         # thread sleeps, instead of taking the GIL from it mid-tick (a switch interval each)
                         post |= self._shm_step(duties, trigger=False)
-                        post |= self._frames_and_publish(clock.deadline_ns, trigger=False)
+                        post |= self._frames_and_publish(clock.deadline_ns, clock.deadline_ns - window_ns,
+                                                         trigger=False)
                         work.record(time.monotonic_ns() - clock.tick_deadline_ns - late)
                         if post:
                             self._outbox_guard.trigger()
@@ -812,7 +823,8 @@ class SimNode(Node):
                 self._timing_reported = new
         st = DiagnosticStatus(level=level, name="sdfc_sim: sim_node", message=msg, hardware_id="sdfc_sim",
                               values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])
-        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[st]))
+        # stamped with the plant's tick (sim time) from the plant itself: this node never subscribes /clock
+        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=_time_of_tick(k)), status=[st]))
 
     def _log_timing_totals(self) -> None:
         """At exit, the run's timing-fault totals (ticks) per kind and the joints they hit: the one line

@@ -277,12 +277,33 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
         assert float(values["tick_lateness_max_us"]) >= float(values["tick_lateness_p99_us"]) >= 0
         assert float(values["tick_work_max_us"]) >= float(values["tick_work_p99_us"]) >= float(values["tick_work_p50_us"]) > 0
         assert values["scheduler"].startswith("default scheduler")
+        last = diags[-1]                 # stamped with the plant's tick (sim time), not the wall clock
+        stamp_ms = last.header.stamp.sec * 1000 + last.header.stamp.nanosec / 1e6
+        assert stamp_ms == int(_diag_values([last])[0]["tick"]), stamp_ms
         info = wiring.inspect(name)
         assert info is not None and info["mode"] == 1      # sdfc.wiring: 1 = real time
     finally:
         code, out = stop_sim(proc)
     assert code == 0, out
     assert "no driver for J1, J2, J3, J4, J5, J6, J7 after 1 s (realtime_start_wait_s)" in out, out
+    assert "use_sim_time is true" not in out, out
+
+
+def test_sim_node_on_sim_time_says_it_does_not_need_it(rig):
+    """use_sim_time true on the clock's own node: one WARN line at start-up (its stamps are its ticks)."""
+    proc = start_sim("wiring:=dds", "use_sim_time:=true")
+    lines = []
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not any(" at keyframe " in ln for ln in lines):
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+    finally:
+        code, out = stop_sim(proc)
+    out = "".join(lines) + out
+    assert "use_sim_time is true on the node that publishes /clock" in out, out
 
 
 def test_a_stalled_real_time_tick_loop_says_so_in_one_log_line(rig):

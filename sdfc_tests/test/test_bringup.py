@@ -40,7 +40,8 @@ def test_bus_layout_lockstep_command_lines():
         assert pathlib.Path(s.argv[0]).name == ("driver_node" if s.name == "driver_bus" else s.name)
         assert s.argv[1:3] == ["--ros-args", "--params-file"]
         assert pathlib.Path(s.argv[3]).parts[-3:-1] == (pkg, "config") and pathlib.Path(s.argv[3]).is_file()
-        assert _args(s)["use_sim_time"] == "true"
+        # every node runs on the sim's /clock but the sim (the clock) and the drivers (time by the tick)
+        assert _args(s).get("use_sim_time") == (None if s.name in ("sim_node", "driver_bus") else "true")
     by = {s.name: s for s in specs}
     assert _args(by["sim_node"])["mode"] == "lockstep" and _args(by["sim_node"])["seed"] == "7"
     assert by["sim_node"].rank < by["driver_bus"].rank
@@ -134,7 +135,7 @@ def test_compose_puts_the_drivers_and_the_controller_nodes_in_one_container_each
         assert [k for k, _ in nodes] == ["driver"] * len(JOINTS)
         for (kind, args), j in zip(nodes, JOINTS):
             assert args[:2] == ["-r", f"__node:=sdfc_driver_{j.lower()}"] and f"joint:={j}" in args
-        assert "--params-file" in glob and "use_sim_time:=true" in glob
+        assert "--params-file" in glob and "use_sim_time:=true" not in glob     # drivers keep time by the tick
         _, ctl = node_container.split_argv(by["controllers"].argv[1:])
         assert [k for k, _ in ctl] == ["joint_state", "robot_state", "kinematics"] + (["trajectory"] if realtime else [])
         assert specs[-1].stage == (0 if realtime else 1)

@@ -21,7 +21,8 @@ model (above), sdfc-paper (the paper's system: the paper profile's firmware fiel
 parameters ``-p <J>.<field>:=<value>`` and its gains file through ``sdfc_gains_file``).
 
 Each node gets its package's params file (install/<pkg>/share/<pkg>/config/*.yaml, else the
-source tree's config/) with ``--ros-args --params-file``, ``use_sim_time:=true``, and the
+source tree's config/) with ``--ros-args --params-file``, ``use_sim_time:=true`` (not sim_node and
+the drivers: they keep time by the tick and stamp with it; sim_node publishes /clock), and the
 environment with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Lock-step by default (the sim
 steps when every duty of the tick is in); ``--realtime`` runs the sim on the wall clock at
 1 kHz and lets the drivers use the newest dynamics instead of waiting for them.
@@ -185,6 +186,7 @@ def _unique_harness_name() -> str:
     return f"sdfc_{domain}_{os.getpid()}_{next(_HARNESS_COUNT)}"
 
 
+NO_SIM_TIME = ("sim_node", "driver_node")   # they keep time by the tick: no /clock subscription
 CONTAINER_KINDS = {"driver_node": ("drivers", "driver"), "joint_state_node": ("controllers", "joint_state"),
                    "kinematics_node": ("controllers", "kinematics"), "trajectory_node": ("controllers", "trajectory"),
                    "robot_state_node": ("controllers", "robot_state"),
@@ -221,7 +223,11 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
             remap = ["-r", f"__node:={bus.driver_node_name(args)}"] if exe == "driver_node" else []
             composed[group].append((kind, cfg, remap + own_args(exe, name, args)))
             return None
-        argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *sim_time,
+        # sim_node is the clock: on sim time it would take its own /clock back through DDS at 100 Hz
+        # (measured: a fifth of a core of its executor, and the GIL its tick thread waits for); a
+        # driver's time is its frames' tick (~3 % of a core each for a /clock it never reads)
+        clock = [] if exe in NO_SIM_TIME else sim_time
+        argv = [str(executable(pkg, exe)), "--ros-args", "--params-file", str(cfg), *clock,
                 *own_args(exe, name, args)]
         return ProcessSpec(name, argv, rank)
 
@@ -292,7 +298,7 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
             argv = [str(executable("sdfc_controller", "node_container")), "--ros-args"]
             for cfg in cfgs:
                 argv += ["--params-file", cfg]
-            argv += [*sim_time, "--"]
+            argv += [*([] if group == "drivers" else sim_time), "--"]
             for kind, _, args in entries:
                 argv += ["--node", kind, *args]
             specs.append(ProcessSpec(group, argv, RANK_NODES))

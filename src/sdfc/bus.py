@@ -10,6 +10,7 @@ to the first driver board, relayed over RS485, carries every joint's data for on
 """
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -214,6 +215,65 @@ def pack_batch(rows: Sequence[Sequence[float]]) -> list[float]:
             raise FrameError(f"batch: rows of width {len(r)} and {width}")
         out += r
     return out
+
+
+def pack_batch_block(block) -> "array.array":
+    """:func:`pack_batch` of the rows of a 2-D float64 array (the same doubles, bit for bit) as an
+    ``array.array('d')``: one copy, and a ``Float64MultiArray.data`` setter takes it without
+    checking each element (a list of 2 000 floats costs it ~60 us on this machine)."""
+    n, width = block.shape if len(block) else (0, 0)
+    out = array.array("d", (float(n), float(width)))
+    if n:
+        out.frombytes(block.astype("<f8", copy=False).tobytes())
+    return out
+
+
+class SimTelemetryBatch:
+    """The sim's telemetry batch built in place: per tick one row of :func:`pack_sensor_frames`
+    followed by :func:`pack_ground_truth` without its tick (43 doubles for 7 joints), ``n_rows``
+    rows a message, as :func:`pack_batch` lays them out (the same values, bit for bit).
+
+    For the sim's 1 kHz tick thread: :meth:`add` writes a row into a preallocated buffer (seven
+    strided stores, no per-tick lists), :meth:`take` returns the message's data as an
+    ``array.array('d')`` (one copy; a ``Float64MultiArray.data`` setter takes it without checking
+    each element, which a list of 2 000 floats costs ~60 us on this machine)."""
+
+    WIDTH = 1 + 2 * N_JOINTS + 4 * N_JOINTS
+
+    def __init__(self, n_rows: int):
+        import numpy as np
+
+        if isinstance(n_rows, bool) or not isinstance(n_rows, int) or n_rows < 1:
+            raise FrameError(f"telemetry batch: n_rows {n_rows!r} must be an integer >= 1")
+        self.n_rows = n_rows
+        self._buf = np.zeros((n_rows, self.WIDTH))
+        self.count = 0
+
+    def add(self, tick: int, hall_codes, currents_a, q, qd, i_motor, tau) -> bool:
+        """Append tick ``tick``'s row; True when the batch is full (take it)."""
+        if self.count >= self.n_rows:
+            raise FrameError(f"telemetry batch: full ({self.n_rows} rows): take() it first")
+        r = self._buf[self.count]
+        r[0] = tick
+        r[1:15:2] = hall_codes
+        r[2:15:2] = currents_a
+        r[15::4] = q
+        r[16::4] = qd
+        r[17::4] = i_motor
+        r[18::4] = tau
+        self.count += 1
+        return self.count >= self.n_rows
+
+    def take(self) -> "array.array | None":
+        """The rows so far as :func:`pack_batch`'s data (None when empty); the batch starts over."""
+        n = self.count
+        if not n:
+            return None
+        self.count = 0
+        return pack_batch_block(self._buf[:n])
+
+    def clear(self) -> None:
+        self.count = 0
 
 
 def unpack_batch(data) -> list[list[float]]:

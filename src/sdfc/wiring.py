@@ -35,10 +35,14 @@ field naturally aligned, size 128 + 128 n bytes (1024 for n = 7 joints)::
     44 u32 hold_ticks       N: a late duty is held at most N ticks, then 0 (real time)
     48 u64 sim_heartbeat_ns CLOCK_MONOTONIC [ns] of the last publish, written last before the seqlock ends
                              (a driver's release latency is measured from it)
-    56 u64 deadline_ns      CLOCK_MONOTONIC [ns] deadline of tick k (real time; 0 in lock-step)
+    56 u64 deadline_ns      CLOCK_MONOTONIC [ns] at which the sim takes the duties answering tick k
+                             (real time; 0 in lock-step)
     64 u64 driver_timeout_ns T [ns]: a driver whose heartbeat is older -> its joints safe
     72 u64 instance         random id of this creation (a replaced harness has another)
-    80 ..127                reserved, 0
+    80 u64 release_ns       CLOCK_MONOTONIC [ns] at which the drivers act on tick k's frames: the tick's
+                             start on their 1 kHz clock (real time; 0 in lock-step). Before the
+                             publication when the sim publishes ahead (``duty_window``, below)
+    88 ..127                reserved, 0
   sim record of joint j, 64 B at 128 + 64 j, written by the sim under sim_seq
     +0 u64 frame_tick       tick of this joint's frame (= header tick)
     +8 f64 current_a        current-sensor reading [A]
@@ -98,6 +102,14 @@ hints; what counts are the stamps, so extra or lost posts cost a wake-up, never 
 Real time (``mode="realtime"``): the sim runs an absolute-deadline 1 kHz loop (:class:`TickClock`).
 At each deadline it takes each joint's newest duty (:meth:`HarnessSim.take_duties`) for the tick it
 published before, steps, publishes the next tick and wakes the drivers; it never waits for them.
+Tick k starts, on the drivers' clock, at ``release_ns`` R_k; the sim takes its duties a duty window
+w later (``deadline_ns`` = R_k + w, w <= 1 ms) and publishes tick k+1's frames before R_{k+1}. A
+driver sleeps until R_k (``clock_nanosleep``, absolute) before it acts on the frames, and after its
+answer sleeps to R_k + 1 ms (its next tick) instead of waiting for the sim's wake-up: each driver
+ticks on its own 1 kHz clock, as the paper's FPGA boards do (section 5.3), reading the sensor values
+of that instant, and its lateness is its own wake-up from R_k, not the sim's step. With w = 1 ms,
+R_k is the sim's own wake-up: the drivers act on publication (the frames are never early). When the
+sim publishes late (after R_k), a driver waits for its post and acts on publication.
 The safe behaviour, per joint (counted in the sim record, timing faults only):
 
 * duty stamped with the previous tick: applied;
@@ -175,7 +187,8 @@ from sdfc.process_guard import pid_alive
 
 # --- layout ---------------------------------------------------------------------------------------
 MAGIC = 0x57464453            # b"SDFW" little-endian
-LAYOUT_VERSION = 2   # 2: the sim record's Hall history
+LAYOUT_VERSION = 3   # 2: the sim record's Hall history; 3: the header's release_ns
+TICK_NS = 1_000_000  # the drivers' tick [ns]: their next tick starts this long after the last one's release
 MAX_JOINTS = len(JOINTS)      # 7
 HEADER_BYTES = 128
 RECORD_BYTES = 64
@@ -187,7 +200,7 @@ INITIALISING, RUNNING, CLOSED = 0, 1, 2
 # header offsets [bytes]
 H_MAGIC, H_VERSION, H_NJOINTS, H_SEQ, H_EPOCH, H_TICK = 0, 4, 6, 8, 16, 24
 H_MODE, H_STATE, H_SIM_PID, H_HOLD_TICKS = 32, 36, 40, 44
-H_SIM_HEARTBEAT, H_DEADLINE, H_DRIVER_TIMEOUT, H_INSTANCE = 48, 56, 64, 72
+H_SIM_HEARTBEAT, H_DEADLINE, H_DRIVER_TIMEOUT, H_INSTANCE, H_RELEASE = 48, 56, 64, 72, 80
 # sim record offsets [bytes] (relative)
 S_FRAME_TICK, S_CURRENT, S_HALL, S_SAFE, S_APPLIED = 0, 8, 16, 20, 24
 S_COUNTERS = 32               # 7 u32 counters, in COUNTERS order
@@ -364,7 +377,7 @@ def _header_of(m: _Mapping) -> dict:
                 mode=m.u[H_MODE // 4], state=m.u[H_STATE // 4], sim_pid=m.u[H_SIM_PID // 4],
                 hold_ticks=m.u[H_HOLD_TICKS // 4], sim_heartbeat_ns=m.q[H_SIM_HEARTBEAT // 8],
                 deadline_ns=m.q[H_DEADLINE // 8], driver_timeout_ns=m.q[H_DRIVER_TIMEOUT // 8],
-                instance=m.q[H_INSTANCE // 8])
+                instance=m.q[H_INSTANCE // 8], release_ns=m.q[H_RELEASE // 8])
 
 
 def _check_layout(name: str, m: _Mapping) -> dict:
@@ -642,10 +655,12 @@ class HarnessSim:
 
     # -- hot path
     def publish(self, tick: int, hall_codes: Sequence[int], currents_a: Sequence[float],
-                deadline_ns: int = 0) -> None:
+                deadline_ns: int = 0, release_ns: int = 0) -> None:
         """Write the frames of tick ``tick`` (Hall codes 0..7, currents [A], one per joint) with the
-        duties applied into it and the counters, then wake the attached drivers. ``deadline_ns``:
-        the tick's CLOCK_MONOTONIC deadline in real time (drivers measure their lateness from it)."""
+        duties applied into it and the counters, then wake the attached drivers. Real time, on
+        CLOCK_MONOTONIC [ns]: ``deadline_ns``, when the sim takes the answers; ``release_ns``, when
+        the drivers act on the frames (the tick's start: they measure their lateness from it);
+        0 (lock-step): at once."""
         n = self.n_joints
         if len(hall_codes) != n or len(currents_a) != n:
             raise ConfigError(f"publish: {len(hall_codes)} Hall codes and {len(currents_a)} currents "
@@ -664,6 +679,7 @@ class HarnessSim:
         q[3] = tick                          # H_TICK
         u[8] = self._mode                    # H_MODE
         q[7] = deadline_ns                   # H_DEADLINE
+        q[10] = release_ns                   # H_RELEASE
         for (ti, ci, hi, fi, ai), h, c, sf, a in zip(self._s_rec, hall_codes, currents_a, self._safe, self._applied):
             q[ti] = tick
             d[ci] = c
@@ -909,14 +925,15 @@ class Frame:
     """What a driver reads for one tick: its joints' values in the order it attached them.
     One instance per driver, refilled by every :meth:`HarnessDriver.wait_frame`."""
 
-    __slots__ = ("tick", "epoch", "mode", "deadline_ns", "published_ns", "hall_codes", "currents_a", "safe",
+    __slots__ = ("tick", "epoch", "mode", "deadline_ns", "release_ns", "published_ns", "hall_codes", "currents_a", "safe",
                  "new_epoch", "hall_history")
 
     def __init__(self, n: int):
         self.tick = -1
         self.epoch = 0
         self.mode = "lockstep"
-        self.deadline_ns = 0            # CLOCK_MONOTONIC deadline of the tick [ns] (0: lock-step)
+        self.deadline_ns = 0            # CLOCK_MONOTONIC [ns] the sim takes the answer (0: lock-step)
+        self.release_ns = 0             # CLOCK_MONOTONIC [ns] the tick starts: the driver acts (0: lock-step)
         self.published_ns = 0           # CLOCK_MONOTONIC [ns] the sim finished writing the frame
         self.hall_codes = [0] * n       # 3-bit codes 0..7
         self.currents_a = [0.0] * n     # [A]
@@ -957,6 +974,8 @@ class HarnessDriver:
         self._last_tick = -1
         self._last_epoch = 0
         self._returned = False
+        self._next_release = 0        # real time, frames published ahead: our next tick's start [ns]
+        self._sleeper = Sleeper()
         self.torn_retries = 0
         self.reattaches = 0
         self.closed = False
@@ -1058,6 +1077,7 @@ class HarnessDriver:
         self._last_tick, self._last_epoch = -1, 0
         self.frame.new_epoch = True
         self._returned = False
+        self._next_release = 0
         _drain(wake)
 
     def _connect(self, timeout_s):
@@ -1139,6 +1159,7 @@ class HarnessDriver:
                 return False                  # no frame yet, or nothing new (no need to copy)
             mode = u[8]                       # H_MODE
             deadline = q[7]                   # H_DEADLINE
+            release = q[10]                   # H_RELEASE
             published = q[6]                  # H_SIM_HEARTBEAT
             k = 0
             for hi, ci, fi, yi in self._s_rec:
@@ -1162,6 +1183,7 @@ class HarnessDriver:
         f.epoch = epoch
         f.mode = MODES[mode]
         f.deadline_ns = deadline
+        f.release_ns = release
         f.published_ns = published
         self._last_tick = tick
         self._last_epoch = epoch
@@ -1180,8 +1202,16 @@ class HarnessDriver:
             if self._connected and self._read():
                 if self._wake.value > 1:
                     _drain(self._wake)        # posts that piled up while this driver was slow
+                f = self.frame
+                self._next_release = 0
+                if f.release_ns and f.mode == "realtime":
+                    now = time.monotonic_ns()
+                    if f.release_ns > now:    # published ahead: the tick starts at R_k on our clock
+                        self._sleeper.sleep_until(min(f.release_ns, now + TICK_NS))
+                    if f.release_ns > f.published_ns:
+                        self._next_release = f.release_ns + TICK_NS   # the next frame will be there by then
                 self._returned = True
-                return self.frame
+                return f
             if deadline is None:
                 deadline = math.inf if timeout_s is None else time.monotonic() + timeout_s
             remaining = deadline - time.monotonic()
@@ -1189,6 +1219,12 @@ class HarnessDriver:
                 return None
             if remaining > self._slice_s:
                 remaining = self._slice_s
+            if self._next_release:            # our next tick's start: sleep to it, not to the sim's post
+                t, self._next_release = self._next_release, 0
+                now = time.monotonic_ns()
+                if now < t <= now + remaining * 1e9:
+                    self._sleeper.sleep_until(t)
+                    continue
             if not self._connected:
                 time.sleep(remaining)
                 with contextlib.suppress(WiringError):
@@ -1270,7 +1306,27 @@ _CLOCK_MONOTONIC = getattr(time, "CLOCK_MONOTONIC", 1)
 _TIMER_ABSTIME = 1
 
 
-class TickClock:
+class Sleeper:
+    """Sleep to an absolute CLOCK_MONOTONIC time [ns] (``clock_nanosleep(TIMER_ABSTIME)``, the GIL
+    released; ``time.sleep`` where libc has no clock_nanosleep). One per thread."""
+
+    def __init__(self):
+        self._ts = _Timespec()
+        self._pts = ctypes.pointer(self._ts)
+
+    def sleep_until(self, t_ns: int) -> None:
+        if _CLOCK_NANOSLEEP is not None:
+            ts = self._ts
+            ts.tv_sec, ts.tv_nsec = divmod(t_ns, 1_000_000_000)
+            while _CLOCK_NANOSLEEP(_CLOCK_MONOTONIC, _TIMER_ABSTIME, self._pts, None) == 4:   # EINTR
+                pass
+        else:
+            dt = t_ns - time.monotonic_ns()
+            if dt > 0:
+                time.sleep(dt / 1e9)
+
+
+class TickClock(Sleeper):
     """Absolute deadlines every ``period_ns`` [ns] (default 1 ms) on CLOCK_MONOTONIC.
 
     ``wait()`` sleeps until the next deadline (``clock_nanosleep(TIMER_ABSTIME)``, so lateness never
@@ -1289,24 +1345,12 @@ class TickClock:
         self.tick_deadline_ns = 0     # the deadline the last wait() slept for
         self.ticks = 0
         self.missed = 0
-        self._ts = _Timespec()
-        self._pts = ctypes.pointer(self._ts)
+        Sleeper.__init__(self)
         self.start()
 
     def start(self, now_ns: int | None = None) -> None:
         """(Re-)anchor: the next deadline is one period from ``now_ns`` (default: now)."""
         self.deadline_ns = (time.monotonic_ns() if now_ns is None else now_ns) + self.period_ns
-
-    def sleep_until(self, t_ns: int) -> None:
-        if _CLOCK_NANOSLEEP is not None:
-            ts = self._ts
-            ts.tv_sec, ts.tv_nsec = divmod(t_ns, 1_000_000_000)
-            while _CLOCK_NANOSLEEP(_CLOCK_MONOTONIC, _TIMER_ABSTIME, self._pts, None) == 4:   # EINTR
-                pass
-        else:
-            dt = t_ns - time.monotonic_ns()
-            if dt > 0:
-                time.sleep(dt / 1e9)
 
     def wait(self) -> int:
         d = self.deadline_ns
@@ -1367,6 +1411,27 @@ class LatenessStats:
             self.late += 1
             if lateness_ns >= self.missed_ns:
                 self.missed += 1
+
+    def record_many(self, lateness_ns) -> None:
+        """:meth:`record` of every value of a 1-D array of lateness [ns] (numpy, no Python step per
+        value): the same bins, counts and maximum as recording them one by one."""
+        import numpy as np
+
+        ns = np.maximum(np.asarray(lateness_ns, dtype=np.int64), 0)
+        if not ns.size:
+            return
+        us = ns // 1000
+        idx = np.where(us < self._FINE, us, np.where(us < self._COARSE_END, self._FINE + (us - self._FINE) //
+                                                     self._COARSE_W, len(self._bins) - 1))
+        counts = np.bincount(idx)
+        bins = self._bins
+        for k in np.flatnonzero(counts):
+            bins[k] += int(counts[k])
+        self.count += int(ns.size)
+        self.max_ns = max(self.max_ns, int(ns.max()))
+        late = ns > self.late_ns
+        self.late += int(late.sum())
+        self.missed += int((late & (ns >= self.missed_ns)).sum())
 
     def merge(self, other: "LatenessStats") -> None:
         for k, v in enumerate(other._bins):

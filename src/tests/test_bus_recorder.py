@@ -3,6 +3,7 @@ no Python step per row) records what a tick-by-tick merge records, for the bus l
 one driver node per joint whose batches arrive in any order, repeated, or with ticks missing."""
 from __future__ import annotations
 
+import array
 import random
 
 import numpy as np
@@ -127,3 +128,34 @@ def test_the_recorder_benchmark_records_every_tick_of_both_layouts(capsys):
         assert float(line.split(":")[1].split("us")[0]) > 0
     with pytest.raises(SystemExit):
         recorder.main(["--ticks", "10"])
+
+
+def test_sim_telemetry_batch_is_pack_batch_bit_for_bit():
+    """The sim's in-place batch gives exactly the message data of pack_batch over the rows the
+    sim built before (frames, then the truth vectors), full and partial, and starts over after take."""
+    from sdfc.errors import FrameError
+
+    rnd = random.Random(3)
+    b = bus.SimTelemetryBatch(4)
+    rows = []
+    for k in range(6):
+        halls = [rnd.randrange(8) for _ in range(N)]
+        cur = [rnd.uniform(-3, 3) for _ in range(N)]
+        vecs = [[rnd.uniform(-1e3, 1e3) * 10 ** rnd.randint(-12, 3) for _ in range(N)] for _ in range(4)]
+        rows.append(bus.pack_sensor_frames(k, halls, cur) + bus.pack_ground_truth(k, *vecs)[1:])
+        full = b.add(k, halls, cur, *vecs)
+        assert full == (k == 3)
+        if full:
+            data = b.take()
+            assert data.typecode == "d" and data.tobytes() == array.array("d", bus.pack_batch(rows)).tobytes()
+            assert bus.unpack_batch(data) == rows
+            rows = []
+    data = b.take()                       # the partial batch (ticks 4, 5)
+    assert data.tobytes() == array.array("d", bus.pack_batch(rows)).tobytes()
+    assert b.take() is None
+    with pytest.raises(FrameError, match="n_rows"):
+        bus.SimTelemetryBatch(0)
+    for k in range(4):
+        b.add(k, [0] * N, [0.0] * N, *[[0.0] * N] * 4)
+    with pytest.raises(FrameError, match="full"):
+        b.add(4, [0] * N, [0.0] * N, *[[0.0] * N] * 4)

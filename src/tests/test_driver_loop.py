@@ -259,7 +259,7 @@ def test_lock_step_waits_for_the_dynamics_of_the_grid_tick(name):
 
 
 def test_real_time_rows_carry_the_wake_up_the_release_and_the_work(name):
-    """Real time: each row says how late the loop woke against the tick's start (deadline - 1 ms), how
+    """Real time: each row says how late the loop woke against the tick's start (release_ns), how
     long after the sim's publication of the frame (its stamp, written last), and how long its tick
     took to the written answer. The 'sim' here publishes 300 us after each tick's start, and the
     loop sleeps 400 us inside each tick (debug_delay_ns), so wake-up - release >= 300 us and
@@ -283,7 +283,7 @@ def test_real_time_rows_carry_the_wake_up_the_release_and_the_work(name):
                 pass
             halls, currents = [0] * 7, [0.0] * 7
             halls[j], currents[j] = toy.sensors()
-            sim.publish(k, halls, currents, deadline_ns=t0 + 1_000_000)
+            sim.publish(k, halls, currents, deadline_ns=t0 + 1_000_000, release_ns=t0)
             time.sleep(0.003)                            # the loop answers within this (400 us of work)
             toy.step(sim.take_duties()[j])
             rows += list(tick_loop.rows(loop.drain(0.0), loop.row_width))
@@ -292,3 +292,90 @@ def test_real_time_rows_carry_the_wake_up_the_release_and_the_work(name):
     for r in rows:
         assert r.release_ns > 0 and r.lateness_ns - r.release_ns >= 300_000, r
         assert r.work_ns >= 400_000, r
+
+
+def test_frames_published_ahead_are_acted_on_at_the_ticks_start_not_before(name):
+    """Real time with a duty window: the sim publishes tick k's frames before the tick starts
+    (release_ns R_k, 700 us after the publication); the loop sleeps to R_k on its own clock and
+    only then ticks, so every row's wake-up is at or after R_k (lateness >= 0; a loop acting on
+    publication would be 700 us early) and its release latency is measured from R_k. Then a sim
+    that publishes late (2 ms after R_k): the loop, asleep to its predicted next tick, falls back
+    to the sim's post and still answers every tick."""
+    j = 2
+    q0 = description.load_postures()["home"]
+    cfg = fw_config.load(description.JOINTS[j])
+    loop = CMOD.DriverLoop([kernel.make_firmware(cfg, kernel="compiled")], q0)
+    toy = ToyJoint(cfg, q0[j])
+    events = []
+    with wiring.HarnessSim.create(name, n_joints=7, mode="realtime", expected=[j]) as sim:
+        drv = wiring.HarnessDriver.attach(name, [j], timeout_s=5)
+        loop.attach(name, [j], 7, drv._slice_s, drv._instance)
+        t = _tick_thread(loop, q0, events)
+        rows, answered = [], 0
+        for k in range(60):
+            late_sim = k >= 40
+            r_k = time.monotonic_ns() + (-2_000_000 if late_sim else 700_000)
+            halls, currents = [0] * 7, [0.0] * 7
+            halls[j], currents[j] = toy.sensors()
+            sim.publish(k, halls, currents, deadline_ns=r_k + 300_000, release_ns=r_k)
+            time.sleep(0.003)
+            toy.step(sim.take_duties()[j])
+            answered += wiring.inspect(name)["joints"][j]["duty_tick"] == k
+            rows += list(tick_loop.rows(loop.drain(0.0), loop.row_width))
+        rows += _stop(loop, t, drv)
+    assert answered == 60
+    ahead = [r for r in rows if r.tick < 40]
+    assert len(ahead) >= 35
+    for r in ahead:
+        assert 0 <= r.lateness_ns < 700_000 and r.release_ns == r.lateness_ns, r
+    for r in rows:
+        if r.tick >= 40:             # published 2 ms after its start: acted on publication
+            assert r.lateness_ns >= 2_000_000 and r.release_ns < r.lateness_ns, r
+
+
+def test_the_output_blocks_give_what_the_rows_give():
+    """driver_node's output thread handles a drained block with numpy: its telemetry rows and
+    status words equal the per-row methods', and TelemetryBatches cuts the blocks into the same
+    batches (packed to the bit) as appending row by row does, whatever the block sizes."""
+    import array
+    import random
+
+    import numpy as np
+
+    from sdfc import bus
+
+    rnd = random.Random(5)
+    idx = [1, 4]
+    width = tick_loop.ROW_FIXED + 11 * len(idx)
+    rows_f = []
+    for k in range(173):
+        r = [float(k), rnd.uniform(0, 1e6), float(rnd.choice([1, 4, 5])), 2.0, rnd.uniform(0, 1e5), 900.0]
+        for _ in idx:
+            r += [rnd.uniform(-3, 3) * 10 ** rnd.randint(-9, 2) for _ in range(7)]
+            r += [float(rnd.randrange(0, 1 << 12))]
+            r += [rnd.uniform(-2, 2) for _ in range(3)]
+        rows_f.append(r)
+    buf = np.array(rows_f).tobytes()
+    a = tick_loop.block(buf, width)
+    ref = list(tick_loop.rows(buf, width))
+    assert a.shape == (173, width)
+    assert tick_loop.telemetry_block(a, idx).tolist() == [r.telemetry_row(idx) for r in ref]
+    assert tick_loop.status_columns(a, len(idx)).tolist() == [[r.status(i) for i in range(len(idx))] for r in ref]
+
+    n_rows = 50
+    batches = tick_loop.TelemetryBatches(n_rows)
+    got, want, pending = [], [], []
+    s = 0
+    while s < len(ref):
+        n = rnd.randint(1, 23)
+        got += batches.add(tick_loop.telemetry_block(a[s:s + n], idx))
+        for r in ref[s:s + n]:
+            pending.append(r.telemetry_row(idx))
+            if len(pending) >= n_rows:
+                want.append(pending)
+                pending = []
+        s += n
+    tail = batches.flush()
+    assert len(got) == len(want) == 3 and batches.flush() is None
+    for g, w in zip(got + [tail], want + [pending]):
+        assert g.tobytes() == array.array("d", bus.pack_batch(w)).tobytes()

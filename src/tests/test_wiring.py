@@ -141,6 +141,8 @@ def test_layout_round_trip_at_the_documented_offsets(name):
             assert raw[:4] == b"SDFW" and seq % 2 == 0
             assert struct.unpack_from("=Q", raw, 64)[0] == 33_000_000
             assert struct.unpack_from("=Q", raw, 48)[0] == f.published_ns    # H_SIM_HEARTBEAT
+            assert struct.unpack_from("=QQ", raw, 56) == (0, 33_000_000)     # H_DEADLINE: lock-step
+            assert struct.unpack_from("=Q", raw, 80)[0] == 0 == f.release_ns   # H_RELEASE: lock-step
             for j, (h, c) in enumerate([(5, 1.25), (0, -2.5), (7, 1e-300)]):
                 s = wiring.sim_record(j)
                 assert s == 128 + 64 * j
@@ -314,6 +316,27 @@ def _realtime_run(sim, n_ticks, on_tick=None):
         if on_tick is not None and on_tick(k):
             break
     return rec
+
+
+def test_a_driver_acts_on_frames_published_ahead_at_the_ticks_start(name):
+    """Real time with the frames published before their tick starts (release_ns, 800 us later):
+    wait_frame returns no earlier than the release, on the driver's own clock; the next call
+    sleeps to the predicted next tick (release + 1 ms) and, the sim being late there, still
+    returns that frame on its publication."""
+    with wiring.HarnessSim.create(name, n_joints=2, mode="realtime") as sim:
+        with wiring.HarnessDriver.attach(name, ["J1"], timeout_s=2) as drv:
+            for k in range(20):
+                r_k = time.monotonic_ns() + 800_000
+                sim.publish(k, [1, 1], [0.0, 0.0], deadline_ns=r_k + 200_000, release_ns=r_k)
+                f = drv.wait_frame(1.0)
+                t = time.monotonic_ns()
+                assert f is not None and f.tick == k and f.release_ns == r_k
+                assert t >= r_k, (k, t - r_k)               # not before the tick's start
+                drv.answer([0.0])
+                time.sleep(0.0015)                         # the next frame comes after its predicted start
+            assert sim.take_duties()[0] == 0.0 and sim.counters()[0]["late_ticks"] == 0
+            with open(f"/dev/shm/{name}", "rb") as fh:
+                assert struct.unpack_from("=Q", fh.read(), 80)[0] == r_k   # H_RELEASE
 
 
 @pytest.mark.timeout(60)
@@ -507,6 +530,23 @@ def test_lateness_stats_percentiles_and_counts():
     assert wiring.LatenessStats().summary()["p99_us"] == 0.0
     with pytest.raises(ConfigError):
         wiring.LatenessStats(late_us=2000, missed_us=1000)
+
+
+def test_lateness_stats_record_many_equals_recording_one_by_one():
+    import random
+
+    rnd = random.Random(2)
+    values = [rnd.choice([-5, 0, 999, 1000, 1_999_999, 2_000_000, 99_999_999, 100_000_000, 3 * 10**9])
+              if rnd.random() < 0.2 else int(rnd.expovariate(1 / 300_000)) for _ in range(5000)]
+    one, many = wiring.LatenessStats(), wiring.LatenessStats()
+    for v in values:
+        one.record(v)
+    for s in range(0, len(values), 37):
+        many.record_many([float(v) for v in values[s:s + 37]])
+    many.record_many([])
+    assert many._bins == one._bins
+    assert (many.count, many.late, many.missed, many.max_ns) == (one.count, one.late, one.missed, one.max_ns)
+    assert many.summary() == one.summary()
 
 
 def test_tick_clock_keeps_absolute_deadlines_and_counts_missed_ticks():

@@ -49,8 +49,9 @@ KEYS = ("realtime_ticks", "realtime_late_ticks", "realtime_missed_ticks", "realt
         "firmware_us_per_joint_tick", "kinematics_us_per_update", "pinocchio_rnea_us", "pinocchio_gravity_us",
         "experiment2_full_wall_s")
 # beside the issue's keys: the arm's final error, and the drivers' own scheduling latency (the
-# wake-up after the sim published the frames; realtime_jitter_* measure the drivers from the
-# tick's deadline, so they contain the sim's wake-up and step before the publication)
+# wake-up after the later of the tick's start and the sim's publication of the frames;
+# realtime_jitter_* measure the drivers from their tick's start, which contains the sim's wake-up
+# and step only when it publishes late: with duty_window_us < 1000 it publishes ahead)
 EXTRA_KEYS = ("realtime_final_error_deg", "realtime_driver_release_p50_us", "realtime_driver_release_p99_us",
               "realtime_driver_release_max_us")
 COUNT_KEYS = ("realtime_ticks", "realtime_late_ticks", "realtime_missed_ticks", "realtime_faults")
@@ -788,11 +789,11 @@ def table(result: dict) -> str:
     prof = d.get("tick_profile") or {}
     if prof:
         lines.append("where a real-time tick goes [us, p50/p99/max; drivers: the worst driver node]:")
-        for key, what in (("sim_lateness", "sim tick thread's wake-up after the deadline"),
-                          ("sim_work", "sim: duties, step, frames published"),
-                          ("driver_release", "driver's wake-up after the frames' publication"),
+        for key, what in (("sim_lateness", "sim tick thread's wake-up after its deadline"),
+                          ("sim_work", "sim: duties, step, next frames published"),
+                          ("driver_release", "driver's wake-up after its tick's start or the frames"),
                           ("driver_work", "driver: firmware tick to the answer written"),
-                          ("driver_from_deadline", "driver's wake-up after the deadline (the sum)")):
+                          ("driver_from_deadline", "driver's wake-up after its tick's start")):
             v = prof.get(key) or {}
             lines.append(f"  {what:48} {_fmt(v.get('p50'))} / {_fmt(v.get('p99'))} / {_fmt(v.get('max'))}")
     for m in rt.get("moves", []):

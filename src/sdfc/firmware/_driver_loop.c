@@ -62,9 +62,10 @@
 #define ROW_FIXED 6            /* tick, lateness_ns, flags, epoch, release_ns, work_ns */
 #define ROW_PER_JOINT 11       /* q_hall, qd_f, i_servo, i_sdfc, i_total, i_meas, duty, status, q_d, qd_d, qdd_d */
 
-/* wiring.py layout (version 2) */
+/* wiring.py layout (version 3) */
 #define MAGIC 0x57464453u
-#define LAYOUT_VERSION 2
+#define LAYOUT_VERSION 3
+#define TICK_NS 1000000LL      /* wiring.TICK_NS: the next tick starts this long after the last one's release */
 #define HEADER_BYTES 128
 #define RECORD_BYTES 64
 #define H_VERSION 4
@@ -78,6 +79,7 @@
 #define H_DEADLINE 56
 #define H_SIM_HEARTBEAT 48     /* the sim's stamp, written as the frame's last field before the seqlock ends */
 #define H_INSTANCE 72
+#define H_RELEASE 80           /* when the drivers act on the frames: the tick's start on their clock */
 #define S_CURRENT 8
 #define S_HALL 16
 #define S_HALL_HIST 60
@@ -227,7 +229,8 @@ typedef struct {
     int pending;                    /* a frame is read and not yet answered */
     int pending_stage;              /* 0 fresh, 1 realtime told, 2 epoch told, 3 sampled, 4 waiting for dynamics */
     int new_epoch;                  /* Frame.new_epoch */
-    unsigned long long f_tick, f_epoch, f_deadline, f_published;
+    unsigned long long f_tick, f_epoch, f_deadline, f_published, f_release_at;
+    long long next_release;         /* real time, frames published ahead: our next tick's start [ns], 0 = none */
     int f_mode;
     int f_hall[MAXJ];
     double f_cur[MAXJ];
@@ -379,7 +382,7 @@ static int dyn_has(const DriverLoop *s, long long t) {
 /* ---------------------------------------------------------------- frame read (HarnessDriver._read) */
 /* 1: a new frame is in s->f_*, 0: nothing new */
 static int read_frame(DriverLoop *s) {
-    unsigned long long s1, epoch = 0, tick = 0, deadline = 0, published = 0;
+    unsigned long long s1, epoch = 0, tick = 0, deadline = 0, published = 0, release_at = 0;
     unsigned int mode = 0;
     int ok = 0;
     for (int attempt = 0; attempt < SEQLOCK_RETRIES; attempt++) {
@@ -395,6 +398,7 @@ static int read_frame(DriverLoop *s) {
         mode = ld32(s, H_MODE);
         deadline = ld64(s, H_DEADLINE);
         published = ld64(s, H_SIM_HEARTBEAT);
+        release_at = ld64(s, H_RELEASE);
         for (int k = 0; k < s->n; k++) {
             size_t r = sim_rec(s->idx[k]);
             s->f_hall[k] = (int)ld32(s, r + S_HALL);
@@ -420,10 +424,17 @@ static int read_frame(DriverLoop *s) {
     s->f_mode = (int)mode;
     s->f_deadline = deadline;
     s->f_published = published;
+    s->f_release_at = release_at;
     s->last_tick = tick;
     s->last_epoch = epoch;
     s->have_last = 1;
     return 1;
+}
+
+/* clock_nanosleep to an absolute CLOCK_MONOTONIC time [ns] (wiring.Sleeper) */
+static void sleep_until(long long t_ns) {
+    struct timespec ts = {(time_t)(t_ns / 1000000000LL), (long)(t_ns % 1000000000LL)};
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {}
 }
 
 static void heartbeat(DriverLoop *s, long long now) {
@@ -494,8 +505,17 @@ static int run_pending(DriverLoop *s) {
     int realtime = s->f_mode == MODE_REALTIME;
     if (s->pending_stage == 0) {
         long long now = mono_ns();
-        s->f_lateness = (realtime && s->f_deadline) ? now - (long long)s->f_deadline + 1000000LL : 0;
-        s->f_release = (realtime && s->f_published) ? now - (long long)s->f_published : 0;
+        long long at = (long long)s->f_release_at;
+        s->next_release = 0;
+        if (realtime && at) {
+            if (at > now)                    /* published ahead: the tick starts at R_k on our clock */
+                sleep_until(at < now + TICK_NS ? at : now + TICK_NS);
+            if (at > (long long)s->f_published) s->next_release = at + TICK_NS;   /* the next frame is there by then */
+            now = mono_ns();
+        }
+        long long from = at > (long long)s->f_published ? at : (long long)s->f_published;
+        s->f_lateness = (realtime && at) ? now - at : 0;
+        s->f_release = (realtime && s->f_published) ? now - from : 0;
         s->f_woke = now;
         s->pending_stage = 1;
         if (!s->realtime_told) {             /* the first frame, lock-step or real time */
@@ -672,6 +692,14 @@ static PyObject *DL_run(DriverLoop *s, PyObject *args) {
         double remaining = (until - now) / 1e9;
         if (remaining <= 0) { ev = EV_IDLE; break; }
         if (remaining > s->slice_s) remaining = s->slice_s;
+        if (s->next_release) {              /* our next tick's start: sleep to it, not to the sim's post */
+            long long t = s->next_release;
+            s->next_release = 0;
+            if (now < t && t <= now + (long long)(remaining * 1e9)) {
+                sleep_until(t);
+                continue;
+            }
+        }
         struct timespec ts;
         abs_timeout(&ts, remaining);
         if (sem_timedwait(s->wake, &ts) != 0) {
@@ -764,6 +792,7 @@ static PyObject *DL_attach(DriverLoop *s, PyObject *args) {
     s->slice_s = slice_s;
     s->instance = instance;
     s->have_last = 0;
+    s->next_release = 0;
     s->last_tick = 0;
     s->last_epoch = 0;
     s->pending = 0;

@@ -130,6 +130,69 @@ class Row:
         return out
 
 
+def block(buf: bytes, width: int):
+    """The rows of one ``DriverLoop.drain`` result as an (n, width) float64 array (a view, no copy)."""
+    import numpy as np
+
+    return np.frombuffer(buf, dtype=np.float64).reshape(-1, width)
+
+
+def status_columns(a, n_joints: int):
+    """The firmware status words of an (n, width) block, (n, n_joints) int64."""
+    return a[:, ROW_FIXED + 7:ROW_FIXED + 11 * n_joints:11].astype("int64")
+
+
+def telemetry_block(a, joint_indices: Sequence[int]):
+    """:meth:`Row.telemetry_row` of every row of an (n, width) block, as an (n, 1 + 12 m) array
+    (the same doubles: the loop writes each status word as an exact integer)."""
+    import numpy as np
+
+    m = len(joint_indices)
+    out = np.empty((a.shape[0], 1 + 12 * m))
+    out[:, 0] = a[:, 0]
+    for i, j in enumerate(joint_indices):
+        out[:, 1 + 12 * i] = j
+        out[:, 2 + 12 * i:13 + 12 * i] = a[:, ROW_FIXED + 11 * i:ROW_FIXED + 11 * (i + 1)]
+    return out
+
+
+class TelemetryBatches:
+    """Telemetry rows in blocks (numpy) cut into batches of ``n_rows`` rows, each returned packed
+    (:func:`sdfc.bus.pack_batch_block`): the batches the Python loop sends, row for row."""
+
+    def __init__(self, n_rows: int):
+        import numpy as np
+
+        self._np = np
+        self.n_rows = n_rows
+        self._blocks: list = []
+        self._count = 0
+
+    def add(self, block) -> list:
+        """Append a block of rows (None: nothing); the full batches it completes, packed."""
+        if block is None or not len(block):
+            return []
+        self._blocks.append(block)
+        self._count += len(block)
+        out = []
+        if self._count >= self.n_rows:
+            rows = self._np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+            n_full = len(rows) // self.n_rows * self.n_rows
+            out = [bus.pack_batch_block(rows[b:b + self.n_rows]) for b in range(0, n_full, self.n_rows)]
+            rest = rows[n_full:]
+            self._blocks = [rest] if len(rest) else []
+            self._count = len(rest)
+        return out
+
+    def flush(self):
+        """The rows so far as one packed batch (None when there are none)."""
+        if not self._count:
+            return None
+        rows = self._np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+        self._blocks, self._count = [], 0
+        return bus.pack_batch_block(rows)
+
+
 def rows(buf: bytes, width: int) -> Iterator[Row]:
     """The rows of one ``DriverLoop.drain`` result, oldest first."""
     v = memoryview(buf).cast("d")

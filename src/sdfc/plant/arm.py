@@ -668,6 +668,11 @@ class ArmPlant:
         return [c + tf - b * v for c, tf, b, v in zip(constraint, self._tau_applied_friction, self._damping, qd)]
 
     # -- ground truth ------------------------------------------------------------------------------
+    def truth_vectors(self) -> tuple[list[float], list[float], list[float], list[float]]:
+        """``(q, qd, i_motor_a, tau_motor_joint_nm)`` of :meth:`truth` (the same values) without the
+        rest of it: what the sim's 1 kHz telemetry carries, for its tick thread. Evaluation only."""
+        return self._qpos.tolist(), self._qvel.tolist(), self._i[:], self._tau_motor[:]
+
     def truth(self) -> GroundTruth:
         """Ground truth at the start of the current tick (see :class:`GroundTruth`)."""
         d = self.data
