@@ -52,6 +52,13 @@ PARAMETERS = (
         read_only=True)),
 )
 MAX_OPEN_TICKS = 50  # incomplete ticks kept while waiting for the remaining joints
+# driver_state history kept (KEEP_LAST), in ticks of every joint's state (7 messages per tick in the
+# per-joint layout, 1 in the bus layout): the newest. A deeper queue is a backlog: on the real-time
+# graph, with this node short of CPU, 50 messages put M_k/G_k 0.65-0.94 s behind the sim (p50; p99
+# 1.8 s) and the low-gain arm oscillated on stale gravity; 2 ticks' worth, 0.09-0.19 s; 1 tick's,
+# 20-30 ms. Lock-step keeps its order: its drivers wait for each kinematics grid tick's dynamics, and
+# a held tick's states are re-sent, so a state pushed out of the queue costs a wait, never a tick.
+DRIVER_STATE_DEPTH = 1
 RESTART_TICKS = 100    # a tick this far behind the last one (or tick 0) is a simulator reset
 
 
@@ -90,7 +97,8 @@ class JointStateNode(Node):
             depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics)
-        self.create_subscription(DriverState, bus.TOPIC_DRIVER_STATE, self._on_driver_state, 50)
+        self.create_subscription(DriverState, bus.TOPIC_DRIVER_STATE, self._on_driver_state,
+                                 DRIVER_STATE_DEPTH * len(self._joints))
         if self.get_parameter("publish_robot_description").value:
             path = pathlib.Path(self.get_parameter("urdf_path").value or description.urdf_path())
             if not path.is_file():

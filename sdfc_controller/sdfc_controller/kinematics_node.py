@@ -60,7 +60,9 @@ class KinematicsNode(Node):
         self._last_sent = 0.0
         self._pub_compute = self.create_publisher(Float64, "~/compute_time_us", 10)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(JointState, "/joint_states", self._on_joint_state, 50)
+        # the newest two /joint_states (KEEP_LAST): a backlog would be stale gravity (joint_state_node's
+        # DRIVER_STATE_DEPTH says what it did); lock-step has at most one grid tick's state in flight
+        self.create_subscription(JointState, "/joint_states", self._on_joint_state, 2)
         self.get_logger().info(f"M_k, G_k every {self._period} ticks from {path}")
 
     def _on_set_parameters(self, params) -> SetParametersResult:

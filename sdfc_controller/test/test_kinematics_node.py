@@ -58,7 +58,10 @@ def test_dynamics_equal_the_core_on_the_grid_only(rig):
     rng = random.Random(3)
     for i, q in enumerate(poses):
         k = 20 * (i + 1)
+        # the grid tick's state taken before the next ones come, as on the graph (the node keeps only
+        # the newest two: a burst of three before it runs would replace it, as it should in real time)
         pub.publish(joint_state(q, k * 1_000_000, rng))
+        rig.spin_until(lambda: len(got) >= i + 1, 5.0, f"dynamics of tick {k}")
         pub.publish(joint_state([0.1] * 7, (k + 10) * 1_000_000, rng))  # off the 20 ms grid: ignored
         pub.publish(joint_state([0.2] * 7, k * 1_000_000 + 500_000, rng))  # not on the 1 ms grid: ignored
         rig.spin_for(0.003)

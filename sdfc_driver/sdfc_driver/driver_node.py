@@ -259,7 +259,10 @@ class DriverNode(Node):
                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_plan_ack = self.create_publisher(PlanAck, plan.TOPIC_ACK, qos)
         self.create_subscription(Float64MultiArray, plan.TOPIC, self._on_plan, plan_qos)
-        self.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, qos)
+        # the newest M_k/G_k count (KEEP_LAST 2, not queue_depth: a backlog would be stale gravity); lock-step
+        # waits for each grid tick's dynamics, so one is in flight at a time
+        self.create_subscription(Dynamics, bus.TOPIC_DYNAMICS, self._on_dynamics_shm, QoSProfile(
+            depth=2, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST))
         self._last_state = None      # the newest driver_state, repeated while the sim holds (see _shm_loop)
         self._last_state_sent = 0.0
         self.harness_driver = None
