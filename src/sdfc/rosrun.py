@@ -108,6 +108,7 @@ class BusRecorder:
         self._win = None                     # on_driver_telemetry's staging window (see _stage)
         self._win_in = None
         self._win_base = 0
+        self.joint_last = [-1] * len(JOINTS)   # per joint: the newest tick its driver telemetry brought
         self.cond = threading.Condition()
 
     def _append(self, stream: str, tick: int, row, step: int = 1, notify: bool = True) -> None:
@@ -184,6 +185,10 @@ class BusRecorder:
         recs = rows[:, 1:1 + per_row * width].reshape(n, per_row, width)
         joints = recs[0, :, 0].astype(np.int64)
         ticks = rows[:, 0].astype(np.int64)
+        newest = int(ticks.max())
+        for j in joints:
+            if 0 <= j < len(JOINTS) and newest > self.joint_last[j]:
+                self.joint_last[j] = newest
         if per_row == len(JOINTS) and (joints == np.arange(len(JOINTS))).all():
             done_ticks, done = ticks, recs     # the bus layout: the whole arm in one row
         else:
@@ -260,6 +265,9 @@ class BusRecorder:
     def missing(self, tick: int) -> str:
         grid = tick - tick % bus.KINEMATICS_PERIOD_TICKS
         parts = [f"{s} at {self.last[s]}" for s in PER_TICK if self.last[s] < tick]
+        if self.last["driver_state"] < tick and max(self.joint_last) >= 0:   # whose driver telemetry is behind
+            parts.append("driver telemetry per joint at " + ", ".join(
+                f"{j} {t}" for j, t in zip(JOINTS, self.joint_last)))
         if self.last["dynamics"] < grid:
             parts.append(f"dynamics at {self.last['dynamics']} (want {grid})")
         return ", ".join(parts) or "nothing"

@@ -159,3 +159,14 @@ def test_sim_telemetry_batch_is_pack_batch_bit_for_bit():
         b.add(k, [0] * N, [0.0] * N, *[[0.0] * N] * 4)
     with pytest.raises(FrameError, match="full"):
         b.add(4, [0] * N, [0.0] * N, *[[0.0] * N] * 4)
+
+
+def test_a_stalled_recording_names_the_joint_whose_driver_telemetry_stopped():
+    """One driver's telemetry stops at tick 149 (the others go on to 299): the recorder's account
+    of what a wait is missing names each joint's newest tick, so the stalled stream is found."""
+    batches = [_batch(range(t, t + 50), [j]) for j in range(N) for t in range(0, 300, 50) if not (j == 2 and t >= 150)]
+    rec = _run(batches)
+    assert rec.last["driver_state"] == 149
+    text = rec.missing(300)
+    assert "driver_state at 149" in text
+    assert "driver telemetry per joint at J1 299, J2 299, J3 149, J4 299" in text, text
