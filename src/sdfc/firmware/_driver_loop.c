@@ -4,7 +4,9 @@
  * driver_node._shm_loop cost ~110 us of CPU per tick per process and had to take the GIL from the
  * node's executor thread on every tick (a SCHED_FIFO thread waiting for a lock a SCHED_OTHER
  * thread holds: priority inversion). Here the whole hot path runs in C in the calling thread with
- * the GIL released: wait for the sim's wake-up (sem_timedwait), read the frame under the seqlock,
+ * the GIL released: wait for the sim's wake-up (sem_timedwait), or in real time with frames published
+ * ahead sleep to the tick's start on this driver's own clock (clock_nanosleep to the header's
+ * release_ns, then straight to the next tick's), read the frame under the seqlock,
  * sample the trajectory plan, take M_k/G_k, run each joint's compiled firmware (_firmware.c),
  * write the duties under the seqlock, post ``done`` (lock-step), and append one output row per
  * tick to a ring that another thread drains (driver state, telemetry, lateness, faults).

@@ -18,9 +18,10 @@ Row layout (``DriverLoop.row_width`` = 6 + 11 n floats for n owned joints)::
      i_total_a, i_measured_a, duty, status, q_d_rad, qd_d_rad_s, qdd_d_rad_s) x n]
 
 ``flags``: ROW_POST (publish this tick's driver state), ROW_HOMED (homed on this tick),
-ROW_REALTIME (a real-time frame: lateness_ns is the wake-up against the tick's deadline,
-release_ns against the sim's stamp of the frame, written last before its publication, and
-work_ns from the wake-up to the written answer; all three 0 in lock-step).
+ROW_REALTIME (a real-time frame: lateness_ns is the wake-up against the tick's start, the
+frames' release_ns; release_ns against the later of that start and the sim's stamp of the frame,
+written last before its publication; and work_ns from the wake-up to the written answer; all
+three 0 in lock-step).
 """
 from __future__ import annotations
 
