@@ -574,7 +574,7 @@ class DriverNode(Node):
                     self.last_tick = int(seg[-1, 0])
                     slow = self._faulted or bool((tick_loop.status_columns(seg, len(idx)) & _FAULT_BIT).any())
                     for r in (range(len(seg)) if slow else np.flatnonzero(flags & tick_loop.ROW_POST)):
-                        row = next(tick_loop.rows(seg[r].tobytes(), width))
+                        row = tick_loop.row_at(seg, r)
                         if slow and (self._faulted or any(row.status(i) & _FAULT_BIT for i in range(len(idx)))):
                             self._track_faults(row.tick, row.driver_states(idx))
                         if row.flags & tick_loop.ROW_POST:   # published from here: one thread hop less

@@ -258,6 +258,23 @@ def test_lock_step_waits_for_the_dynamics_of_the_grid_tick(name):
     assert fw.dynamics_updates == 2 and fw.M_k == 21
 
 
+def _one_joint(j, **configure):
+    """(start posture, a compiled DriverLoop for joint j configured with ``configure``, its ToyJoint)."""
+    q0 = description.load_postures()["home"]
+    cfg = fw_config.load(description.JOINTS[j])
+    loop = CMOD.DriverLoop([kernel.make_firmware(cfg, kernel="compiled")], q0)
+    if configure:
+        loop.configure(**configure)
+    return q0, loop, ToyJoint(cfg, q0[j])
+
+
+def _attach_and_tick(name, loop, j, q0):
+    """Attach ``loop`` to harness ``name`` for joint j and start its tick thread: (driver, thread)."""
+    drv = wiring.HarnessDriver.attach(name, [j], timeout_s=5)
+    loop.attach(name, [j], 7, drv._slice_s, drv._instance)
+    return drv, _tick_thread(loop, q0, [])
+
+
 def test_real_time_rows_carry_the_wake_up_the_release_and_the_work(name):
     """Real time: each row says how late the loop woke against the tick's start (release_ns), how
     long after the sim's publication of the frame (its stamp, written last), and how long its tick
@@ -265,17 +282,9 @@ def test_real_time_rows_carry_the_wake_up_the_release_and_the_work(name):
     loop sleeps 400 us inside each tick (debug_delay_ns), so wake-up - release >= 300 us and
     work >= 400 us."""
     j = 1
-    q0 = description.load_postures()["home"]
-    cfg = fw_config.load(description.JOINTS[j])
-    loop = CMOD.DriverLoop([kernel.make_firmware(cfg, kernel="compiled")], q0)
-    loop.configure(debug_delay_ns=400_000)
-    toy = ToyJoint(cfg, q0[j])
-    events = []
+    q0, loop, toy = _one_joint(j, debug_delay_ns=400_000)
     with wiring.HarnessSim.create(name, n_joints=7, mode="realtime", expected=[j]) as sim:
-        drv = wiring.HarnessDriver.attach(name, [j], timeout_s=5)
-        loop.attach(name, [j], 7, drv._slice_s, drv._instance)
-
-        t = _tick_thread(loop, q0, events)
+        drv, t = _attach_and_tick(name, loop, j, q0)
         rows = []
         for k in range(60):
             t0 = time.monotonic_ns()
@@ -302,15 +311,9 @@ def test_frames_published_ahead_are_acted_on_at_the_ticks_start_not_before(name)
     that publishes late (2 ms after R_k): the loop, asleep to its predicted next tick, falls back
     to the sim's post and still answers every tick."""
     j = 2
-    q0 = description.load_postures()["home"]
-    cfg = fw_config.load(description.JOINTS[j])
-    loop = CMOD.DriverLoop([kernel.make_firmware(cfg, kernel="compiled")], q0)
-    toy = ToyJoint(cfg, q0[j])
-    events = []
+    q0, loop, toy = _one_joint(j)
     with wiring.HarnessSim.create(name, n_joints=7, mode="realtime", expected=[j]) as sim:
-        drv = wiring.HarnessDriver.attach(name, [j], timeout_s=5)
-        loop.attach(name, [j], 7, drv._slice_s, drv._instance)
-        t = _tick_thread(loop, q0, events)
+        drv, t = _attach_and_tick(name, loop, j, q0)
         rows, answered = [], 0
         for k in range(60):
             late_sim = k >= 40
@@ -361,6 +364,7 @@ def test_the_output_blocks_give_what_the_rows_give():
     assert a.shape == (173, width)
     assert tick_loop.telemetry_block(a, idx).tolist() == [r.telemetry_row(idx) for r in ref]
     assert tick_loop.status_columns(a, len(idx)).tolist() == [[r.status(i) for i in range(len(idx))] for r in ref]
+    assert all(tick_loop.row_at(a, i) == r for i, r in enumerate(ref))
 
     n_rows = 50
     batches = tick_loop.TelemetryBatches(n_rows)

@@ -28,6 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterator, Sequence
 
+import numpy as np
+
 from sdfc import bus
 from sdfc.errors import ConfigError
 from sdfc.plan import trajectory_to_floats
@@ -133,8 +135,6 @@ class Row:
 
 def block(buf: bytes, width: int):
     """The rows of one ``DriverLoop.drain`` result as an (n, width) float64 array (a view, no copy)."""
-    import numpy as np
-
     return np.frombuffer(buf, dtype=np.float64).reshape(-1, width)
 
 
@@ -146,8 +146,6 @@ def status_columns(a, n_joints: int):
 def telemetry_block(a, joint_indices: Sequence[int]):
     """:meth:`Row.telemetry_row` of every row of an (n, width) block, as an (n, 1 + 12 m) array
     (the same doubles: the loop writes each status word as an exact integer)."""
-    import numpy as np
-
     m = len(joint_indices)
     out = np.empty((a.shape[0], 1 + 12 * m))
     out[:, 0] = a[:, 0]
@@ -162,9 +160,6 @@ class TelemetryBatches:
     (:func:`sdfc.bus.pack_batch_block`): the batches the Python loop sends, row for row."""
 
     def __init__(self, n_rows: int):
-        import numpy as np
-
-        self._np = np
         self.n_rows = n_rows
         self._blocks: list = []
         self._count = 0
@@ -177,7 +172,7 @@ class TelemetryBatches:
         self._count += len(block)
         out = []
         if self._count >= self.n_rows:
-            rows = self._np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+            rows = np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
             n_full = len(rows) // self.n_rows * self.n_rows
             out = [bus.pack_batch_block(rows[b:b + self.n_rows]) for b in range(0, n_full, self.n_rows)]
             rest = rows[n_full:]
@@ -189,9 +184,15 @@ class TelemetryBatches:
         """The rows so far as one packed batch (None when there are none)."""
         if not self._count:
             return None
-        rows = self._np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+        rows = np.concatenate(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
         self._blocks, self._count = [], 0
         return bus.pack_batch_block(rows)
+
+
+def row_at(a, r: int) -> Row:
+    """Row ``r`` of a :func:`block` as a :class:`Row` (as :func:`rows` gives it)."""
+    v = memoryview(a[r]).cast("B").cast("d")
+    return Row(int(v[0]), int(v[1]), int(v[2]), int(v[3]), int(v[4]), int(v[5]), v[ROW_FIXED:])
 
 
 def rows(buf: bytes, width: int) -> Iterator[Row]:
