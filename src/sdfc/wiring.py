@@ -1276,13 +1276,19 @@ class HarnessDriver:
             self._done.release()
 
     def sim_counters(self) -> list[dict]:
-        """The sim's timing-fault counters of this driver's joints (for /diagnostics)."""
-        if not self._connected:
+        """The sim's timing-fault counters of this driver's joints (for /diagnostics). The one call
+        another thread may make while the tick thread uses the harness (a driver node's
+        /diagnostics timer): a harness closed meanwhile (its views released) gives []."""
+        m = self._m
+        if not self._connected or m is None:
             return []
-        u = self._m.u
-        return [dict(joint=JOINTS[j], safe=bool(u[(sim_record(j) + S_SAFE) // 4]),
-                     **{c: u[(sim_record(j) + S_COUNTERS) // 4 + k] for k, c in enumerate(COUNTERS)})
-                for j in self._idx]
+        try:
+            u = m.u
+            return [dict(joint=JOINTS[j], safe=bool(u[(sim_record(j) + S_SAFE) // 4]),
+                         **{c: u[(sim_record(j) + S_COUNTERS) // 4 + k] for k, c in enumerate(COUNTERS)})
+                    for j in self._idx]
+        except ValueError:              # "operation forbidden on released memoryview object"
+            return []
 
 
 # --- real-time helpers ------------------------------------------------------------------------------

@@ -532,6 +532,19 @@ def test_lateness_stats_percentiles_and_counts():
         wiring.LatenessStats(late_us=2000, missed_us=1000)
 
 
+def test_sim_counters_from_another_thread_survive_a_close_meanwhile(name):
+    """A driver node's /diagnostics timer reads sim_counters while its tick thread may close the
+    harness (shutdown): a closed harness gives [], never a released-memoryview error."""
+    with wiring.HarnessSim.create(name, n_joints=2, mode="realtime"):
+        drv = wiring.HarnessDriver.attach(name, ["J1"], timeout_s=2)
+        assert [c["joint"] for c in drv.sim_counters()] == ["J1"]
+        m = drv._m
+        m.close()                      # the views released under a reader that still holds them
+        assert drv.sim_counters() == []
+        drv._m, drv._connected = None, False
+        assert drv.sim_counters() == []
+
+
 def test_lateness_stats_record_many_equals_recording_one_by_one():
     import random
 
