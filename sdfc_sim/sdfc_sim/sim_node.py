@@ -9,7 +9,9 @@ The motors' wires (parameter ``wiring``, read-only):
   1 kHz loop, SCHED_FIFO where granted). On DDS, at controller rates: ``/clock`` every
   ``clock_every_ticks``, ``/sdfc/sim/telemetry`` (batches of ``[tick, (hall_code, current_a) x 7,
   (q, qd, i_motor, tau_motor_joint) x 7]`` rows every ``telemetry_batch_ticks``, for recorders
-  and evaluation), ``/sdfc/sim/ground_truth`` every ``ground_truth_every_ticks``.
+  and evaluation), ``/sdfc/sim/ground_truth`` every ``ground_truth_every_ticks``: these three
+  from the process ``sdfc_sim.dds_publisher`` starts (node ``<name>_publisher``), fed through a
+  pipe, so that no publish holds the GIL the tick thread needs (that module says why).
 * ``dds``: the wires as topics, one message per tick each way (slow: for inspection with
   ``ros2 topic echo``): per tick ``/clock``, ``/sdfc/bus/sensor_frames``
   (``[tick, (hall_code, current_a) x 7]``) and ``/sdfc/sim/ground_truth``; subscribes
@@ -54,14 +56,12 @@ import threading
 import time
 
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sdfc_msgs.msg import GroundTruth
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
@@ -76,14 +76,13 @@ from sdfc.errors import ConfigError, DescriptionError, FrameError, SdfcError, Wi
 from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import (ROS_NODE_KEY, default_config_path, file_info, overridden_flat,
                                read_overrides)
+from sdfc_sim.dds_publisher import CLOCK_QOS, TRUTH_QOS, PublisherProcess, time_of_tick
 
 NS_PER_TICK = 1_000_000
 N = len(JOINTS)
 MODES = ("lockstep", "realtime")
 WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/sim/telemetry"
-TELEMETRY_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STALL_LOG_NS = 20_000_000   # real time: a tick loop waking this late [ns] writes a WARN line (one a second at most)
 MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
 _P = ParameterType
@@ -213,11 +212,6 @@ def plant_descriptor(name: str, value, schema: dict) -> ParameterDescriptor:
     return _desc(_P.PARAMETER_DOUBLE, text, True, lo, hi)
 
 
-def _time_of_tick(tick: int) -> Time:
-    ns = tick * NS_PER_TICK
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def _layout(kind: str) -> MultiArrayLayout:
     return MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=size, stride=stride)
                                  for label, size, stride in bus.layout_dims(kind, N)], data_offset=1)
@@ -284,8 +278,7 @@ class SimNode(Node):
         self._diag_last = (time.monotonic(), 0)
         self._layout_frames = _layout("sensor_frames")
 
-        self._pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
-        self._pub_truth = self.create_publisher(GroundTruth, bus.TOPIC_GROUND_TRUTH, 10)
+        self._publisher = None    # wiring shm: the process that publishes /clock, ground truth, telemetry
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
@@ -297,6 +290,8 @@ class SimNode(Node):
         self.lateness = wiring.LatenessStats()     # real time: the tick thread's wake-up against its deadline
         self.tick_work = wiring.LatenessStats()    # its wake-up to the next frames published (duties, step, frames)
         if self.wiring == "dds":
+            self._pub_clock = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
+            self._pub_truth = self.create_publisher(GroundTruth, bus.TOPIC_GROUND_TRUTH, TRUTH_QOS)
             self._pub_frames = self.create_publisher(Float64MultiArray, bus.TOPIC_SENSOR_FRAMES, 10)
             self.create_subscription(Float64MultiArray, bus.TOPIC_DUTY, self._on_duty, 50)
             self._publish_tick()
@@ -325,8 +320,11 @@ class SimNode(Node):
         sys.setswitchinterval(1e-4)   # the tick thread gets the GIL within 0.1 ms of its wake-up, not 5 ms
         self.harness = wiring.HarnessSim.create(g("wiring_name") or None, mode=mode, hold_ticks=g("hold_ticks"),
                                                 driver_timeout_ms=g("driver_timeout_ms"))
-        # transient local: a recorder or orchestrator that matches late still gets the last batches
-        self._pub_telemetry = self.create_publisher(Float64MultiArray, TOPIC_TELEMETRY, TELEMETRY_QOS)
+        # /clock, ground truth and telemetry from a process of its own (sdfc_sim.dds_publisher says why)
+        self._publisher = PublisherProcess(
+            self.get_name(), self.get_namespace(), self.context.get_domain_id(),
+            {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
+             "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY)})
         self._clock_every = g("clock_every_ticks")
         self._batch_ticks = g("telemetry_batch_ticks")
         self._truth_every = g("ground_truth_every_ticks")
@@ -335,6 +333,7 @@ class SimNode(Node):
         self._last_row_tick = -1
         # drained by a plain thread, not the executor (sdfc.outbox says why)
         self._outbox_guard = Outbox(self._drain_outbox, "sim_outbox", on_error=self._outbox_failed)
+        self._publisher_lost = False
         self._reset_request = False
         self._timing_reported = (0, 0, 0)
         self._first_tick_wall = None     # wall time [s, monotonic] of the first step, and its tick
@@ -406,18 +405,18 @@ class SimNode(Node):
         print(f"sim_node: publishing from the tick thread failed: {type(exc).__name__}: {exc}", file=sys.stderr)
 
     def _drain_outbox(self) -> None:
-        """Outbox thread: publish what the tick thread queued (never the other way round)."""
+        """Outbox thread: hand what the tick thread queued to the publisher process (never the
+        other way round); log lines from here."""
         box = self._outbox
         while box:
             kind, payload = box.popleft()
-            if not self.context.ok():      # shut down (a signal): nothing can be published any more
+            if kind in ("clock", "telemetry", "truth"):
+                if not self._publisher.send(kind, payload) and not self._publisher_lost:
+                    self._publisher_lost = True
+                    self.get_logger().error(f"the publisher process {self._publisher.node_name} ended: /clock, "
+                                            "ground truth and sim telemetry are no longer published")
+            elif not self.context.ok():      # shut down (a signal): nothing can be logged through it any more
                 continue
-            if kind == "clock":
-                self._pub_clock.publish(ClockMsg(clock=_time_of_tick(payload)))
-            elif kind == "telemetry":
-                self._pub_telemetry.publish(Float64MultiArray(data=payload))   # SimTelemetryBatch.take()
-            elif kind == "truth":
-                self._pub_truth.publish(bus_messages.msg_of_array("ground_truth", payload, GroundTruth))
             elif kind == "log":
                 self.get_logger().info(payload)
             elif kind == "warn":
@@ -644,7 +643,7 @@ class SimNode(Node):
     def _publish_tick(self) -> None:
         """/clock and sensor_frames of the current tick (and ground truth on its grid)."""
         k = self.plant.tick
-        self._pub_clock.publish(ClockMsg(clock=_time_of_tick(k)))
+        self._pub_clock.publish(ClockMsg(clock=time_of_tick(k)))
         frames = self.plant.sensor_frames()
         self._pub_frames.publish(Float64MultiArray(layout=self._layout_frames, data=bus.pack_sensor_frames(
             k, [f.hall_code for f in frames], [f.current_a for f in frames])))
@@ -824,7 +823,7 @@ class SimNode(Node):
         st = DiagnosticStatus(level=level, name="sdfc_sim: sim_node", message=msg, hardware_id="sdfc_sim",
                               values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])
         # stamped with the plant's tick (sim time) from the plant itself: this node never subscribes /clock
-        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=_time_of_tick(k)), status=[st]))
+        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=time_of_tick(k)), status=[st]))
 
     def _log_timing_totals(self) -> None:
         """At exit, the run's timing-fault totals (ticks) per kind and the joints they hit: the one line
@@ -862,6 +861,8 @@ class SimNode(Node):
             self._rt_thread.join(timeout=2.0)
         if getattr(self, "_outbox_guard", None) is not None:
             self._outbox_guard.stop()
+        if self._publisher is not None:   # (after the outbox: it publishes what was queued, then ends)
+            self._publisher.close()
         if self.wiring == "shm":
             self._log_timing_totals()
             self.harness.close()

@@ -289,6 +289,37 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
     assert "use_sim_time is true" not in out, out
 
 
+def test_shm_publishes_clock_and_truth_from_its_publisher_process_under_remapped_names(rig):
+    """wiring shm: /clock, ground truth and telemetry come from the node ``<name>_publisher``
+    (sdfc_sim.dds_publisher), on the names sim_node resolved with its remappings; the process
+    ends with sim_node."""
+    name = f"t_simpub_{os.getpid()}"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(PKG_DIR), str(SRC_DIR), env.get("PYTHONPATH", "")])
+    proc = subprocess.Popen([sys.executable, "-m", "sdfc_sim.sim_node", "--ros-args", "-r", "__node:=arm_sim",
+                             "-r", "/clock:=/arm/clock", "-p", f"wiring_name:={name}", "-p", "mode:=realtime",
+                             "-p", "realtime_priority:=0", "-p", "realtime_start_wait_s:=0.0"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    clocks, truths = [], []
+    rig.probe.create_subscription(Clock, "/arm/clock", clocks.append, 10)
+    rig.probe.create_subscription(GroundTruth, bus.TOPIC_GROUND_TRUTH, truths.append, 10)
+    try:
+        rig.spin_until(lambda: len(clocks) >= 3 and len(truths) >= 3, 60.0, "/arm/clock and ground truth")
+        pubs = rig.probe.get_publishers_info_by_topic("/arm/clock")
+        assert [(p.node_name, p.node_namespace) for p in pubs] == [("arm_sim_publisher", "/")]
+        assert rig.probe.count_publishers("/clock") == 0
+        ticks = [c.clock.sec * 1000 + c.clock.nanosec // 1_000_000 for c in clocks]
+        assert ticks == sorted(ticks) and ticks[-1] > ticks[0]
+        children = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "sdfc_sim.dds_publisher"],
+                                  capture_output=True, text=True).stdout.split()
+        assert len(children) == 1, children
+    finally:
+        code, out = stop_sim(proc)
+    assert code == 0, out
+    assert "publisher process" not in out, out      # it did not end before sim_node
+    assert not os.path.exists(f"/proc/{children[0]}"), "the publisher process outlived sim_node"
+
+
 def test_sim_node_on_sim_time_says_it_does_not_need_it(rig):
     """use_sim_time true on the clock's own node: one WARN line at start-up (its stamps are its ticks)."""
     proc = start_sim("wiring:=dds", "use_sim_time:=true")
