@@ -67,7 +67,7 @@ from sdfc_msgs.msg import GroundTruth
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import SetBool, Trigger
 
-from sdfc import bus, bus_messages, wiring
+from sdfc import bus, bus_messages, cpu_latency, wiring
 from sdfc.outbox import Outbox
 from sdfc.description import JOINTS, read_yaml
 from sdfc.process_guard import (bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down,
@@ -146,6 +146,11 @@ NODE_PARAMETERS = {
                             "1000 = one tick: the drivers act when the frames are published [us]", True, 100, 1000),
     "realtime_priority": _desc(_P.PARAMETER_INTEGER, "realtime: SCHED_FIFO priority asked for the 1 kHz loop "
                                "(0 = the default scheduler); the start-up line says what was granted", True, 0, 99),
+    "cpu_latency_us": _desc(_P.PARAMETER_INTEGER, "realtime, wiring: shm: while the tick loop runs, ask the kernel "
+                            "(PM QoS, /dev/cpu_dma_latency) for CPU idle states that wake within this long: 0 keeps "
+                            "idle CPUs polling, so a tick never waits for a halted CPU (sdfc.cpu_latency has the "
+                            "figures; costs power); -1 = leave the OS's idle states; the start-up line says what was "
+                            "granted [us]", True, -1, 10_000_000),
     "fault.hall_glitch_rate_hz": _desc(_P.PARAMETER_DOUBLE_ARRAY, "per joint: random Hall bit flips per second "
                                        "(0 = off), 7 values in [0, 1000] Hz"),
     "fault.hall_stuck_line": _desc(_P.PARAMETER_INTEGER_ARRAY, "per joint: Hall line stuck (0=A, 1=B, 2=C; "
@@ -279,6 +284,7 @@ class SimNode(Node):
         self._layout_frames = _layout("sensor_frames")
 
         self._publisher = None    # wiring shm: the process that publishes /clock, ground truth, telemetry
+        self._cpu_latency = None  # real time: the PM QoS request held while the tick loop runs
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
@@ -530,6 +536,9 @@ class SimNode(Node):
         prio = self.get_parameter("realtime_priority").value
         self.sched = wiring.try_realtime(prio) if prio else "default scheduler (realtime_priority 0)"
         self.sched += self._boost_helpers(prio)
+        self._cpu_latency = cpu_latency.request(self.get_parameter("cpu_latency_us").value)
+        if self._cpu_latency is not None:
+            self.sched += "; " + self._cpu_latency.line
         self._outbox.append(("log", f"real-time tick loop: {self.sched}"))
         self._outbox_guard.trigger()
         self._wait_for_drivers(self.get_parameter("realtime_start_wait_s").value)
@@ -863,6 +872,8 @@ class SimNode(Node):
             self._outbox_guard.stop()
         if self._publisher is not None:   # (after the outbox: it publishes what was queued, then ends)
             self._publisher.close()
+        if self._cpu_latency is not None:
+            self._cpu_latency.close()
         if self.wiring == "shm":
             self._log_timing_totals()
             self.harness.close()

@@ -277,6 +277,7 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
         assert float(values["tick_lateness_max_us"]) >= float(values["tick_lateness_p99_us"]) >= 0
         assert float(values["tick_work_max_us"]) >= float(values["tick_work_p99_us"]) >= float(values["tick_work_p50_us"]) > 0
         assert values["scheduler"].startswith("default scheduler")
+        assert re.search(r"; CPU idle (exit latency <= 0 us held|latency unchanged \()", values["scheduler"])
         last = diags[-1]                 # stamped with the plant's tick (sim time), not the wall clock
         stamp_ms = last.header.stamp.sec * 1000 + last.header.stamp.nanosec / 1e6
         assert stamp_ms == int(_diag_values([last])[0]["tick"]), stamp_ms
