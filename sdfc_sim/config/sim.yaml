@@ -27,7 +27,7 @@ sim_node:
     realtime_start_wait_s: 10.0  # realtime: wait up to 10 s for every joint's driver before the first tick (0 = start at once)
     realtime_priority: 50     # realtime: SCHED_FIFO priority asked for the tick loop (0 = don't ask)
     cpu_latency_us: 0         # realtime: PM QoS request while the tick loop runs: idle CPUs wake within 0 us (poll; -1 = leave the OS's idle states)
-    duty_window_us: 300       # realtime: the sim takes the drivers' duties 300 us after their tick starts and publishes the next frames ahead; each driver ticks on its own clock (1000: the drivers act on publication)
+    duty_window_us: 500       # realtime: the sim takes the drivers' duties 500 us after their tick starts and publishes the next frames ahead; each driver ticks on its own clock (1000: the drivers act on publication)
     helper_priority: 1        # SCHED_FIFO priority of the node's other Python threads while the tick loop has realtime_priority (0 = leave them)
     # fault injection (all off; may be changed at run time with `ros2 param set`)
     fault:

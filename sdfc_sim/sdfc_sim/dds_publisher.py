@@ -1,12 +1,13 @@
-"""sim_node's publisher process: /clock, /sdfc/sim/ground_truth and /sdfc/sim/telemetry go out
-from a process of their own, fed through a pipe by sim_node's outbox thread.
+"""sim_node's publisher process: /clock, /sdfc/sim/ground_truth, /sdfc/sim/telemetry and sim_node's
+/diagnostics go out from a process of their own, fed through a pipe by sim_node.
 
 Why a process. rclpy's ``publish`` holds the GIL for the whole call: the message's conversion and
 the middleware's write, 0.2-0.3 ms a message on this kind of machine, and now and then a write
 that blocked for about 340 ms. sim_node's 1 kHz tick thread is Python, so a wake-up that fell into
 a publish of its own process waited for it: with the default rates (220 publishes a second) the
 tick thread woke p99 139-185 us late, with a tenth of them 81-109 us (interleaved 15 s real-time
-runs, seven per-joint drivers), and the 340 ms blocks stalled the arm. Writing a record to a pipe
+runs, seven per-joint drivers), and the 340 ms blocks stalled the arm (a 180 ms stall came back
+once while the 1 Hz /diagnostics were still published in-process). Writing a record to a pipe
 holds the GIL for microseconds (``os.write`` releases it), so the tick thread's interpreter no
 longer waits for DDS. This is the paper's bridge between the real-time and the non-real-time side
 (section 5.3), on one machine.
@@ -18,8 +19,9 @@ what was written, or with its parent (``die_with_supervisor``).
 
 Records on stdin, native byte order: ``<kind: u8><n: u32><payload: n bytes>``; ``CLOCK``: one
 int64 tick, ``TRUTH``: :func:`sdfc.bus.pack_ground_truth`'s float64 array, ``TELEMETRY``: a
-:class:`sdfc.bus.SimTelemetryBatch` block (float64). A record it cannot read ends the process with
-an error line naming it (exit 1).
+:class:`sdfc.bus.SimTelemetryBatch` block (float64), ``DIAGNOSTICS``: a serialized
+diagnostic_msgs/DiagnosticArray (``rclpy.serialization.serialize_message``, published as it is). A
+record it cannot read ends the process with an error line naming it (exit 1).
 """
 from __future__ import annotations
 
@@ -35,6 +37,7 @@ import threading
 
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -45,8 +48,8 @@ from std_msgs.msg import Float64MultiArray
 from sdfc import bus_messages
 from sdfc.process_guard import ENV_SUPERVISOR, die_with_supervisor
 
-CLOCK, TRUTH, TELEMETRY = 1, 2, 3
-KINDS = {"clock": CLOCK, "truth": TRUTH, "telemetry": TELEMETRY}
+CLOCK, TRUTH, TELEMETRY, DIAGNOSTICS = 1, 2, 3, 4
+KINDS = {"clock": CLOCK, "truth": TRUTH, "telemetry": TELEMETRY, "diagnostics": DIAGNOSTICS}
 NS_PER_TICK = 1_000_000
 _HEAD = struct.Struct("=BI")
 _TICK = struct.Struct("=q")
@@ -55,6 +58,7 @@ MAX_RECORD_BYTES = 1 << 24    # a longer record is a broken stream
 F_SETPIPE_SZ = getattr(fcntl, "F_SETPIPE_SZ", 1031)
 CLOCK_QOS = 10
 TRUTH_QOS = 10
+DIAGNOSTICS_QOS = 10
 # transient local: a recorder or orchestrator that matches late still gets the last batches
 TELEMETRY_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -67,11 +71,13 @@ def time_of_tick(tick: int) -> Time:
 
 
 def encode(kind: str, payload) -> bytes:
-    """One record: ``kind`` 'clock' (payload: the tick, int) or 'truth' / 'telemetry' (a float64
-    sequence; an ``array('d')`` is not copied)."""
+    """One record: ``kind`` 'clock' (payload: the tick, int), 'truth' / 'telemetry' (a float64
+    sequence; an ``array('d')`` is not copied) or 'diagnostics' (a serialized message, bytes)."""
     code = KINDS[kind]
     if code == CLOCK:
         body = _TICK.pack(int(payload))
+    elif code == DIAGNOSTICS:
+        body = bytes(payload)
     else:
         body = payload.tobytes() if isinstance(payload, array.array) else array.array("d", payload).tobytes()
     return _HEAD.pack(code, len(body)) + body
@@ -84,6 +90,7 @@ class PublisherProcess:
     def __init__(self, node_name: str, namespace: str, domain_id: int, topics: dict[str, str]):
         cmd = [sys.executable, "-m", "sdfc_sim.dds_publisher",
                "--clock", topics["clock"], "--truth", topics["truth"], "--telemetry", topics["telemetry"],
+               "--diagnostics", topics["diagnostics"],
                "--ros-args", "-r", f"__node:={node_name}_publisher", "-r", f"__ns:={namespace or '/'}"]
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
         env.pop(ENV_SUPERVISOR, None)
@@ -117,7 +124,7 @@ class PublisherProcess:
             except (BrokenPipeError, OSError):
                 self.broken = True
                 return False
-        self.records += 1
+            self.records += 1
         return True
 
     def close(self, timeout_s: float = 3.0) -> int | None:
@@ -157,9 +164,9 @@ def read_records(stream):
         if head is None:
             return
         code, n = _HEAD.unpack(head)
-        if code not in (CLOCK, TRUTH, TELEMETRY):
+        if code not in (CLOCK, TRUTH, TELEMETRY, DIAGNOSTICS):
             raise ValueError(f"record {count}: unknown kind {code}")
-        if n > MAX_RECORD_BYTES or (code == CLOCK and n != _TICK.size) or n % 8:
+        if n > MAX_RECORD_BYTES or (code == CLOCK and n != _TICK.size) or (code in (TRUTH, TELEMETRY) and n % 8):
             raise ValueError(f"record {count}: kind {code} with {n} bytes")
         body = _read_exactly(stream, n)
         if body is None:
@@ -177,6 +184,7 @@ def main(argv=None) -> int:
     ap.add_argument("--clock", required=True, help="resolved /clock topic")
     ap.add_argument("--truth", required=True, help="resolved ground-truth topic")
     ap.add_argument("--telemetry", required=True, help="resolved sim telemetry topic")
+    ap.add_argument("--diagnostics", required=True, help="resolved /diagnostics topic")
     args = ap.parse_args(ours)
     rclpy.init(args=["dds_publisher"] + argv[len(ours):], signal_handler_options=SignalHandlerOptions.NO)
     code = 0
@@ -185,11 +193,14 @@ def main(argv=None) -> int:
         pub_clock = node.create_publisher(ClockMsg, args.clock, CLOCK_QOS)
         pub_truth = node.create_publisher(GroundTruth, args.truth, TRUTH_QOS)
         pub_telemetry = node.create_publisher(Float64MultiArray, args.telemetry, TELEMETRY_QOS)
+        pub_diag = node.create_publisher(DiagnosticArray, args.diagnostics, DIAGNOSTICS_QOS)
         for code_, body in read_records(sys.stdin.buffer):
             if not rclpy.ok():
                 break
             if code_ == CLOCK:
                 pub_clock.publish(ClockMsg(clock=time_of_tick(_TICK.unpack(body)[0])))
+            elif code_ == DIAGNOSTICS:
+                pub_diag.publish(body)      # serialized by sim_node: published as it is
             else:
                 data = array.array("d")
                 data.frombytes(body)

@@ -18,7 +18,7 @@ The motors' wires (parameter ``wiring``, read-only):
   ``/sdfc/bus/duty`` (``[tick, (joint_index, duty) x n]``, a driver node sends only its own
   joints: records are collected until all 7 are there for tick k).
 
-Always ``/diagnostics`` (1 Hz, wall time).
+Always ``/diagnostics`` (1 Hz, wall time; ``shm``: serialized here, published by the publisher process).
 
 Modes (parameter ``mode``, read-only):
 
@@ -62,6 +62,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sdfc_msgs.msg import GroundTruth
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
@@ -285,7 +286,7 @@ class SimNode(Node):
 
         self._publisher = None    # wiring shm: the process that publishes /clock, ground truth, telemetry
         self._cpu_latency = None  # real time: the PM QoS request held while the tick loop runs
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._pub_diag = None if self.wiring == "shm" else self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/pause", self._on_pause)
         steady = Clock(clock_type=ClockType.STEADY_TIME)   # wall timers, never sim time
@@ -330,7 +331,8 @@ class SimNode(Node):
         self._publisher = PublisherProcess(
             self.get_name(), self.get_namespace(), self.context.get_domain_id(),
             {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
-             "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY)})
+             "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY),
+             "diagnostics": self.resolve_topic_name("/diagnostics")})
         self._clock_every = g("clock_every_ticks")
         self._batch_ticks = g("telemetry_batch_ticks")
         self._truth_every = g("ground_truth_every_ticks")
@@ -832,7 +834,18 @@ class SimNode(Node):
         st = DiagnosticStatus(level=level, name="sdfc_sim: sim_node", message=msg, hardware_id="sdfc_sim",
                               values=[KeyValue(key=key, value=str(v)) for key, v in values.items()])
         # stamped with the plant's tick (sim time) from the plant itself: this node never subscribes /clock
-        self._pub_diag.publish(DiagnosticArray(header=Header(stamp=time_of_tick(k)), status=[st]))
+        msg = DiagnosticArray(header=Header(stamp=time_of_tick(k)), status=[st])
+        if self._publisher is not None:   # wiring shm: from the publisher process (never a publish here)
+            if not self._publisher.send("diagnostics", serialize_message(msg)):
+                self._pub_diag_fallback(msg)
+        else:
+            self._pub_diag.publish(msg)
+
+    def _pub_diag_fallback(self, msg) -> None:
+        """/diagnostics from here once the publisher process is gone (what went wrong stays visible)."""
+        if self._pub_diag is None:
+            self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._pub_diag.publish(msg)
 
     def _log_timing_totals(self) -> None:
         """At exit, the run's timing-fault totals (ticks) per kind and the joints they hit: the one line

@@ -291,7 +291,7 @@ def test_shm_realtime_without_drivers_holds_every_joint_in_the_safe_state_and_co
 
 
 def test_shm_publishes_clock_and_truth_from_its_publisher_process_under_remapped_names(rig):
-    """wiring shm: /clock, ground truth and telemetry come from the node ``<name>_publisher``
+    """wiring shm: /clock, ground truth, telemetry and /diagnostics come from the node ``<name>_publisher``
     (sdfc_sim.dds_publisher), on the names sim_node resolved with its remappings; the process
     ends with sim_node."""
     name = f"t_simpub_{os.getpid()}"
@@ -309,6 +309,10 @@ def test_shm_publishes_clock_and_truth_from_its_publisher_process_under_remapped
         pubs = rig.probe.get_publishers_info_by_topic("/arm/clock")
         assert [(p.node_name, p.node_namespace) for p in pubs] == [("arm_sim_publisher", "/")]
         assert rig.probe.count_publishers("/clock") == 0
+        def diag_publishers():
+            return [(p.node_name, p.node_namespace) for p in rig.probe.get_publishers_info_by_topic("/diagnostics")]
+        rig.spin_until(lambda: ("arm_sim_publisher", "/") in diag_publishers(), 10.0, "its /diagnostics publisher")
+        assert ("arm_sim", "/") not in diag_publishers()
         ticks = [c.clock.sec * 1000 + c.clock.nanosec // 1_000_000 for c in clocks]
         assert ticks == sorted(ticks) and ticks[-1] > ticks[0]
         children = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "sdfc_sim.dds_publisher"],
