@@ -14,8 +14,11 @@ longer waits for DDS. This is the paper's bridge between the real-time and the n
 
 The node is ``<sim_node's name>_publisher`` in sim_node's namespace; sim_node passes the topic
 names it resolved (after its remappings), the QoS is :data:`QOS`. It publishes nothing of its own
-and has no parameters. It ends when the pipe closes (sim_node finished or died) after publishing
-what was written, or with its parent (``die_with_supervisor``).
+and has no parameters. Once its publishers exist it writes ``ready`` to its stdout (a pipe to
+sim_node, which waits for it before the first tick: messages published before a subscriber has
+matched are lost to it, so the publishers must be there before tick 0, as they were when sim_node
+published itself). It ends when the pipe closes (sim_node finished or died) after publishing what
+was written, or with its parent (``die_with_supervisor``).
 
 Records on stdin, native byte order: ``<kind: u8><n: u32><payload: n bytes>``; ``CLOCK``: one
 int64 tick, ``TRUTH``: :func:`sdfc.bus.pack_ground_truth`'s float64 array, ``TELEMETRY``: a
@@ -29,11 +32,13 @@ import argparse
 import array
 import fcntl
 import os
+import select
 import signal
 import struct
 import subprocess
 import sys
 import threading
+import time
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -97,7 +102,8 @@ class PublisherProcess:
         if threading.current_thread() is threading.main_thread():   # (the parent-death signal follows the thread)
             env[ENV_SUPERVISOR] = str(os.getpid())
         self.node_name = f"{node_name}_publisher"
-        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, env=env, bufsize=0)
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, bufsize=0)
+        self.ready = False
         self._fd = self._proc.stdin.fileno()
         try:
             fcntl.fcntl(self._fd, F_SETPIPE_SZ, PIPE_BYTES)
@@ -110,6 +116,28 @@ class PublisherProcess:
     @property
     def pid(self) -> int:
         return self._proc.pid
+
+    def wait_ready(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` [s] for the child's ``ready`` line (its publishers exist); True
+        once it came, False after the wait or when the child ended first."""
+        if self.ready:
+            return True
+        if self.broken:
+            return False
+        fd = self._proc.stdout.fileno()
+        end = time.monotonic() + timeout_s
+        buf = b""
+        while b"\n" not in buf:
+            left = end - time.monotonic()
+            if left <= 0 or not select.select([fd], [], [], left)[0]:
+                return False
+            chunk = os.read(fd, 64)
+            if not chunk:            # ended before it was ready: nothing will be published
+                self.broken = True
+                return False
+            buf += chunk
+        self.ready = buf.startswith(b"ready")
+        return self.ready
 
     def send(self, kind: str, payload) -> bool:
         """Write one record; False (and nothing written from then on) once the child is gone."""
@@ -194,6 +222,8 @@ def main(argv=None) -> int:
         pub_truth = node.create_publisher(GroundTruth, args.truth, TRUTH_QOS)
         pub_telemetry = node.create_publisher(Float64MultiArray, args.telemetry, TELEMETRY_QOS)
         pub_diag = node.create_publisher(DiagnosticArray, args.diagnostics, DIAGNOSTICS_QOS)
+        sys.stdout.write("ready\n")     # (sim_node waits for it before its first tick)
+        sys.stdout.flush()
         for code_, body in read_records(sys.stdin.buffer):
             if not rclpy.ok():
                 break

@@ -84,6 +84,7 @@ N = len(JOINTS)
 MODES = ("lockstep", "realtime")
 WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/sim/telemetry"
+PUBLISHER_READY_S = 30.0  # wiring shm: the tick loop waits this long at most for the publisher process [s]
 STALL_LOG_NS = 20_000_000   # real time: a tick loop waking this late [ns] writes a WARN line (one a second at most)
 MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
 _P = ParameterType
@@ -236,6 +237,13 @@ class SimNode(Node):
         self.wiring = self.get_parameter("wiring").value
         if self.wiring not in WIRINGS:
             raise ConfigError(f"parameter wiring: must be one of {WIRINGS}, got {self.wiring!r}")
+        self._publisher = None    # wiring shm: the process that publishes /clock, ground truth, telemetry
+        if self.wiring == "shm":  # started first: it comes up while the plant loads (sdfc_sim.dds_publisher)
+            self._publisher = PublisherProcess(
+                self.get_name(), self.get_namespace(), self.context.get_domain_id(),
+                {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
+                 "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY),
+                 "diagnostics": self.resolve_topic_name("/diagnostics")})
         self._cv = threading.Condition(self._lock)      # shm: hold_at_tick, pause, reset wake the tick thread
         base = PlantParams.load()
         schema = PlantParams.schema()
@@ -284,7 +292,6 @@ class SimNode(Node):
         self._diag_last = (time.monotonic(), 0)
         self._layout_frames = _layout("sensor_frames")
 
-        self._publisher = None    # wiring shm: the process that publishes /clock, ground truth, telemetry
         self._cpu_latency = None  # real time: the PM QoS request held while the tick loop runs
         self._pub_diag = None if self.wiring == "shm" else self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -327,12 +334,6 @@ class SimNode(Node):
         sys.setswitchinterval(1e-4)   # the tick thread gets the GIL within 0.1 ms of its wake-up, not 5 ms
         self.harness = wiring.HarnessSim.create(g("wiring_name") or None, mode=mode, hold_ticks=g("hold_ticks"),
                                                 driver_timeout_ms=g("driver_timeout_ms"))
-        # /clock, ground truth and telemetry from a process of its own (sdfc_sim.dds_publisher says why)
-        self._publisher = PublisherProcess(
-            self.get_name(), self.get_namespace(), self.context.get_domain_id(),
-            {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
-             "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY),
-             "diagnostics": self.resolve_topic_name("/diagnostics")})
         self._clock_every = g("clock_every_ticks")
         self._batch_ticks = g("telemetry_batch_ticks")
         self._truth_every = g("ground_truth_every_ticks")
@@ -461,6 +462,7 @@ class SimNode(Node):
         in-process harness, so the same seed gives the same bits."""
         h = self.harness
         warn_after = self.get_parameter("lockstep_timeout_s").value
+        self._wait_publisher()
         # (no SCHED_FIFO in lock-step: timing cannot change its results, and FIFO loops there starve the
         # controller nodes and the orchestrators that wait for them; measured no faster on 2 cores)
         try:
@@ -510,6 +512,21 @@ class SimNode(Node):
                 self._outbox_guard.trigger()
                 raise
 
+    def _wait_publisher(self) -> None:
+        """(tick thread) Before tick 0: wait for the publisher process's publishers, at most
+        PUBLISHER_READY_S (what is published before a subscriber matched is lost to it)."""
+        t0 = time.monotonic()
+        while not self._rt_stop.is_set() and time.monotonic() - t0 < PUBLISHER_READY_S:
+            if self._publisher.wait_ready(0.1):
+                return
+            if self._publisher.broken:    # it ended: the outbox's first send logs that
+                return
+        if not self._rt_stop.is_set():
+            self._outbox.append(("warn", f"the publisher process {self._publisher.node_name} was not ready after "
+                                 f"{PUBLISHER_READY_S:g} s: ticking; /clock, ground truth and telemetry go out "
+                                 "once it is"))
+            self._outbox_guard.trigger()
+
     def _wait_for_drivers(self, timeout_s: float) -> None:
         """(tick thread, real time) Hold the physics until every joint has a live driver, at most
         ``timeout_s`` [s]: a graph started all at once (``sdfc bringup --realtime``) then begins with
@@ -543,6 +560,7 @@ class SimNode(Node):
             self.sched += "; " + self._cpu_latency.line
         self._outbox.append(("log", f"real-time tick loop: {self.sched}"))
         self._outbox_guard.trigger()
+        self._wait_publisher()
         self._wait_for_drivers(self.get_parameter("realtime_start_wait_s").value)
         clock = wiring.TickClock()
         window_ns = self.get_parameter("duty_window_us").value * 1000

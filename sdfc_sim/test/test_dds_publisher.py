@@ -58,6 +58,7 @@ def test_the_child_publishes_every_record_under_the_given_names_and_ends_with_th
                               {"clock": "/t/clock", "truth": "/t/truth", "telemetry": "/t/telemetry",
                                "diagnostics": "/t/diagnostics"})
     try:
+        assert pub.wait_ready(30.0), "no ready line from the publisher process"
         rig.spin_until(lambda: "sim_x_publisher" in rig.probe.get_node_names()
                        and rig.probe.count_publishers("/t/clock") == 1, 20.0, "the publisher node")
         assert ("sim_x_publisher", "/ns") in rig.probe.get_node_names_and_namespaces()
@@ -84,6 +85,16 @@ def test_the_child_publishes_every_record_under_the_given_names_and_ends_with_th
         code = pub.close()
     assert code == 0
     assert not pub.send("clock", 5)   # the pipe is closed: nothing written, no exception
+
+
+def test_wait_ready_is_false_when_the_child_ends_first():
+    pub = dp.PublisherProcess("sim_y", "/", 0, {"clock": "bad topic name!", "truth": "/t", "telemetry": "/m",
+                                                 "diagnostics": "/d"})
+    try:
+        assert not pub.wait_ready(30.0)          # an invalid topic name: it ends before it is ready
+        assert pub.broken and not pub.send("clock", 1)
+    finally:
+        assert pub.close() not in (0, None)
 
 
 def test_the_child_rejects_a_broken_stream_with_one_line():

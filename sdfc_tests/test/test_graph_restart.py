@@ -136,6 +136,21 @@ class Graph:
         assert handle.accepted
         return handle, feedback
 
+    def prime_feedback(self, q_now, tries=3):
+        """Hold goals at ``q_now`` until one's feedback reaches the probe: the probe seeing the
+        feedback publisher does not mean that publisher has matched the probe's reader yet, and a
+        lock-step graph can finish a 2 s goal in about 0.5 s of wall time (CI saw 1 feedback of 40)."""
+        accepted = len(self.accept_ms)
+        for _ in range(tries):
+            handle, feedback = self.send(q_now, seconds=0.5)
+            res = handle.get_result_async()
+            self.spin_until(lambda: feedback or res.done(), 60.0, "the hold goal's feedback or result")
+            self.spin_until(res.done, 60.0, "the hold goal's result")
+            if feedback:
+                del self.accept_ms[accepted:]     # (the figures are the real goals')
+                return
+        raise AssertionError(f"no action feedback reached the probe in {tries} hold goals")
+
     def result(self, handle):
         """(status, error code, error string) of the goal, waited for."""
         res = handle.get_result_async()
@@ -306,6 +321,7 @@ def test_follow_joint_trajectory_goals_on_the_running_graph(tmp_path):
     try:
         g.start()
         g.states_after(0, 300)
+        g.prime_feedback(g.states[-1][1])
         a = list(home)
         a[0] += 12 * DEG
         a[3] -= 8 * DEG
