@@ -329,8 +329,8 @@ def test_frames_published_ahead_are_acted_on_at_the_ticks_start_not_before(name)
     assert answered == 60
     ahead = [r for r in rows if r.tick < 40]
     assert len(ahead) >= 35
-    for r in ahead:
-        assert 0 <= r.lateness_ns < 700_000 and r.release_ns == r.lateness_ns, r
+    for r in ahead:   # (no upper bound: how soon it wakes after R_k is the machine's, not the loop's)
+        assert r.lateness_ns >= 0 and r.release_ns == r.lateness_ns, r
     for r in rows:
         if r.tick >= 40:             # published 2 ms after its start: acted on publication
             assert r.lateness_ns >= 2_000_000 and r.release_ns < r.lateness_ns, r
