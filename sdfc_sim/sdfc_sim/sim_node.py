@@ -10,7 +10,7 @@ The motors' wires (parameter ``wiring``, read-only):
   ``clock_every_ticks``, ``/sdfc/sim/telemetry`` (batches of ``[tick, (hall_code, current_a) x 7,
   (q, qd, i_motor, tau_motor_joint) x 7]`` rows every ``telemetry_batch_ticks``, for recorders
   and evaluation), ``/sdfc/sim/ground_truth`` every ``ground_truth_every_ticks``: these three
-  from the process ``sdfc_sim.dds_publisher`` starts (node ``<name>_publisher``), fed through a
+  and ``/diagnostics`` from the process ``sdfc_sim.dds_publisher`` starts (node ``<name>_publisher``), fed through a
   pipe, so that no publish holds the GIL the tick thread needs (that module says why).
 * ``dds``: the wires as topics, one message per tick each way (slow: for inspection with
   ``ros2 topic echo``): per tick ``/clock``, ``/sdfc/bus/sensor_frames``
@@ -237,13 +237,6 @@ class SimNode(Node):
         self.wiring = self.get_parameter("wiring").value
         if self.wiring not in WIRINGS:
             raise ConfigError(f"parameter wiring: must be one of {WIRINGS}, got {self.wiring!r}")
-        self._publisher = None    # wiring shm: the process that publishes /clock, ground truth, telemetry
-        if self.wiring == "shm":  # started first: it comes up while the plant loads (sdfc_sim.dds_publisher)
-            self._publisher = PublisherProcess(
-                self.get_name(), self.get_namespace(), self.context.get_domain_id(),
-                {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
-                 "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY),
-                 "diagnostics": self.resolve_topic_name("/diagnostics")})
         self._cv = threading.Condition(self._lock)      # shm: hold_at_tick, pause, reset wake the tick thread
         base = PlantParams.load()
         schema = PlantParams.schema()
@@ -267,9 +260,23 @@ class SimNode(Node):
             reason = self._check(name, self.get_parameter(name).value)
             if reason:
                 raise ConfigError(f"parameter {name}: {reason}")
-        self.plant = ArmPlant(params, seed=self.get_parameter("seed").value,
-                              keyframe=self.get_parameter("keyframe").value)
-        self._keyframes = self._scene_keyframes()
+        # wiring shm: the process that publishes /clock, ground truth, telemetry and /diagnostics, started
+        # once the parameters are valid, so that it comes up while the plant loads (sdfc_sim.dds_publisher)
+        self._publisher = None
+        if self.wiring == "shm":
+            self._publisher = PublisherProcess(
+                self.get_name(), self.get_namespace(), self.context.get_domain_id(),
+                {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
+                 "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY),
+                 "diagnostics": self.resolve_topic_name("/diagnostics")})
+        try:
+            self.plant = ArmPlant(params, seed=self.get_parameter("seed").value,
+                                  keyframe=self.get_parameter("keyframe").value)
+            self._keyframes = self._scene_keyframes()
+        except BaseException:
+            if self._publisher is not None:   # (a node that failed to construct leaves no process behind)
+                self._publisher.close(1.0)
+            raise
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._apply_faults()
