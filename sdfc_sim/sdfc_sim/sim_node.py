@@ -86,6 +86,10 @@ WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/sim/telemetry"
 PUBLISHER_READY_S = 30.0  # wiring shm: the tick loop waits this long at most for the publisher process [s]
 STALL_LOG_NS = 20_000_000   # real time: a tick loop waking this late [ns] writes a WARN line (one a second at most)
+# the exit line's steady pace starts this many ticks after the first: lock-step's first ticks wait for
+# the first dynamics round trips (driver state -> joint_state -> kinematics -> drivers), i.e. for DDS
+# discovery between nodes that started at once; `sdfc bench` reports that time apart from the pace
+PACE_STEADY_AFTER_TICKS = 100
 MAX_AHEAD_TICKS = 100   # lock-step: duties for ticks further ahead are dropped as bogus
 _P = ParameterType
 
@@ -355,6 +359,7 @@ class SimNode(Node):
         self._first_tick_wall = None     # wall time [s, monotonic] of the first step, and its tick
         self._first_tick = 0
         self._last_tick_wall = None      # of the newest step
+        self._steady_tick_wall = None    # of the step into tick first + PACE_STEADY_AFTER_TICKS
         self._started_wall = time.monotonic()
         loop = self._shm_lockstep_loop if mode == "lockstep" else self._shm_realtime_loop
         self._rt_thread = threading.Thread(target=loop, name="sim_wiring", daemon=True)
@@ -397,6 +402,8 @@ class SimNode(Node):
         if self._first_tick_wall is None:
             self._first_tick_wall = now
             self._first_tick = self.plant.tick
+        elif self._steady_tick_wall is None and self.plant.tick >= self._first_tick + PACE_STEADY_AFTER_TICKS:
+            self._steady_tick_wall = now
         self._last_tick_wall = now
         post = False
         if self.plant.tick % self._clock_every == 0:
@@ -875,13 +882,19 @@ class SimNode(Node):
     def _log_timing_totals(self) -> None:
         """At exit, the run's timing-fault totals (ticks) per kind and the joints they hit: the one line
         to read after a run, whether or not a periodic report caught the last faults; and the run's
-        pace (``N ticks in T s of wall time after the first: F x real time``, what `sdfc bench` reads
-        for lock-step, as no subscriber can miss it)."""
+        pace (``N ticks in T s of wall time after the first: F x real time``, and the steady pace after
+        the first PACE_STEADY_AFTER_TICKS, what `sdfc bench` reads for lock-step, as no subscriber can
+        miss it)."""
         if self._first_tick_wall is not None and self._last_tick_wall > self._first_tick_wall:
             n = self.plant.tick - self._first_tick
             wall = self._last_tick_wall - self._first_tick_wall
-            self.get_logger().info(f"{n} ticks in {wall:.3f} s of wall time after the first: "
-                                   f"{n * 1e-3 / wall:.3f} x real time")
+            line = f"{n} ticks in {wall:.3f} s of wall time after the first: {n * 1e-3 / wall:.3f} x real time"
+            if self._steady_tick_wall is not None and self._last_tick_wall > self._steady_tick_wall:
+                n2 = n - PACE_STEADY_AFTER_TICKS
+                wall2 = self._last_tick_wall - self._steady_tick_wall
+                line += (f"; steady: {n2} ticks in {wall2:.3f} s after tick {self._first_tick + PACE_STEADY_AFTER_TICKS}"
+                         f" (the first {PACE_STEADY_AFTER_TICKS} took {wall - wall2:.3f} s): {n2 * 1e-3 / wall2:.3f} x real time")
+            self.get_logger().info(line)
         timing = self.timing_faults()
         kinds = ("late", "missing", "lost")
         if not any(timing[key] for key in kinds):

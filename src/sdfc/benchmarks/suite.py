@@ -17,8 +17,10 @@ machine):
    /diagnostics of the sim (tick, timing faults, tick lateness, scheduler) and of every driver
    (wake lateness, latched faults, scheduler).
 2. lock-step real-time factor, bus and per-joint layouts: ``sdfc bringup --max-ticks N`` graphs;
-   sim ticks / wall time between the second /clock message (the first after tick 0, so start-up
-   and homing are not counted) and the last.
+   sim ticks / wall time from sim_node's exit line, after its first 100 ticks (as the in-process
+   figure leaves out its first ticks: the graph's first dynamics round trips wait for discovery
+   between the nodes; that time is printed and kept as ``first_ticks_wall_s``). Without the exit
+   line, between the second /clock message (the first after tick 0) and the last.
 3. in-process: a :class:`sdfc.experiments.Session` moving to P1 (simulated s / wall s), the
    firmware per joint tick (sdfc.benchmarks.firmware), the kinematics update and Pinocchio's RNEA
    and gravity (sdfc.benchmarks.model), and experiment 2 (multi-axis, ``--experiment2-cycles``
@@ -499,16 +501,25 @@ def _harness_snapshot(name: str) -> dict | None:
     return out
 
 
-def _sim_pace_from_log(graph: "_Graph") -> tuple[int, float, float] | None:
-    """(ticks, wall s, real-time factor) from sim_node's exit line, None when it is not there."""
+def _sim_pace_from_log(graph: "_Graph") -> tuple | None:
+    """(ticks, wall s, real-time factor, steady or None) from sim_node's exit line, None when it is not
+    there; steady: the pace after the sim's PACE_STEADY_AFTER_TICKS first ticks (a dict)."""
     import re
 
     try:
         text = graph.sup.child("sim_node").log_path.read_text(errors="replace")
     except (KeyError, OSError):
         return None
-    m = re.search(r"(\d+) ticks in ([0-9.]+) s of wall time after the first: ([0-9.]+) x real time", text)
-    return (int(m.group(1)), float(m.group(2)), float(m.group(3))) if m else None
+    m = re.search(r"(\d+) ticks in ([0-9.]+) s of wall time after the first: ([0-9.]+) x real time"
+                  r"(?:; steady: (\d+) ticks in ([0-9.]+) s after tick (\d+) \(the first \d+ took ([0-9.]+) s\): "
+                  r"([0-9.]+) x real time)?", text)
+    if not m:
+        return None
+    if m.group(4) is None:
+        return int(m.group(1)), float(m.group(2)), float(m.group(3)), None
+    return (int(m.group(1)), float(m.group(2)), float(m.group(3)),
+            {"ticks": int(m.group(4)), "wall_s": float(m.group(5)), "from_tick": int(m.group(6)),
+             "first_ticks_wall_s": float(m.group(7)), "rtf": float(m.group(8))})
 
 
 def _sim_sched_from_log(graph: "_Graph") -> str | None:
@@ -631,8 +642,14 @@ def _lockstep_once(ticks: int, layout: str, domain: int, out: pathlib.Path, echo
         after0 = [(t, k) for t, k in clock if k > 0]
         pace = _sim_pace_from_log(graph) if graph.sim_finished else None
         if pace is not None:      # the sim's own count (a short run can end before /clock is matched)
-            res["last_tick"], res["wall_s"], res["rtf"] = pace
-            res["rtf_from"] = "sim_node's exit line"
+            res["last_tick"], res["wall_s"], res["rtf_all_ticks"], steady = pace
+            if steady is not None:   # the pace, as the in-process figure, after the first ticks
+                res["rtf"] = steady["rtf"]
+                res["steady"] = steady
+                res["rtf_from"] = f"sim_node's exit line, after tick {steady['from_tick']}"
+            else:
+                res["rtf"] = res["rtf_all_ticks"]
+                res["rtf_from"] = "sim_node's exit line"
             if after0:
                 res["startup_s"] = after0[0][0] - graph.t_start
         elif len(after0) >= 2 and graph.sim_finished:
@@ -817,6 +834,12 @@ def table(result: dict) -> str:
         lines.append(f"real time: {rt.get('ticks')} ticks in {rt['seconds_run']:.1f} s of wall time after the first "
                      f"(sim/wall {rt.get('ticks', 0) / (1000 * rt['seconds_run']):.3f}); sim deadlines missed "
                      f"{rt.get('deadlines_missed')}; late/missed ticks summed over the 7 joints")
+    for name in ("lockstep_bus", "lockstep_per-joint"):
+        st = d.get(name, {}).get("steady")
+        if st:
+            lines.append(f"{name}: {st['ticks']} ticks in {st['wall_s']:.3f} s after tick {st['from_tick']} "
+                         f"({st['rtf']:.3f} x real time); the first {st['from_tick']} ticks took "
+                         f"{st['first_ticks_wall_s']:.3f} s; all ticks {_fmt(d[name].get('rtf_all_ticks'))} x")
     for name in ("realtime", "lockstep_bus", "lockstep_per-joint"):
         r = d.get(name, {})
         for a in r.get("attempts", []):
