@@ -68,7 +68,7 @@ from sdfc_msgs.msg import GroundTruth
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout
 from std_srvs.srv import SetBool, Trigger
 
-from sdfc import bus, bus_messages, cpu_latency, wiring
+from sdfc import bus, bus_messages, cpu_latency, heap, wiring
 from sdfc.outbox import Outbox
 from sdfc.description import JOINTS, read_yaml
 from sdfc.process_guard import (bounded_teardown, die_with_supervisor, exit_after_shutdown, shutting_down,
@@ -576,6 +576,8 @@ class SimNode(Node):
         self._outbox_guard.trigger()
         self._wait_publisher()
         self._wait_for_drivers(self.get_parameter("realtime_start_wait_s").value)
+        self._outbox.append(("log", heap.freeze_startup_objects()))   # no 30-40 ms full collections mid-run
+        self._outbox_guard.trigger()
         clock = wiring.TickClock()
         window_ns = self.get_parameter("duty_window_us").value * 1000
         stats, work = self.lateness, self.tick_work
