@@ -890,13 +890,10 @@ class SimNode(Node):
         if self._first_tick_wall is not None and self._last_tick_wall > self._first_tick_wall:
             n = self.plant.tick - self._first_tick
             wall = self._last_tick_wall - self._first_tick_wall
-            line = f"{n} ticks in {wall:.3f} s of wall time after the first: {n * 1e-3 / wall:.3f} x real time"
+            steady = None
             if self._steady_tick_wall is not None and self._last_tick_wall > self._steady_tick_wall:
-                n2 = n - PACE_STEADY_AFTER_TICKS
-                wall2 = self._last_tick_wall - self._steady_tick_wall
-                line += (f"; steady: {n2} ticks in {wall2:.3f} s after tick {self._first_tick + PACE_STEADY_AFTER_TICKS}"
-                         f" (the first {PACE_STEADY_AFTER_TICKS} took {wall - wall2:.3f} s): {n2 * 1e-3 / wall2:.3f} x real time")
-            self.get_logger().info(line)
+                steady = self._last_tick_wall - self._steady_tick_wall
+            self.get_logger().info(pace_line(n, wall, self._first_tick, steady))
         timing = self.timing_faults()
         kinds = ("late", "missing", "lost")
         if not any(timing[key] for key in kinds):
@@ -931,6 +928,19 @@ class SimNode(Node):
             self._log_timing_totals()
             self.harness.close()
         return super().destroy_node()
+
+
+def pace_line(n: int, wall_s: float, first_tick: int, steady_wall_s: float | None) -> str:
+    """The exit line's pace: ``n`` ticks in ``wall_s`` [s] after the first (tick ``first_tick``), and
+    when ``steady_wall_s`` is given, the wall time [s] of the ticks after the first
+    PACE_STEADY_AFTER_TICKS (`sdfc bench` parses it: sdfc.benchmarks.suite.parse_pace)."""
+    line = f"{n} ticks in {wall_s:.3f} s of wall time after the first: {n * 1e-3 / wall_s:.3f} x real time"
+    if steady_wall_s is not None:
+        n2 = n - PACE_STEADY_AFTER_TICKS
+        line += (f"; steady: {n2} ticks in {steady_wall_s:.3f} s after tick {first_tick + PACE_STEADY_AFTER_TICKS}"
+                 f" (the first {PACE_STEADY_AFTER_TICKS} took {wall_s - steady_wall_s:.3f} s): "
+                 f"{n2 * 1e-3 / steady_wall_s:.3f} x real time")
+    return line
 
 
 def main(args=None) -> int:

@@ -504,12 +504,17 @@ def _harness_snapshot(name: str) -> dict | None:
 def _sim_pace_from_log(graph: "_Graph") -> tuple | None:
     """(ticks, wall s, real-time factor, steady or None) from sim_node's exit line, None when it is not
     there; steady: the pace after the sim's PACE_STEADY_AFTER_TICKS first ticks (a dict)."""
-    import re
-
     try:
         text = graph.sup.child("sim_node").log_path.read_text(errors="replace")
     except (KeyError, OSError):
         return None
+    return parse_pace(text)
+
+
+def parse_pace(text: str) -> tuple | None:
+    """sim_node's exit pace line in ``text`` (see :func:`_sim_pace_from_log`), None without one."""
+    import re
+
     m = re.search(r"(\d+) ticks in ([0-9.]+) s of wall time after the first: ([0-9.]+) x real time"
                   r"(?:; steady: (\d+) ticks in ([0-9.]+) s after tick (\d+) \(the first \d+ took ([0-9.]+) s\): "
                   r"([0-9.]+) x real time)?", text)
