@@ -58,7 +58,8 @@ WIRINGS = ("shm", "dds")
 TOPIC_TELEMETRY = "/sdfc/bus/driver_telemetry"
 TELEMETRY_FIELDS = bus.DRIVER_STATE_FIELDS + bus.SETPOINT_FIELDS   # per joint in a telemetry row
 _PTYPE = {"float": ParameterType.PARAMETER_DOUBLE, "int": ParameterType.PARAMETER_INTEGER,
-          "bool": ParameterType.PARAMETER_BOOL, "str": ParameterType.PARAMETER_STRING}
+          "bool": ParameterType.PARAMETER_BOOL, "str": ParameterType.PARAMETER_STRING,
+          "float[]": ParameterType.PARAMETER_DOUBLE_ARRAY}
 _WARN_BITS = int(Status.WATCHDOG | Status.DYNAMICS_STALE | Status.HALL_INVALID | Status.HALL_JUMP |
                  Status.OVERCURRENT_WARN | Status.NOT_HOMED | Status.LINK_ERROR)
 _FAULT_BIT = int(Status.FAULT)
@@ -111,6 +112,8 @@ def _descriptor(spec: fw_config.FieldSpec, joint: str) -> ParameterDescriptor:
         d.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=1)]
     elif spec.kind == "str":
         d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    elif spec.kind == "float[]":
+        d.additional_constraints = f"{fw_config.POSTURE_KNOTS} values, each within [{spec.lo:g}, {spec.hi:g}] {spec.unit}"
     if d.read_only and spec.source == "motors":
         d.additional_constraints = "Table 2 (sdfc_description/config/motors.yaml)"
     return d
@@ -140,7 +143,8 @@ class DriverNode(Node):
             base = fw_config.load(j, gains_path=self._gains_path, driver_path=self._driver_path)
             values = {}
             for spec in fw_config.SCHEMA:
-                p = self.declare_parameter(f"{j}.{spec.name}", getattr(base, spec.name), _descriptor(spec, j))
+                v = getattr(base, spec.name)
+                p = self.declare_parameter(f"{j}.{spec.name}", list(v) if isinstance(v, tuple) else v, _descriptor(spec, j))
                 values[spec.name] = p.value
             self.configs[description.JOINTS.index(j)] = fw_config.load(
                 j, overrides=values, gains_path=self._gains_path, driver_path=self._driver_path)

@@ -112,6 +112,8 @@ class Graph:
                 pv = ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
             elif isinstance(v, float):
                 pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v)
+            elif isinstance(v, list):
+                pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=v)
             else:
                 pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
             req.parameters.append(ParameterMsg(name=k, value=pv))
@@ -143,6 +145,30 @@ def test_parameter_validation_rejects_bad_values_with_a_reason(ctx):
         r = g.set_params("drv_params", **{"J2.position_gain_per_s": 3.5, "J2.current_sign_method": "voltage"})
         assert all(x.successful for x in r)
         assert fw.cfg.position_gain_per_s == 3.5 and fw.cfg.current_sign_method == "voltage"
+    finally:
+        g.close()
+
+
+def test_a_gains_files_posture_map_reaches_the_firmware_and_a_bad_table_is_refused(ctx, tmp_path):
+    from sdfc import tuning
+
+    gains = description.load_sdfc_gains(ROOT / "sdfc_description" / "config" / "sdfc_gains_tuned.yaml")
+    table = [0.02 * n - 0.12 for n in range(13)]
+    gains["J1"] = tuning.replace(gains["J1"], posture_q_min_rad=-1.4, posture_q_max_rad=1.4, posture_i_a=tuple(table))
+    path = tmp_path / "gains.yaml"
+    tuning.write_gains(path, gains, "test")
+    g = Graph(ctx, "drv_posture", joint="J1", sdfc_gains_file=str(path))
+    try:
+        fw = g.driver.backend.firmware[0]
+        assert fw.cfg.posture_map_enabled and fw.cfg.posture_i_a == pytest.approx(table)
+        assert list(g.driver.get_parameter("J1.posture_i_a").value) == pytest.approx(table)
+        r = g.set_params("drv_posture", **{"J1.posture_i_a": [0.1] * 12})[0]
+        assert not r.successful and "must be a list of 13 numbers" in r.reason
+        r = g.set_params("drv_posture", **{"J1.posture_i_a": [0.0] * 12 + [11.0]})[0]
+        assert not r.successful and "posture_i_a[12] = 11.0 is out of range" in r.reason
+        assert fw.cfg.posture_i_a == pytest.approx(table)          # rejected tables never reach the firmware
+        r = g.set_params("drv_posture", **{"J1.posture_i_a": [0.0] * 13})[0]
+        assert r.successful and not g.driver.backend.firmware[0].cfg.posture_map_enabled
     finally:
         g.close()
 

@@ -181,7 +181,7 @@ def _cmd_tune(args) -> int:
     if args.plant and not args.out:   # the committed gains are the nominal arm's: never overwritten by a twin's
         raise ConfigError("--plant needs --out FILE (the default gains file is tuned on sim.yaml's arm)")
     tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None, profile=profile,
-                     plant_file=args.plant)
+                     plant_file=args.plant, posture_map=args.posture_map)
     return 0
 
 
@@ -393,6 +393,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--joints", nargs="*", default=None)
     s.add_argument("--plant", metavar="FILE", default=None, help=PLANT_HELP + "; needs --out")
+    s.add_argument("--posture-map", action="store_true",
+                   help="extension (project profile only): after section 4.2, sweep each joint over its range and "
+                        "tune the posture map, the current eq. (12) misses as a function of the joint's own angle "
+                        "(a cable harness); about 25 s more per joint")
     s.set_defaults(fn=_cmd_tune)
 
     s = sub.add_parser("demo", help="the main job: phase, short experiments 1-3, report and bags")

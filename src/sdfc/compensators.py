@@ -59,6 +59,10 @@ PAPER_PROFILE: dict[str, Any] = {
     # section 3.3: the SDFC's G_k is a current feedforward only; the position command is the
     # joint's own (no harmonic-drive deflection compensation)
     "gear_stiffness_nm_per_rad": 0.0,
+    # eq. (12): the SDFC knows gravity through G_k only; no table of the current that goes with a
+    # joint's own angle (the posture map extension: off without a span, whatever its table holds)
+    "posture_q_min_rad": 0.0,
+    "posture_q_max_rad": 0.0,
 }
 
 # Every other field of driver.yaml's ``defaults``: the paper's own behaviour (or a constant of a

@@ -200,6 +200,10 @@ def load_postures(path=None) -> dict[str, list[float]]:
     return out
 
 
+POSTURE_KNOTS = 13
+"""Knots of the posture map extension (``SdfcGains.posture_i_a``)."""
+
+
 @dataclass(frozen=True)
 class SdfcGains:
     """Eq. (12) gains in SI (Table 6's layout).
@@ -224,10 +228,16 @@ class SdfcGains:
     # a datasheet gives it (one number); the position setpoint moves by the wind-up
     # k_t r k_g G_k / K that the gravity current causes (0: off, the paper)
     gear_stiffness_nm_per_rad: float = 0.0
+    # extension: the posture map, POSTURE_KNOTS currents [A] at evenly spaced joint angles from
+    # posture_q_min_rad to posture_q_max_rad [rad], interpolated at q_d and added to the SDFC current
+    # (sdfc.firmware.compensator.posture_current_a); all 0: off, the paper
+    posture_q_min_rad: float = 0.0
+    posture_q_max_rad: float = 0.0
+    posture_i_a: tuple = (0.0,) * POSTURE_KNOTS
 
 
 GAIN_NAMES = ("k_g", "k_v", "k_v0", "k_a", "k_a0")  # Table 6's columns
-EXTENSION_GAIN_NAMES = ("k_s", "v_s", "a_f", "gear_stiffness_nm_per_rad")
+EXTENSION_GAIN_NAMES = ("k_s", "v_s", "a_f", "gear_stiffness_nm_per_rad", "posture_q_min_rad", "posture_q_max_rad")
 
 
 def load_table6(path=None) -> dict[str, dict[str, float]]:
@@ -267,6 +277,18 @@ def load_sdfc_gains(path) -> dict[str, SdfcGains]:
                 vals[k] = _num(data, path, f"gains.{j}.{k}", positive=(k == "v_s"))
         if not -0.5 <= vals.get("a_f", 0.0) <= 0.5:
             raise DescriptionError(path, f"gains.{j}.a_f", f"must be within [-0.5, 0.5], got {vals['a_f']}")
+        row = data["gains"][j] if isinstance(data.get("gains", {}).get(j), dict) else {}
+        if "posture_i_a" in row:
+            table = row["posture_i_a"]
+            if not isinstance(table, list) or len(table) != POSTURE_KNOTS or any(
+                    isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > 10.0
+                    for v in table):
+                raise DescriptionError(path, f"gains.{j}.posture_i_a",
+                                       f"must be a list of {POSTURE_KNOTS} currents within [-10, 10] A, got {table!r}")
+            vals["posture_i_a"] = tuple(float(v) for v in table)
+        for k in ("posture_q_min_rad", "posture_q_max_rad"):
+            if not -10.0 <= vals.get(k, 0.0) <= 10.0:
+                raise DescriptionError(path, f"gains.{j}.{k}", f"must be within [-10, 10] rad, got {vals[k]}")
         if not 0.0 <= vals.get("gear_stiffness_nm_per_rad", 0.0) <= 1e7:
             raise DescriptionError(path, f"gains.{j}.gear_stiffness_nm_per_rad",
                                    f"must be within [0, 1e7] N*m/rad (0: off), got {vals['gear_stiffness_nm_per_rad']}")

@@ -338,13 +338,94 @@ def tune_inertia(joint: str, gains: dict, pose_low, pose_high, M_low: float, M_h
     return (k_a0, k_a), {"trace_k_a0": trace0, "trace_k_a_total": trace1, "M_low": M_low, "M_high": M_high}
 
 
+POSTURE_SPEED_DEG_S = 30.0   # the posture sweeps' constant speed [deg/s]
+POSTURE_MARGIN_DEG = 8.0     # the first and last knots this far inside the work range [deg]
+POSTURE_SPAN_MAX_DEG = 180.0  # at most this span of knots, centred on the range (J7 turns +-360 deg) [deg]
+
+
+def posture_span(joint: str) -> tuple[float, float]:
+    """The posture map's first and last knot [rad] for ``joint``: its work range less
+    POSTURE_MARGIN_DEG at each end, at most POSTURE_SPAN_MAX_DEG wide around the range's centre."""
+    lo, hi = description.load_work_ranges()[joint]
+    m = math.radians(POSTURE_MARGIN_DEG)
+    lo, hi = lo + m, hi - m
+    half = min(0.5 * (hi - lo), 0.5 * math.radians(POSTURE_SPAN_MAX_DEG))
+    mid = 0.5 * (lo + hi)
+    return mid - half, mid + half
+
+
+def hat_basis(q: np.ndarray, q_min: float, q_max: float, n: int) -> np.ndarray:
+    """(len(q), n) weights of the posture map's piecewise-linear interpolation at angles q [rad]
+    (sdfc.firmware.compensator.posture_current_a is ``basis @ table``), the end knots held beyond."""
+    x = np.clip((np.asarray(q, float) - q_min) / (q_max - q_min) * (n - 1), 0.0, n - 1)
+    k = np.minimum(np.floor(x).astype(int), n - 2)
+    f = x - k
+    B = np.zeros((len(x), n))
+    B[np.arange(len(x)), k] = 1.0 - f
+    B[np.arange(len(x)), k + 1] = f
+    return B
+
+
+def tune_posture_map(joint: str, gains: dict, pose, seed: int = 0, passes: int = 3,
+                     speed_deg_s: float = POSTURE_SPEED_DEG_S, plant=None) -> tuple[SdfcGains, dict]:
+    """(extension) The posture map of ``joint``: what the servo still supplies at constant speed, as a
+    function of the joint's own angle, with every other gain in place.
+
+    The joint sweeps its span (:func:`posture_span`, the other joints at ``pose``) at
+    ``speed_deg_s`` up and back; over each sweep's constant-speed part the servo current is
+    i_servo(q) = r(q) +- e_f: the quasi-static residual r that goes with the angle (a cable
+    harness, the shape of a gravity error k_g cannot scale away) and the friction gains' error e_f,
+    whose sign follows the direction and which the two directions therefore cancel, as the lag of the
+    low-gain servo behind a changing residual does to first order. The samples of both directions
+    (Hall position, servo current) are fitted by least squares on the map's own interpolation
+    (:func:`hat_basis`), and the fit is added to the map; ``passes`` rounds, each with the last
+    round's map in the SDFC. Nothing of the plant's form is assumed: a table of
+    ``POSTURE_KNOTS`` currents. Returns (the joint's gains with the map, fit data)."""
+    from sdfc.firmware.config import POSTURE_KNOTS
+
+    j = JOINTS.index(joint)
+    q_min, q_max = posture_span(joint)
+    ext = math.radians(4.0)       # sweep a little beyond the end knots: the ramps stay outside the span
+    a = list(pose)
+    a[j] = q_min - ext
+    b = list(pose)
+    b[j] = q_max + ext
+    g = replace(gains[joint], posture_q_min_rad=q_min, posture_q_max_rad=q_max)
+    table = np.array(g.posture_i_a, float) if gains[joint].posture_q_max_rad > gains[joint].posture_q_min_rad \
+        else np.zeros(POSTURE_KNOTS)
+    data = {"q_min_rad": q_min, "q_max_rad": q_max, "speed_deg_s": speed_deg_s, "passes": []}
+    for _ in range(passes):
+        g = replace(g, posture_i_a=tuple(float(v) for v in table))
+        s = _session(gains, a, seed, joint, g, plant=plant)
+        qs, cs = [], []
+        for target in (b, a):
+            ev = s.move(target, speed_deg_s / 60.0, joint, ramp=SWEEP_RAMP)
+            ticks = s.log.ticks("driver_state")
+            i0, i1 = np.searchsorted(ticks, [ev["accel_end"], ev["decel_start"]])
+            qs.append(s.log.driver(j, "q_hall_rad")[i0:i1])
+            cs.append(s.log.driver(j, "i_servo_a")[i0:i1])
+            s.run_for(0.3)
+        q, c = np.concatenate(qs), np.concatenate(cs)
+        if len(q) < 10 * POSTURE_KNOTS or min(len(x) for x in qs) == 0:
+            data["note"] = "the sweeps had no constant-speed samples over the span: map kept"
+            break
+        B = hat_basis(q, q_min, q_max, POSTURE_KNOTS)
+        r, *_ = np.linalg.lstsq(B, c, rcond=None)
+        table = np.clip(table + r, -10.0, 10.0)
+        data["passes"].append({"residual_a": [float(v) for v in r], "samples": int(len(q)),
+                               "rms_after_a": float(np.sqrt(np.mean((c - B @ r) ** 2)))})
+    return replace(g, posture_i_a=tuple(float(v) for v in table)), data
+
+
 def write_gains(path, gains: dict, provenance: str) -> None:
     """Write SI gains in Table 6's layout (k_g, k_v, k_v0, k_a, k_a0 per joint)."""
     doc = {
         "units": {"k_g": "A per G_k count", "k_v": "A*s/rad", "k_v0": "A", "k_a": "A*s^2/rad per M_k count",
                   "k_a0": "A*s^2/rad"},
         "provenance": provenance,
-        "gains": {j: {k: float(getattr(gains[j], k)) for k in description.GAIN_NAMES + description.EXTENSION_GAIN_NAMES}
+        "gains": {j: {**{k: float(getattr(gains[j], k)) for k in description.GAIN_NAMES + description.EXTENSION_GAIN_NAMES},
+                      **({"posture_i_a": [float(v) for v in gains[j].posture_i_a]}
+                         if any(v != 0.0 for v in gains[j].posture_i_a) else {})}
                   for j in JOINTS},
     }
     with open(path, "w") as fh:
@@ -376,7 +457,7 @@ def _min_inertia_pose(chain, ranges, joint: str, pose_max):
 
 
 def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress=print,
-             rounds: int = 2, profile: str = "sdfc", plant=None) -> tuple[dict, dict]:
+             rounds: int = 2, profile: str = "sdfc", plant=None, posture_map: bool = False) -> tuple[dict, dict]:
     """Section 4.2 for every joint, ``rounds`` times ("this process was repeated for further
     adjustment"): returns (gains per joint, fit data per joint and round).
 
@@ -459,6 +540,13 @@ def tune_all(seed: int = 0, joints=JOINTS, initial: dict | None = None, progress
         a_f = float(np.clip((f_pos - f_neg) / (f_pos + f_neg), -0.5, 0.5)) if f_pos + f_neg > 0 else 0.0
         gains[joint] = replace(gains[joint], a_f=a_f)
         progress(f"tune friction asymmetry {joint}: a_f = {a_f:+.4f}")
+    if posture_map:   # extension, last: what the servo still supplies with every other term in place
+        for joint in joints:
+            gains[joint], data[joint]["posture_map"] = tune_posture_map(joint, gains, home, seed, plant=plant)
+            t = gains[joint].posture_i_a
+            progress(f"tune posture map {joint}: {min(t):+.3f} .. {max(t):+.3f} A over "
+                     f"{math.degrees(gains[joint].posture_q_min_rad):.0f} .. "
+                     f"{math.degrees(gains[joint].posture_q_max_rad):.0f} deg")
     return gains, data
 
 
@@ -487,7 +575,8 @@ def _writable_folder(path) -> None:
         raise ConfigError(f"--out {path}: is a folder; give a file name (e.g. {path / 'gains.yaml'})")
 
 
-def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", plant_file=None) -> dict:
+def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", plant_file=None,
+              posture_map: bool = False) -> dict:
     """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10.
 
     ``profile`` ``sdfc``: default file ``sdfc_gains_tuned.yaml``; ``paper`` (``sdfc tune
@@ -508,12 +597,15 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
     joints = tuple(joints or JOINTS)
     initial = description.gains_from_table6()  # always from Table 6: the result depends on nothing else
     t0 = time.perf_counter()
-    gains, data = tune_all(seed, joints, initial, profile=profile, plant=plant)
+    if posture_map and profile == "paper":
+        raise ConfigError("--posture-map is a project extension: the paper's profile (sdfc-paper) has none")
+    gains, data = tune_all(seed, joints, initial, profile=profile, plant=plant, posture_map=posture_map)
     if profile == "paper":
         provenance = (f"sdfc tune --compensator sdfc-paper --seed {seed} (section 4.2 as the paper describes "
                       f"it, eq. (12) only: k_s = a_f = 0, the paper profile firmware, on the simulated arm)")
     else:
-        provenance = f"sdfc tune --seed {seed} (section 4.2 procedures on the simulated arm)"
+        provenance = (f"sdfc tune --seed {seed}{' --posture-map' if posture_map else ''} (section 4.2 procedures "
+                      f"on the simulated arm{', then the posture map' if posture_map else ''})")
     if info:
         provenance += f"; plant file {info['path']} (sha256 {info['sha256']})"
         data = {"plant_file": info, **data}

@@ -154,3 +154,32 @@ def test_the_model_compensator_adds_datasheet_rotors_and_the_sdfcs_friction_to_r
         s = math.copysign(1.0, qd[j]) if qd[j] else 0.0
         friction = (g.k_v0 * s + g.k_v * qd[j]) * (1.0 + g.a_f * s) if qd[j] else 0.0
         assert b[j] == pytest.approx(a[j] + rotor + friction, rel=1e-12, abs=1e-12), name
+
+
+def test_posture_map_interpolates_between_its_knots_and_holds_its_end_values_beyond():
+    from sdfc.firmware.compensator import posture_current_a
+
+    table = [0.1 * n * n for n in range(13)]          # knots at -0.6, -0.5, ..., 0.6 rad
+    q = [-0.6 + 0.1 * n for n in range(13)]
+    for n in range(13):
+        assert posture_current_a(q[n], -0.6, 0.6, table) == pytest.approx(table[n], abs=1e-12)
+    assert posture_current_a(-0.55, -0.6, 0.6, table) == pytest.approx(0.05)           # halfway between knots 0, 1
+    assert posture_current_a(0.125, -0.6, 0.6, table) == pytest.approx(0.1 * 49 + 0.25 * (0.1 * 64 - 0.1 * 49))
+    assert posture_current_a(-2.0, -0.6, 0.6, table) == table[0]
+    assert posture_current_a(5.0, -0.6, 0.6, table) == table[-1]
+
+
+def test_posture_map_fields_are_validated_and_off_by_default():
+    from sdfc.errors import ConfigError
+    from sdfc.firmware import config
+
+    cfg = config.load("J1")
+    assert not cfg.posture_map_enabled and cfg.posture_i_a == (0.0,) * config.POSTURE_KNOTS
+    on = cfg.with_changes(posture_q_min_rad=-1.0, posture_q_max_rad=1.0, posture_i_a=[0.1] * config.POSTURE_KNOTS)
+    assert on.posture_map_enabled
+    assert not on.with_changes(sdfc_enabled=False).posture_map_enabled
+    assert not on.with_changes(posture_q_max_rad=-1.0).posture_map_enabled      # no span: off
+    with pytest.raises(ConfigError, match=r"J1.posture_i_a must be a list of 13 numbers"):
+        cfg.with_changes(posture_i_a=[0.1] * 5)
+    with pytest.raises(ConfigError, match=r"J1.posture_i_a\[3\] = 12.0 is out of range \[-10, 10\] A"):
+        cfg.with_changes(posture_i_a=[0.0, 0.0, 0.0, 12.0] + [0.0] * 9)

@@ -208,6 +208,10 @@ def move_with_stops(k):
     return seg(t - 1.2, 0.2, 0.05, 0.4)
 
 
+# a posture map whose span the move crosses (0 -> 0.2 -> 0.05 rad) and leaves below its first knot
+POSTURE_MAP = {"posture_q_min_rad": 0.01, "posture_q_max_rad": 0.25,
+               "posture_i_a": [0.05 * math.sin(0.7 * n) - 0.02 for n in range(13)]}
+
 METHODS = [(j, m, e) for j in JOINTS for m in ("voltage", "model", "hybrid") for e in ("velocity", "observer")]
 
 
@@ -219,7 +223,9 @@ def test_closed_loop_tick_by_tick(cmod, index):
     fa_on, sdfc_on, extrap_on, ff_on = bool(bits & 1), bool(bits & 2), bool(bits & 4), bool(bits & 8)
     cfg = load(joint, {"current_sign_method": method, "back_emf_estimate": emf, "final_approach_enabled": fa_on,
                        "sdfc_enabled": sdfc_on, "dynamics_extrapolation_enabled": extrap_on,
-                       "final_approach_settle_ticks": 60, "filter_velocity_reference": bool(index % 3 == 0)})
+                       "final_approach_settle_ticks": 60, "filter_velocity_reference": bool(index % 3 == 0),
+                       **(POSTURE_MAP if index % 5 in (1, 2) else {})})
+    assert cfg.posture_map_enabled == (sdfc_on and index % 5 in (1, 2))
     pair = Pair(cmod, cfg, state_every=7)
     motor = MotorDouble(cfg)
     pair.tick(motor.code(), 0.0, None, None, None)     # before homing

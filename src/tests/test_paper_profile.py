@@ -23,7 +23,7 @@ def test_every_driver_yaml_default_is_decided_once():
     switched = set(compensators.PAPER_PROFILE)
     kept = set(compensators.PAPER_KEEPS)
     assert not switched & kept
-    gains = {"k_s", "a_f", "gear_stiffness_nm_per_rad"}      # these come from the gains file
+    gains = {"k_s", "a_f", "gear_stiffness_nm_per_rad", "posture_q_min_rad", "posture_q_max_rad"}   # from the gains file
     assert defaults == (switched | kept) - gains
     assert gains <= switched
     for name, value in compensators.PAPER_PROFILE.items():    # every value is valid for its field

@@ -525,6 +525,18 @@ static inline double sdfc_current_a(double k_a0, double k_a, double k_v0, double
     return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k;
 }
 
+/* ---- compensator.py: posture_current_a, the posture map extension (same operations, same order) ---- */
+
+static inline double posture_current_a(double q, double q_min, double q_max, const double *table, int n) {
+    int n1 = n - 1;
+    double x = (q - q_min) / (q_max - q_min) * (double)n1;
+    if (x <= 0.0) return table[0];
+    if (x >= (double)n1) return table[n1];
+    int k = (int)x;
+    double f = x - (double)k;
+    return table[k] + (table[k + 1] - table[k]) * f;
+}
+
 /* ---- joint_firmware.py: JointFirmware ------------------------------------------------------------ */
 
 /* FirmwareConfig, as read from the dataclass (the fields the firmware uses) */
@@ -537,7 +549,9 @@ typedef struct {
         edge_timeout_s, current_sign_hysteresis_a, current_observer_tau_s, current_observer_anchor_tau_s,
         overcurrent_limit_a, current_offset_max_a, final_approach_ramp_a_per_s, final_approach_ramp_max_a,
         final_approach_bleed_tau_s, final_approach_creep_rad_s, k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f,
-        k_t_nm_per_a, gear_stiffness_nm_per_rad;
+        k_t_nm_per_a, gear_stiffness_nm_per_rad, posture_q_min_rad, posture_q_max_rad;
+    double posture_i_a[SDFC_FW_POSTURE_KNOTS];
+    int posture_map_enabled;
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
         current_offset_calibration_ticks, final_approach_window_counts, final_approach_settle_ticks;
     int filter_velocity_reference, velocity_feedforward_enabled, sdfc_enabled, back_emf_feedforward_enabled,
@@ -572,6 +586,10 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     /* deflection compensation [rad per G_k count]: k_t r k_g / K (0: off) */
     fw->defl_per_g = (c->gear_stiffness_nm_per_rad > 0.0 && c->sdfc_enabled)
                      ? c->k_t_nm_per_a * c->gear_ratio * c->k_g / c->gear_stiffness_nm_per_rad : 0.0;
+    fw->posture_on = c->posture_map_enabled;
+    fw->posture_q_min = c->posture_q_min_rad;
+    fw->posture_q_max = c->posture_q_max_rad;
+    for (int n = 0; n < SDFC_FW_POSTURE_KNOTS; n++) fw->posture_i[n] = c->posture_i_a[n];
     /* the cfg fields the Python reads from self.cfg at tick / home time */
     fw->sdfc_enabled = c->sdfc_enabled;
     fw->final_approach_enabled = c->final_approach_enabled;
@@ -929,6 +947,8 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
         }
         i_sdfc = sdfc_current_a(fw->k_a0, fw->k_a, fw->k_v0, fw->k_v, fw->k_g, M_k, G_k, qd_d, qdd_d, fw->k_s,
                                 fw->v_s, v_edge, fw->a_f);
+        if (fw->posture_on)   /* extension: the posture map at the setpoint */
+            i_sdfc += posture_current_a(q_d, fw->posture_q_min, fw->posture_q_max, fw->posture_i, SDFC_FW_POSTURE_KNOTS);
     } else {
         i_sdfc = 0.0;
     }
@@ -1116,6 +1136,28 @@ static int get_b(PyObject *cfg, const char *name, int *out) {
     return 0;
 }
 
+/* a sequence of exactly n floats (the posture map's currents) */
+static int get_fa(PyObject *cfg, const char *name, double *out, Py_ssize_t n) {
+    PyObject *o = PyObject_GetAttrString(cfg, name);
+    if (o == NULL) return -1;
+    PyObject *seq = PySequence_Fast(o, "a sequence of floats");
+    Py_DECREF(o);
+    if (seq == NULL) return -1;
+    if (PySequence_Fast_GET_SIZE(seq) != n) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd values, the compiled firmware takes %zd", name,
+                     PySequence_Fast_GET_SIZE(seq), n);
+        Py_DECREF(seq);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double v = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(seq, i));
+        if (v == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
+        out[i] = v;
+    }
+    Py_DECREF(seq);
+    return 0;
+}
+
 static int get_s_is(PyObject *cfg, const char *name, const char *value, int *out) {
     PyObject *o = PyObject_GetAttrString(cfg, name);
     if (o == NULL) return -1;
@@ -1143,6 +1185,8 @@ static int read_config(PyObject *cfg, fw_config *c) {
     F(overcurrent_limit_a); F(current_offset_max_a); F(final_approach_ramp_a_per_s); F(final_approach_ramp_max_a);
     F(final_approach_bleed_tau_s); F(final_approach_creep_rad_s);
     F(k_a0); F(k_a); F(k_v0); F(k_v); F(k_g); F(k_s); F(v_s); F(a_f); F(k_t_nm_per_a); F(gear_stiffness_nm_per_rad);
+    F(posture_q_min_rad); F(posture_q_max_rad); B(posture_map_enabled);
+    if (get_fa(cfg, "posture_i_a", c->posture_i_a, SDFC_FW_POSTURE_KNOTS) < 0) return -1;
     I(hall_error_limit); I(hall_error_window_ticks); I(watchdog_ticks); I(dynamics_stale_ticks);
     I(overcurrent_ticks); I(current_offset_calibration_ticks); I(final_approach_window_counts);
     I(final_approach_settle_ticks);

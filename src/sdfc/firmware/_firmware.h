@@ -27,6 +27,7 @@
 /* capacity of the Hall decoder's error window (HallDecoder._errors): the compiled firmware accepts
  * hall_error_limit <= this (the Python deque is unbounded; the schema allows 1e6) */
 #define SDFC_FW_HALL_ERRORS_MAX 1024
+#define SDFC_FW_POSTURE_KNOTS 13   /* sdfc.firmware.config.POSTURE_KNOTS */
 
 /* AdaptiveLowPass (lpf.py): y += alpha(f_c) * (x - y), f_c = clip(k_t * |v|, f_min, f_max) [Hz] */
 typedef struct {
@@ -130,6 +131,9 @@ struct sdfc_fw {
     int fa_in_sector;            /* cfg.final_approach_in_sector */
     int fa_speed_held;           /* cfg.final_approach_hold_creep_speed */
     double defl_per_g;           /* _defl_per_g: deflection compensation k_t r k_g / K [rad per G_k count] (0: off) */
+    int posture_on;              /* _posture is not None: the posture map extension */
+    double posture_q_min, posture_q_max;              /* its knots' span [rad] */
+    double posture_i[SDFC_FW_POSTURE_KNOTS];          /* its currents [A] */
     int sdfc_enabled, final_approach_enabled, velocity_feedforward_enabled, filter_velocity_reference,
         back_emf_feedforward_enabled;
     long long dynamics_stale_ticks, current_offset_calibration_ticks;

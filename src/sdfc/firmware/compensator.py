@@ -47,3 +47,24 @@ def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
     if a_f != 0.0:
         f *= 1.0 + a_f * s
     return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k
+
+
+def posture_current_a(q: float, q_min: float, q_max: float, table) -> float:
+    """The posture map extension [A] at joint angle ``q`` [rad]: linear interpolation in ``table``
+    (currents [A] at len(table) evenly spaced knots from ``q_min`` to ``q_max`` [rad], q_max > q_min),
+    the end knots' values beyond them.
+
+    What it carries: the quasi-static current that goes with the joint's own angle and that eq. (12)
+    has no term for (a cable harness's torque, the shape of a gravity error k_g cannot scale away),
+    as ``sdfc tune`` measured it (sdfc.tuning.tune_posture_map). A table, not a law: it assumes no
+    form for the torque. The compiled firmware computes it with the same operations, in this order.
+    """
+    n1 = len(table) - 1
+    x = (q - q_min) / (q_max - q_min) * n1
+    if x <= 0.0:
+        return table[0]
+    if x >= n1:
+        return table[n1]
+    k = int(x)
+    f = x - k
+    return table[k] + (table[k + 1] - table[k]) * f

@@ -29,7 +29,8 @@ BACK_EMF_ESTIMATES = ("velocity", "observer")
 
 
 class FieldSpec(NamedTuple):
-    """One configuration entry: ``kind`` is float|int|bool|str; ``source`` motors|driver|sdfc."""
+    """One configuration entry: ``kind`` is float|int|bool|str|float[] (POSTURE_KNOTS floats, each
+    within [lo, hi]); ``source`` motors|driver|sdfc."""
 
     name: str
     kind: str
@@ -41,7 +42,8 @@ class FieldSpec(NamedTuple):
     choices: tuple[str, ...] = ()
 
 
-_F, _I, _B, _S = "float", "int", "bool", "str"
+_F, _I, _B, _S, _FA = "float", "int", "bool", "str", "float[]"
+POSTURE_KNOTS = description.POSTURE_KNOTS   # posture_i_a's knots, evenly spaced over [posture_q_min_rad, posture_q_max_rad]
 
 SCHEMA: tuple[FieldSpec, ...] = (
     # --- Table 2 (motors.yaml): read-only for the node ---------------------------------------
@@ -120,6 +122,13 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("gear_stiffness_nm_per_rad", _F, "N*m/rad", 0.0, 1e7, "sdfc",
               "deflection compensation extension: the harmonic drive's torsional stiffness K (a datasheet's one number); "
               "the position setpoint moves by k_t*gear_ratio*k_g*G_k/K, the wind-up under the gravity current (0: off, the paper)"),
+    FieldSpec("posture_q_min_rad", _F, "rad", -10.0, 10.0, "sdfc",
+              "posture map extension: the joint angle of its first knot (the map is off while posture_q_max_rad <= this)"),
+    FieldSpec("posture_q_max_rad", _F, "rad", -10.0, 10.0, "sdfc", "posture map extension: the joint angle of its last knot"),
+    FieldSpec("posture_i_a", _FA, "A", -10.0, 10.0, "sdfc",
+              f"posture map extension: {POSTURE_KNOTS} currents at evenly spaced knots, interpolated at q_d and added to "
+              "the SDFC current: the quasi-static torque eq. (12) does not know that goes with the joint's own angle "
+              "(a cable harness, the shape of a gravity error), identified by `sdfc tune` (all 0: off, the paper)"),
 )
 
 SPEC: dict[str, FieldSpec] = {f.name: f for f in SCHEMA}
@@ -199,6 +208,15 @@ class FirmwareConfig:
     v_s: float
     a_f: float
     gear_stiffness_nm_per_rad: float
+    posture_q_min_rad: float
+    posture_q_max_rad: float
+    posture_i_a: tuple
+
+    @property
+    def posture_map_enabled(self) -> bool:
+        """The posture map's term is added (sdfc_enabled, a span and a non-zero knot)."""
+        return (self.sdfc_enabled and self.posture_q_max_rad > self.posture_q_min_rad
+                and any(v != 0.0 for v in self.posture_i_a))
 
     @property
     def resolution_rad(self) -> float:
@@ -247,6 +265,11 @@ def _coerce(joint: str, name: str, value: Any) -> Any:
         if value not in spec.choices:
             raise ConfigError(f"{where} must be one of {'|'.join(spec.choices)}, got {value!r}")
         return value
+    if spec.kind == _FA:
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != POSTURE_KNOTS or \
+                any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+            raise ConfigError(f"{where} must be a list of {POSTURE_KNOTS} numbers [{spec.unit}], got {value!r}")
+        return tuple(float(v) for v in value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{where} must be a number [{spec.unit}], got {value!r}")
     if spec.kind == _I:
@@ -263,6 +286,10 @@ def check_field(joint: str, name: str, value: Any) -> Any:
     if spec.kind in (_F, _I):
         if not math.isfinite(v) or not spec.lo <= v <= spec.hi:
             raise ConfigError(f"{joint}.{name} = {value!r} is out of range [{spec.lo:g}, {spec.hi:g}] {spec.unit}")
+    elif spec.kind == _FA:
+        for n, x in enumerate(v):
+            if not math.isfinite(x) or not spec.lo <= x <= spec.hi:
+                raise ConfigError(f"{joint}.{name}[{n}] = {x!r} is out of range [{spec.lo:g}, {spec.hi:g}] {spec.unit}")
     return v
 
 
@@ -324,7 +351,9 @@ def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None
     values.update(driver[joint])
     gains = (description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6())[joint]
     values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g,
-                  k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f, gear_stiffness_nm_per_rad=gains.gear_stiffness_nm_per_rad)
+                  k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f, gear_stiffness_nm_per_rad=gains.gear_stiffness_nm_per_rad,
+                  posture_q_min_rad=gains.posture_q_min_rad, posture_q_max_rad=gains.posture_q_max_rad,
+                  posture_i_a=gains.posture_i_a)
     values.update(overrides or {})
     names = {f.name for f in fields(FirmwareConfig)} - {"joint"}
     missing = sorted(names - values.keys())
@@ -344,6 +373,8 @@ def schema_markdown() -> str:
     for s in SCHEMA:
         if s.kind in (_F, _I):
             rng = f"[{s.lo:g}, {s.hi:g}]"
+        elif s.kind == _FA:
+            rng = f"{POSTURE_KNOTS} x [{s.lo:g}, {s.hi:g}]"
         elif s.kind == _S:
             rng = " \\| ".join(s.choices)
         else:

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from sdfc.errors import FirmwareError
-from sdfc.firmware.compensator import sdfc_current_a
+from sdfc.firmware.compensator import posture_current_a, sdfc_current_a
 from sdfc.firmware.config import FirmwareConfig, validate
 from sdfc.firmware.current_sign import VoltageSign, WindingObserver
 from sdfc.firmware.final_approach import HOLD, TRACK, FinalApproach
@@ -181,6 +181,9 @@ class JointFirmware:
         # deflection compensation [rad per G_k count]: k_t r k_g / K (0: off)
         k = cfg.gear_stiffness_nm_per_rad
         self._defl_per_g = cfg.k_t_nm_per_a * cfg.gear_ratio * cfg.k_g / k if k > 0.0 and cfg.sdfc_enabled else 0.0
+        # the posture map extension (None: off)
+        self._posture = ((cfg.posture_q_min_rad, cfg.posture_q_max_rad, cfg.posture_i_a)
+                         if cfg.posture_map_enabled else None)
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
@@ -401,6 +404,8 @@ class JointFirmware:
                 M_k = 100.0 if M_k > 100.0 else (-100.0 if M_k < -100.0 else M_k)
                 G_k = 100.0 if G_k > 100.0 else (-100.0 if G_k < -100.0 else G_k)
             i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, M_k, G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f)
+            if self._posture is not None:   # extension: the posture map at the setpoint
+                i_sdfc += posture_current_a(q_d, *self._posture)
         else:
             i_sdfc = 0.0
 
