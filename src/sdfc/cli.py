@@ -261,7 +261,8 @@ def _cmd_sweep(args) -> int:
     from sdfc import sweep
 
     spec = sweep.SweepSpec(arms=args.arms, seed=args.seed, experiments=sweep.parse_experiments(args.experiments),
-                           targets=args.targets, gains=args.gains, retune=args.retune, base=args.base)
+                           targets=args.targets, gains=args.gains, retune=args.retune, base=args.base,
+                           posture_map=args.posture_map)
     try:
         summary = sweep.run(spec, args.out, executor=args.executor, workers=args.workers, address=args.address)
     except KeyboardInterrupt:
@@ -434,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gains", metavar="FILE", default=None,
                    help="gains YAML for every arm (default: tuned on the base arm first, DIR/gains/base.yaml)")
     s.add_argument("--retune", action="store_true", help="section 4.2's tuning on each arm before its experiments")
+    s.add_argument("--posture-map", action="store_true",
+                   help="tune the posture map extension too (`sdfc tune --posture-map`), on the base arm or, with "
+                        "--retune, on each arm")
     s.add_argument("--executor", choices=["local", "ray"], default="local",
                    help="local: a process pool (default); ray: Ray tasks (a local instance, or --address)")
     s.add_argument("--address", metavar="ADDR", default=None, help="--executor ray: the cluster (host:port, ray://host:port, auto)")

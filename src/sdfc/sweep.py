@@ -126,6 +126,7 @@ class SweepSpec:
     retune: bool = False
     base: str | None = None
     joints: tuple[str, ...] | None = None
+    posture_map: bool = False      # where the sweep tunes (the base arm, or each arm with retune): --posture-map
 
     def identity(self) -> dict:
         """The JSON of sweep_args.json: the arguments with absolute paths and the files' sha256."""
@@ -138,6 +139,8 @@ class SweepSpec:
                "gains": ({"path": str(pathlib.Path(self.gains).resolve()), "sha256": _sha256(self.gains)}
                          if self.gains else None),
                "family_version": family.FAMILY_VERSION, "compensator": COMPENSATOR}
+        if self.posture_map:   # (absent when off: a folder swept before the option resumes as it was)
+            out["posture_map"] = True
         return out
 
 
@@ -173,6 +176,9 @@ def validate(spec: SweepSpec) -> None:
             raise ConfigError(f"joints: unknown {bad} (J1 .. J7)")
     if spec.gains and spec.retune:
         raise ConfigError("--gains and --retune exclude each other (--retune tunes every arm from Table 6)")
+    if spec.gains and spec.posture_map:
+        raise ConfigError("--posture-map is a tuning option: --gains FILE is used as given (tune it with "
+                          "`sdfc tune --posture-map`)")
     if spec.base is not None and not pathlib.Path(spec.base).is_file():
         raise ConfigError(f"--base: {spec.base}: plant file not found")
     family.draw(0, spec.base)   # the base file validated as the plant (file, field, range) and as a family base
@@ -264,7 +270,8 @@ def _publish(tmp: pathlib.Path, final: pathlib.Path, done: dict) -> None:
     os.rename(tmp, final)
 
 
-def tune_into(folder: pathlib.Path, name: str, plant_file, seed: int, joints=None) -> pathlib.Path:
+def tune_into(folder: pathlib.Path, name: str, plant_file, seed: int, joints=None,
+              posture_map: bool = False) -> pathlib.Path:
     """``sdfc tune --plant FILE --out folder/name``'s code path (:func:`sdfc.tuning.main_tune`)
     into ``folder`` atomically (skipped when complete); returns the gains YAML. Printed progress
     goes to ``folder/tune.log``."""
@@ -277,7 +284,7 @@ def tune_into(folder: pathlib.Path, name: str, plant_file, seed: int, joints=Non
     tmp.mkdir(parents=True)
     t0 = time.perf_counter()
     with open(tmp / "tune.log", "w") as log, contextlib.redirect_stdout(log):
-        tuning.main_tune(out_path=tmp / name, seed=seed, joints=joints, plant_file=plant_file)
+        tuning.main_tune(out_path=tmp / name, seed=seed, joints=joints, plant_file=plant_file, posture_map=posture_map)
     _publish(tmp, folder, {"wall_seconds": time.perf_counter() - t0, "seed": seed,
                            "plant_file": str(plant_file) if plant_file else None})
     return folder / name
@@ -300,7 +307,8 @@ def run_arm(task: dict) -> dict:
             plant = write_arm(out, index, seed, task["base"])
             gains = task["gains"]
             if task["retune"]:
-                gains = str(tune_into(arm_dir / "gains", "tuned.yaml", plant, seed, task["joints"]))
+                gains = str(tune_into(arm_dir / "gains", "tuned.yaml", plant, seed, task["joints"],
+                                      task.get("posture_map", False)))
             _clean_tmp(arm_dir)
             for exp in task["experiments"]:
                 if _complete(arm_dir / exp):
@@ -559,11 +567,13 @@ def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, wo
         if not _complete(out / "gains") and progress:
             print(f"sweep: tuning on the base arm first ({base or family.DEFAULT_BASE}; a few minutes)",
                   file=sys.stderr)
-        gains = str(tune_into(out / "gains", "base.yaml", base or str(family.DEFAULT_BASE), BASE_TUNE_SEED, spec.joints))
+        gains = str(tune_into(out / "gains", "base.yaml", base or str(family.DEFAULT_BASE), BASE_TUNE_SEED, spec.joints,
+                              spec.posture_map))
         tune_s = time.perf_counter() - t1
     tasks = [{"out": str(out), "index": i, "seed": arm_seed(spec.seed, i), "base": base, "gains": gains,
               "retune": spec.retune, "experiments": list(spec.experiments), "targets": spec.targets,
-              "joints": list(spec.joints) if spec.joints else None} for i in range(spec.arms)]
+              "joints": list(spec.joints) if spec.joints else None, "posture_map": spec.posture_map}
+             for i in range(spec.arms)]
     todo = [t for t in tasks if not all(_complete(out / "runs" / arm_name(t["index"]) / e) for e in spec.experiments)
             or not member_path(out, t["index"]).is_file()]
     n_workers = min(workers or default_workers(), max(1, len(todo)))

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from sdfc import cli, experiments, sweep
+from sdfc import cli, experiments, sweep, tuning
 from sdfc.plant import family
 from sdfc.process_guard import pid_alive
 
@@ -268,6 +268,20 @@ def test_gains_are_tuned_once_on_the_base_or_on_every_arm_with_retune(tmp_path):
     assert s["targets"]["phase.J1.max_dynamic_error_deg"]["limit"] == 0.5
 
 
+def test_posture_map_reaches_the_tuning_on_the_base_and_on_each_arm(tmp_path, monkeypatch):
+    calls = []
+
+    def fake_tune(out_path, **kw):   # records the call and writes the committed gains as its result
+        calls.append(kw)
+        pathlib.Path(out_path).write_text(pathlib.Path(GAINS).read_text())
+    monkeypatch.setattr(tuning, "main_tune", fake_tune)
+    spec = _spec(arms=1, gains=None, joints=SHORT, posture_map=True)
+    assert spec.identity()["posture_map"] is True and "posture_map" not in _spec(arms=1).identity()
+    sweep.tune_into(tmp_path / "g", "base.yaml", None, 0, SHORT, spec.posture_map)
+    sweep.tune_into(tmp_path / "h", "base.yaml", None, 0, SHORT)
+    assert [c["posture_map"] for c in calls] == [True, False]
+
+
 # --- bad input -----------------------------------------------------------------------------------
 def _bad_plant(tmp_path, body: str) -> str:
     p = tmp_path / "bad_base.yaml"
@@ -288,6 +302,7 @@ def _bad_plant(tmp_path, body: str) -> str:
     ("out is a file", "is a file, not a folder"),
     ("bad gains", "--gains"),
     ("gains and retune", "exclude each other"),
+    ("gains and posture map", "--posture-map is a tuning option"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, request, case, needle):
     out = tmp_path / "out"
@@ -327,6 +342,8 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, requ
         with_("--gains", _bad_plant(tmp_path, "gains: {J1: {k_g: text}}\n"))
     elif case == "gains and retune":
         argv += ["--retune"]
+    elif case == "gains and posture map":
+        argv += ["--posture-map"]
     t0 = time.monotonic()
     if case == "a port that is not ray":   # a fresh interpreter, as from a shell: ray not imported yet
         run = subprocess.run([sys.executable, "-m", "sdfc.cli", *argv], capture_output=True, text=True, timeout=120)
