@@ -843,7 +843,7 @@ def table(result: dict) -> str:
         st = d.get(name, {}).get("steady")
         if st:
             lines.append(f"{name}: {st['ticks']} ticks in {st['wall_s']:.3f} s after tick {st['from_tick']} "
-                         f"({st['rtf']:.3f} x real time); the first {st['from_tick']} ticks took "
+                         f"({st['rtf']:.3f} x real time); the ticks before it took "
                          f"{st['first_ticks_wall_s']:.3f} s; all ticks {_fmt(d[name].get('rtf_all_ticks'))} x")
     for name in ("realtime", "lockstep_bus", "lockstep_per-joint"):
         r = d.get(name, {})
