@@ -30,7 +30,9 @@ Two profiles (``tune_all(profile=...)``; ``sdfc tune --compensator sdfc | sdfc-p
 
 ``sdfc``   the project's gains (``sdfc_gains_tuned.yaml``) on the project's firmware: the
            procedures above plus the extensions (the breakaway k_s of the Stribeck term, a last
-           gravity pass corrected for the friction asymmetry, the asymmetry a_f);
+           gravity pass corrected for the friction asymmetry, the asymmetry a_f) and, asked for
+           (``posture_map``, ``sdfc tune --posture-map``), the posture map last
+           (:func:`tune_posture_map`);
 ``paper``  the paper's system (``sdfc_gains_paper.yaml``, compensator ``sdfc-paper``): the
            sessions run the paper profile's firmware (:data:`sdfc.compensators.PAPER_PROFILE`),
            the gains are eq. (12)'s only (k_s = a_f = 0), and (a) is as the paper describes it:
