@@ -397,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--posture-map", action="store_true",
                    help="extension (project profile only): after section 4.2, sweep each joint over its range and "
                         "tune the posture map, the current eq. (12) misses as a function of the joint's own angle "
-                        "(a cable harness); about 25 s more per joint")
+                        "(a cable harness); a few seconds more per joint")
     s.set_defaults(fn=_cmd_tune)
 
     s = sub.add_parser("demo", help="the main job: phase, short experiments 1-3, report and bags")

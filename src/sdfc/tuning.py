@@ -383,8 +383,7 @@ def tune_posture_map(joint: str, gains: dict, pose, seed: int = 0, passes: int =
     (:func:`hat_basis`), and the fit is added to the map; ``passes`` rounds, each with the last
     round's map in the SDFC. Nothing of the plant's form is assumed: a table of
     ``POSTURE_KNOTS`` currents. Returns (the joint's gains with the map, fit data)."""
-    from sdfc.firmware.config import POSTURE_KNOTS
-
+    POSTURE_KNOTS = description.POSTURE_KNOTS
     j = JOINTS.index(joint)
     q_min, q_max = posture_span(joint)
     ext = math.radians(4.0)       # sweep a little beyond the end knots: the ramps stay outside the span
@@ -392,9 +391,10 @@ def tune_posture_map(joint: str, gains: dict, pose, seed: int = 0, passes: int =
     a[j] = q_min - ext
     b = list(pose)
     b[j] = q_max + ext
-    g = replace(gains[joint], posture_q_min_rad=q_min, posture_q_max_rad=q_max)
-    table = np.array(g.posture_i_a, float) if gains[joint].posture_q_max_rad > gains[joint].posture_q_min_rad \
-        else np.zeros(POSTURE_KNOTS)
+    g0 = gains[joint]
+    same_span = (g0.posture_q_min_rad, g0.posture_q_max_rad) == (q_min, q_max)   # a map to refine, else from 0
+    table = np.array(g0.posture_i_a, float) if same_span else np.zeros(POSTURE_KNOTS)
+    g = replace(g0, posture_q_min_rad=q_min, posture_q_max_rad=q_max)
     data = {"q_min_rad": q_min, "q_max_rad": q_max, "speed_deg_s": speed_deg_s, "passes": []}
     for _ in range(passes):
         g = replace(g, posture_i_a=tuple(float(v) for v in table))
