@@ -25,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from sdfc import bus, bus_messages, wiring  # noqa: E402
 from sdfc.description import JOINTS  # noqa: E402
 from sdfc.plant import ArmPlant, PlantParams  # noqa: E402
+from sdfc_sim.dds_publisher import TELEMETRY_QOS  # noqa: E402
 
 PKG_DIR = pathlib.Path(__file__).resolve().parents[1]
 SRC_DIR = PKG_DIR.parent / "src"
@@ -191,7 +192,9 @@ def test_shm_lockstep_matches_the_in_process_plant_bit_for_bit_and_follows_pause
     proc = start_sim(f"wiring_name:={name}", "mode:=lockstep", "seed:=3", "keyframe:=P1",
                      "telemetry_batch_ticks:=10")
     batches = []
-    sub = rig.probe.create_subscription(Float64MultiArray, "/sdfc/sim/telemetry", batches.append, 100)
+    # transient local, as the experiments' recorder reads it: a reader the publisher matches only after the
+    # first ticks still gets them from its history (a volatile one lost them under load in a fresh-clone CI)
+    sub = rig.probe.create_subscription(Float64MultiArray, "/sdfc/sim/telemetry", batches.append, TELEMETRY_QOS)
     drv = wiring.HarnessDriver.attach(name, joints=range(7), timeout_s=60)
     try:
         rig.spin_until(lambda: sub.get_publisher_count() >= 1, 30.0, "the telemetry publisher")
