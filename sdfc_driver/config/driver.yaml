@@ -69,6 +69,16 @@
       final_approach_settle_ticks: 150
       final_approach_creep_rad_s: 0.02   # ~1.1 deg/s: slow enough to stop within a sector
       final_approach_bleed_tau_s: 0.2
+      # in-service friction adaptation (extension, off: rate 0). On (`--friction-adaptation`: 0.5 /s), the
+      # friction scale lambda follows the servo current while a joint is commanded at a steady speed of at
+      # least 0.1 rad/s (5.7 deg/s, friction well above the servo noise) and at most 0.05 rad/s^2 (the
+      # trajectory's constant-speed phase; its ramps are 1-4 rad/s^2), within 1 +- 0.4 (the family of arms
+      # spans friction x0.8-1.2 and 0-20 K of warm-up; 0.4 bounds what a wrong estimate adds to ~0.3 A on J1)
+      friction_adapt_rate_per_s: 0.0
+      friction_adapt_min_speed_rad_s: 0.1
+      friction_adapt_max_accel_rad_s2: 0.05
+      friction_scale: 1.0
+      friction_scale_limit: 0.4
     # type 1 motors (J1-J4): k_t 0.16 N*m/A, 1:80, 0.1875 deg per count
     J1:
       motor_resistance_ohm: 1.8

@@ -174,7 +174,8 @@ def test_a_gains_files_posture_map_reaches_the_firmware_and_a_bad_table_is_refus
 
 
 def test_lock_step_ticks_give_duty_for_the_same_ticks_and_wait_for_dynamics(ctx):
-    g = Graph(ctx, "drv_ticks", joint="J2", diagnostics_period_s=0.2, **{"J2.current_offset_calibration_ticks": 0})
+    g = Graph(ctx, "drv_ticks", joint="J2", diagnostics_period_s=0.2,
+              **{"J2.current_offset_calibration_ticks": 0, "J2.friction_scale": 1.1})
     try:
         g.sensor(0)
         g.setpoints(0)
@@ -201,7 +202,10 @@ def test_lock_step_ticks_give_duty_for_the_same_ticks_and_wait_for_dynamics(ctx)
         assert last.joint_index == 1 and last.i_sdfc_a == pytest.approx(g.driver.configs[1].k_g * 40)
         assert g.wait(lambda: len(g.diag) > 0, 2.0)
         st = g.diag[-1].status[0]
-        assert st.name == "sdfc_driver: J2" and dict((kv.key, kv.value) for kv in st.values)["last_tick"] == "7"
+        values = dict((kv.key, kv.value) for kv in st.values)
+        assert st.name == "sdfc_driver: J2" and values["last_tick"] == "7"
+        # the friction scale the firmware uses (the parameter given; no adaptation: rate 0)
+        assert values["friction_scale"] == "1.1000" and values["friction_adapt_ticks"] == "0"
     finally:
         g.close()
 

@@ -621,6 +621,10 @@ def add_arguments(p) -> None:
                         "the paper gains)")
     p.add_argument("--no-sdfc", action="store_true", help="switch the SDFC off in every joint "
                    "(the same as --compensator none)")
+    p.add_argument("--friction-adaptation", action="store_true",
+                   help="compensator sdfc: every driver adapts its friction scale from its servo current in "
+                        "service (the extension's friction_adapt_rate_per_s on every joint; /diagnostics shows "
+                        "each joint's friction_scale)")
     p.add_argument("--wiring", choices=WIRINGS, default="shm",
                    help="the motors' wires between sim and drivers: shm (shared memory, default) or dds (a "
                         "topic message per tick, slow: for inspection); --compensator model needs dds")
@@ -651,10 +655,14 @@ def options_from_args(args) -> GraphOptions:
 
         load_plant(args.plant)
     gains = args.gains if args.gains is not None else default_gains(compensator)
+    firmware = compensators.firmware_overrides(compensator)
+    if getattr(args, "friction_adaptation", False):
+        if compensator != "sdfc":
+            raise BringupError(f"--friction-adaptation is an extension of compensator sdfc, not of {compensator}")
+        firmware["friction_adapt_rate_per_s"] = compensators.FRICTION_ADAPT_RATE_PER_S
     return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
                         seed=args.seed, gains_path=gains, sdfc_enabled=compensators.sdfc_enabled(compensator),
-                        model_feedforward=compensator == "model",
-                        firmware=compensators.firmware_overrides(compensator),
+                        model_feedforward=compensator == "model", firmware=firmware,
                         record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks,
                         wiring=args.wiring, plant_file=getattr(args, "plant", None),
                         compose=getattr(args, "compose", False))

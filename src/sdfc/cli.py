@@ -106,8 +106,9 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
                                      driver_layout=args.driver_layout, log_dir=out / f"{name}-{compensator}-logs",
                                      plant_file=args.plant, realtime=args.realtime, **_kwargs_for(name, args))
     else:
+        adapt = getattr(args, "friction_adaptation", False) and compensator == "sdfc"
         report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
-                                      plant_file=args.plant, **_kwargs_for(name, args))
+                                      plant_file=args.plant, friction_adaptation=adapt, **_kwargs_for(name, args))
     stem = f"{name}-{compensator}"
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
     if not args.no_bag:
@@ -161,6 +162,12 @@ def _cmd_experiment(args) -> int:
         compensators.check(c)
     if getattr(args, "realtime", False) and args.mode != "ros":
         raise ConfigError("--realtime needs --mode ros (in-process runs are lock-step by construction)")
+    if args.friction_adaptation:
+        if "sdfc" not in comps:
+            raise ConfigError("--friction-adaptation is an extension of compensator sdfc (not in --compensator)")
+        if args.mode != "inprocess":
+            raise ConfigError("--friction-adaptation runs in-process (on the ROS graph, set the drivers' "
+                              "friction_adapt_rate_per_s parameters)")
     _check_plant(args)
     out = _out_dir(args.out, args.name)
     reports, logs = [], []
@@ -262,7 +269,7 @@ def _cmd_sweep(args) -> int:
 
     spec = sweep.SweepSpec(arms=args.arms, seed=args.seed, experiments=sweep.parse_experiments(args.experiments),
                            targets=args.targets, gains=args.gains, retune=args.retune, base=args.base,
-                           posture_map=args.posture_map)
+                           posture_map=args.posture_map, friction_adaptation=args.friction_adaptation)
     try:
         summary = sweep.run(spec, args.out, executor=args.executor, workers=args.workers, address=args.address)
     except KeyboardInterrupt:
@@ -382,6 +389,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "system: eq. 12 exactly, the paper profile's firmware, sdfc_gains_paper.yaml), or a "
                         "comma list to compare (e.g. sdfc,sdfc-paper,none)")
     common(s)
+    s.add_argument("--friction-adaptation", action="store_true",
+                   help="extension (compensator sdfc, in-process): the in-service friction adaptation, each "
+                        "driver's friction scale learned from its servo current in a warm-up motion first "
+                        "(one joint at a time, +-90 deg about home) and kept adapting during the experiment")
     s.set_defaults(fn=_cmd_experiment)
 
     s = sub.add_parser("tune", help="section 4.2 tuning: gravity, friction, inertia gains per joint")
@@ -438,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--posture-map", action="store_true",
                    help="tune the posture map extension too (`sdfc tune --posture-map`), on the base arm or, with "
                         "--retune, on each arm")
+    s.add_argument("--friction-adaptation", action="store_true",
+                   help="every run with the in-service friction adaptation extension after its warm-up motion "
+                        "(`sdfc experiment --friction-adaptation`)")
     s.add_argument("--executor", choices=["local", "ray"], default="local",
                    help="local: a process pool (default); ray: Ray tasks (a local instance, or --address)")
     s.add_argument("--address", metavar="ADDR", default=None, help="--executor ray: the cluster (host:port, ray://host:port, auto)")

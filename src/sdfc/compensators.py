@@ -31,6 +31,11 @@ COMPENSATORS = ("sdfc", "none", "model", "sdfc-paper")
 WITH_SDFC = ("sdfc", "sdfc-paper")   # the compensators whose drivers run eq. (12)
 GAINS_FILES = {"sdfc": "sdfc_gains_tuned.yaml", "sdfc-paper": "sdfc_gains_paper.yaml"}
 
+# The in-service friction adaptation extension's rate when a command switches it on
+# (``--friction-adaptation``) [1/s]: the friction scale's error falls e-fold per second of steady
+# commanded motion (joint_firmware.py step 8a); driver.yaml keeps it off (0).
+FRICTION_ADAPT_RATE_PER_S = 1.0
+
 # The paper's FPGA driver (sections 2-4) against the project's firmware: the fields it switches.
 PAPER_PROFILE: dict[str, Any] = {
     # section 2.1: "we adopted reference values based on output voltage directions" for the sign
@@ -63,6 +68,10 @@ PAPER_PROFILE: dict[str, Any] = {
     # joint's own angle (the posture map extension: off without a span, whatever its table holds)
     "posture_q_min_rad": 0.0,
     "posture_q_max_rad": 0.0,
+    # section 4.2: the gains are tuned once and used as tuned; no friction scale learned in service
+    # (the in-service friction adaptation extension off, its scale 1)
+    "friction_adapt_rate_per_s": 0.0,
+    "friction_scale": 1.0,
 }
 
 # Every other field of driver.yaml's ``defaults``: the paper's own behaviour (or a constant of a
@@ -102,6 +111,9 @@ PAPER_KEEPS: dict[str, str] = {
     "final_approach_settle_ticks": "unused: no final approach in the paper profile",
     "final_approach_creep_rad_s": "unused: no final approach in the paper profile",
     "final_approach_bleed_tau_s": "unused: no final approach in the paper profile",
+    "friction_adapt_min_speed_rad_s": "unused: no friction adaptation in the paper profile",
+    "friction_adapt_max_accel_rad_s2": "unused: no friction adaptation in the paper profile",
+    "friction_scale_limit": "unused: no friction adaptation in the paper profile",
 }
 
 

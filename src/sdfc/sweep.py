@@ -127,6 +127,7 @@ class SweepSpec:
     base: str | None = None
     joints: tuple[str, ...] | None = None
     posture_map: bool = False      # where the sweep tunes (the base arm, or each arm with retune): --posture-map
+    friction_adaptation: bool = False   # every run with the in-service friction adaptation after a warm-up
 
     def identity(self) -> dict:
         """The JSON of sweep_args.json: the arguments with absolute paths and the files' sha256."""
@@ -141,6 +142,8 @@ class SweepSpec:
                "family_version": family.FAMILY_VERSION, "compensator": COMPENSATOR}
         if self.posture_map:   # (absent when off: a folder swept before the option resumes as it was)
             out["posture_map"] = True
+        if self.friction_adaptation:
+            out["friction_adaptation"] = True
         return out
 
 
@@ -349,7 +352,8 @@ def _run_one(arm_dir: pathlib.Path, exp: str, seed: int, gains, plant, task: dic
         kw["joints"] = tuple(task["joints"])
     tmp = arm_dir / f".{exp}.tmp-{os.getpid()}"
     tmp.mkdir()
-    record, _log = experiments.run(exp, compensator=COMPENSATOR, seed=seed, gains_path=gains, plant_file=str(plant), **kw)
+    record, _log = experiments.run(exp, compensator=COMPENSATOR, seed=seed, gains_path=gains, plant_file=str(plant),
+                                   friction_adaptation=task.get("friction_adaptation", False), **kw)
     text = json.dumps(record, indent=2)
     (tmp / f"{exp}-{COMPENSATOR}.json").write_text(text)
     (tmp / "report.json").write_text(text)
@@ -572,7 +576,8 @@ def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, wo
         tune_s = time.perf_counter() - t1
     tasks = [{"out": str(out), "index": i, "seed": arm_seed(spec.seed, i), "base": base, "gains": gains,
               "retune": spec.retune, "experiments": list(spec.experiments), "targets": spec.targets,
-              "joints": list(spec.joints) if spec.joints else None, "posture_map": spec.posture_map}
+              "joints": list(spec.joints) if spec.joints else None, "posture_map": spec.posture_map,
+              "friction_adaptation": spec.friction_adaptation}
              for i in range(spec.arms)]
     todo = [t for t in tasks if not all(_complete(out / "runs" / arm_name(t["index"]) / e) for e in spec.experiments)
             or not member_path(out, t["index"]).is_file()]

@@ -13,6 +13,9 @@ from sdfc import cli
     (["experiment", "phase", "--compensator", "sdfc_paper"], "compensator: must be one of sdfc, none, model, sdfc-paper"),
     (["experiment", "phase", "--gains", "/no/such/gains.yaml"], "/no/such/gains.yaml"),
     (["experiment", "phase", "--mode", "ros", "--compensator", "mpc"], "compensator: must be one of"),
+    (["experiment", "phase", "--compensator", "sdfc-paper", "--friction-adaptation"],
+     "--friction-adaptation is an extension of compensator sdfc"),
+    (["experiment", "phase", "--mode", "ros", "--friction-adaptation"], "--friction-adaptation runs in-process"),
 ])
 def test_bad_input_is_one_error_line_and_exit_2(argv, needle, tmp_path, capsys):
     rc = cli.main(argv + ["--no-bag", "--out", str(tmp_path / "run")])
@@ -20,7 +23,7 @@ def test_bad_input_is_one_error_line_and_exit_2(argv, needle, tmp_path, capsys):
     assert rc == 2
     assert f"sdfc experiment: error: " in err and needle in err
     assert "Traceback" not in err
-    if "compensator" in needle or "mpc" in needle:   # refused before any run: one line, nothing written
+    if "compensator" in needle or "mpc" in needle or "friction" in needle:   # refused before any run: one line, nothing written
         assert len(err.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
 
 

@@ -282,6 +282,15 @@ def test_posture_map_reaches_the_tuning_on_the_base_and_on_each_arm(tmp_path, mo
     assert [c["posture_map"] for c in calls] == [True, False]
 
 
+def test_friction_adaptation_reaches_every_run_and_the_identity(tmp_path):
+    spec = _spec(arms=1, friction_adaptation=True)
+    assert spec.identity()["friction_adaptation"] is True and "friction_adaptation" not in _spec(arms=1).identity()
+    sweep.run(spec, tmp_path / "fa", workers=1, progress=False)
+    r = json.loads((tmp_path / "fa" / "runs" / "arm-0000" / "phase" / "report.json").read_text())
+    assert r["friction_adaptation"]["rate_per_s"] == experiments.FRICTION_ADAPT_RATE_PER_S
+    assert set(r["friction_adaptation"]["scale_after_warm_up"]) == {f"J{i}" for i in range(1, 8)}
+
+
 # --- bad input -----------------------------------------------------------------------------------
 def _bad_plant(tmp_path, body: str) -> str:
     p = tmp_path / "bad_base.yaml"

@@ -506,22 +506,30 @@ static inline int overcurrent_update(sdfc_fw_overcurrent *o, double current_abs_
 
 /* ---- compensator.py: sdfc_current_a, eq. (12) + Stribeck + asymmetry extensions ------------------ */
 
-static inline double sdfc_current_a(double k_a0, double k_a, double k_v0, double k_v, double k_g, double M_k,
-                                    double G_k, double qd_d, double qdd_d, double k_s, double v_s,
-                                    double v_meas, double a_f) {
+static inline double friction_current_a(double k_v0, double k_v, double qd_d, double k_s, double v_s,
+                                        double v_meas, double a_f) {
     double s;
     if (qd_d > 0.0)
         s = 1.0;
     else if (qd_d < 0.0)
         s = -1.0;
     else
-        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k;
+        return 0.0;
     double f = k_v0 * s + k_v * qd_d;
     if (k_s != 0.0) {
         double x = v_meas / v_s;
         f += k_s * s * exp(-x * x);
     }
     if (a_f != 0.0) f *= 1.0 + a_f * s;
+    return f;
+}
+
+static inline double sdfc_current_a(double k_a0, double k_a, double k_v0, double k_v, double k_g, double M_k,
+                                    double G_k, double qd_d, double qdd_d, double k_s, double v_s,
+                                    double v_meas, double a_f, double friction_scale) {
+    if (!(qd_d > 0.0 || qd_d < 0.0))
+        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k;
+    double f = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_meas, a_f) * friction_scale;
     return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k;
 }
 
@@ -549,7 +557,9 @@ typedef struct {
         edge_timeout_s, current_sign_hysteresis_a, current_observer_tau_s, current_observer_anchor_tau_s,
         overcurrent_limit_a, current_offset_max_a, final_approach_ramp_a_per_s, final_approach_ramp_max_a,
         final_approach_bleed_tau_s, final_approach_creep_rad_s, k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f,
-        k_t_nm_per_a, gear_stiffness_nm_per_rad, posture_q_min_rad, posture_q_max_rad;
+        k_t_nm_per_a, gear_stiffness_nm_per_rad, posture_q_min_rad, posture_q_max_rad,
+        friction_adapt_rate_per_s, friction_adapt_min_speed_rad_s, friction_adapt_max_accel_rad_s2, friction_scale,
+        friction_scale_limit;
     double posture_i_a[SDFC_FW_POSTURE_KNOTS];
     int posture_map_enabled;
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
@@ -590,6 +600,13 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     fw->posture_q_min = c->posture_q_min_rad;
     fw->posture_q_max = c->posture_q_max_rad;
     for (int n = 0; n < SDFC_FW_POSTURE_KNOTS; n++) fw->posture_i[n] = c->posture_i_a[n];
+    fw->fr_on = c->friction_adapt_rate_per_s > 0.0 && c->sdfc_enabled;
+    fw->fr_rate = c->friction_adapt_rate_per_s;
+    fw->fr_vmin = c->friction_adapt_min_speed_rad_s;
+    fw->fr_amax = c->friction_adapt_max_accel_rad_s2;
+    fw->fr_lo = 1.0 - c->friction_scale_limit;
+    fw->fr_hi = 1.0 + c->friction_scale_limit;
+    fw->cfg_friction_scale = c->friction_scale;
     /* the cfg fields the Python reads from self.cfg at tick / home time */
     fw->sdfc_enabled = c->sdfc_enabled;
     fw->final_approach_enabled = c->final_approach_enabled;
@@ -644,6 +661,8 @@ static void fw_init(sdfc_fw *fw, const fw_config *c) {   /* JointFirmware.__init
     fw->homed = 0;
     fw->dM = fw->dG = 0.0;
     fw->cal_left = 0;
+    fw->friction_scale = c->friction_scale;
+    fw->friction_adapt_ticks = 0;
     fw->current_offset_a = 0.0;
     fw->offset_calibration_rejected = 0;
     fw->fault = FAULT_NONE;
@@ -699,6 +718,8 @@ static void fw_configure(sdfc_fw *fw, const fw_config *c) {
     fw->watchdog.timeout_ticks = c->watchdog_ticks;
     fw->overcurrent.limit_a = c->overcurrent_limit_a;
     fw->overcurrent.ticks = c->overcurrent_ticks;
+    if (c->friction_scale != fw->cfg_friction_scale)   /* a new scale given; else what was learned stays */
+        fw->friction_scale = c->friction_scale;
     fw_apply_config(fw, c);
 }
 
@@ -946,7 +967,7 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
             G_k = G_k > 100.0 ? 100.0 : (G_k < -100.0 ? -100.0 : G_k);
         }
         i_sdfc = sdfc_current_a(fw->k_a0, fw->k_a, fw->k_v0, fw->k_v, fw->k_g, M_k, G_k, qd_d, qdd_d, fw->k_s,
-                                fw->v_s, v_edge, fw->a_f);
+                                fw->v_s, v_edge, fw->a_f, fw->friction_scale);
         if (fw->posture_on)   /* extension: the posture map at the setpoint */
             i_sdfc += posture_current_a(q_d, fw->posture_q_min, fw->posture_q_max, fw->posture_i, SDFC_FW_POSTURE_KNOTS);
     } else {
@@ -982,7 +1003,8 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
             /* creep speed: the position gain on the remaining error, between the creep speed and 10x it */
             double v_c = fw->kp_pos * abs_err * fw->res;
             v_c = v_c < fw->creep ? fw->creep : (v_c > 10.0 * fw->creep ? 10.0 * fw->creep : v_c);
-            creep_ff = (fw->k_v0 + fw->k_s * exp(-x * x) + fw->k_v * v_c) * (1.0 + fw->a_f * (err_counts > 0 ? 1.0 : -1.0));
+            creep_ff = (fw->k_v0 + fw->k_s * exp(-x * x) + fw->k_v * v_c) * (1.0 + fw->a_f * (err_counts > 0 ? 1.0 : -1.0))
+                       * fw->friction_scale;
             if (fw->fa_speed_held) creep_interval = (long long)(fw->res / (v_c * dt));   /* v_c > 0 */
         }
         double ve = v_edge >= 0.0 ? v_edge : -v_edge;
@@ -1020,6 +1042,17 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
     } else if (i_total < -i_rated) {
         i_total = -i_rated;
         status |= CURRENT_LIMIT;
+    }
+
+    /* 8a. extension: in-service friction adaptation (joint_firmware.py says why) */
+    if (fw->fr_on && fresh && !have_ff && fa_state == TRACK && v_abs >= fw->fr_vmin && -fw->fr_amax <= qdd_d
+        && qdd_d <= fw->fr_amax && !(status & CURRENT_LIMIT)) {
+        double f1 = friction_current_a(fw->k_v0, fw->k_v, qd_d, fw->k_s, fw->v_s, v_edge, fw->a_f);
+        if (f1 > 1e-3 || f1 < -1e-3) {
+            double lam = fw->friction_scale + fw->fr_rate * dt * i_servo / f1;
+            fw->friction_scale = lam < fw->fr_lo ? fw->fr_lo : (lam > fw->fr_hi ? fw->fr_hi : lam);
+            fw->friction_adapt_ticks++;
+        }
     }
 
     /* 9. current PI + resistive and back-EMF voltage feedforward -> duty */
@@ -1186,6 +1219,8 @@ static int read_config(PyObject *cfg, fw_config *c) {
     F(final_approach_bleed_tau_s); F(final_approach_creep_rad_s);
     F(k_a0); F(k_a); F(k_v0); F(k_v); F(k_g); F(k_s); F(v_s); F(a_f); F(k_t_nm_per_a); F(gear_stiffness_nm_per_rad);
     F(posture_q_min_rad); F(posture_q_max_rad); B(posture_map_enabled);
+    F(friction_adapt_rate_per_s); F(friction_adapt_min_speed_rad_s); F(friction_adapt_max_accel_rad_s2);
+    F(friction_scale); F(friction_scale_limit);
     if (get_fa(cfg, "posture_i_a", c->posture_i_a, SDFC_FW_POSTURE_KNOTS) < 0) return -1;
     I(hall_error_limit); I(hall_error_window_ticks); I(watchdog_ticks); I(dynamics_stale_ticks);
     I(overcurrent_ticks); I(current_offset_calibration_ticks); I(final_approach_window_counts);
@@ -1407,11 +1442,11 @@ static PyObject *Firmware_configure(FirmwareObject *self, PyObject *args, PyObje
 static PyObject *Firmware_counters(FirmwareObject *self, PyObject *Py_UNUSED(ignored)) {
     if (need_init(self) < 0) return NULL;
     const sdfc_fw *fw = &self->fw;
-    return Py_BuildValue("{sLsLsLsLsLsLsLsL}", "ticks", fw->ticks, "hall_invalid", fw->hall.invalid_count,
+    return Py_BuildValue("{sLsLsLsLsLsLsLsLsL}", "ticks", fw->ticks, "hall_invalid", fw->hall.invalid_count,
                          "hall_jumps", fw->hall.jump_count, "hall_double_steps", fw->hall.double_step_count,
                          "hall_gap_steps", fw->hall.gap_steps, "watchdog_events", fw->watchdog.events,
                          "dynamics_updates", fw->dynamics_updates, "final_approach_arrivals",
-                         fw->final_approach.arrivals);
+                         fw->final_approach.arrivals, "friction_adapt_ticks", fw->friction_adapt_ticks);
 }
 
 /* _state(): the blocks' state under the reference's names (for the tests that compare both) */
@@ -1587,6 +1622,10 @@ static PyObject *get_rejected(FirmwareObject *self, void *c) {
 static PyObject *get_ticks(FirmwareObject *self, void *c) { return PyLong_FromLongLong(self->fw.ticks); }
 static PyObject *get_age(FirmwareObject *self, void *c) { return PyLong_FromLongLong(self->fw.dynamics_age_ticks); }
 static PyObject *get_updates(FirmwareObject *self, void *c) { return PyLong_FromLongLong(self->fw.dynamics_updates); }
+static PyObject *get_friction_scale(FirmwareObject *self, void *c) { return PyFloat_FromDouble(self->fw.friction_scale); }
+static PyObject *get_friction_adapt_ticks(FirmwareObject *self, void *c) {
+    return PyLong_FromLongLong(self->fw.friction_adapt_ticks);
+}
 static PyObject *get_hold_q(FirmwareObject *self, void *c) { return PyFloat_FromDouble(self->fw.hold_q); }
 static PyObject *get_last(FirmwareObject *self, void *c) {
     if (!self->fw.have_last) Py_RETURN_NONE;
@@ -1613,6 +1652,8 @@ static PyGetSetDef Firmware_getset[] = {
     {"ticks", (getter)get_ticks, NULL, "ticks run", NULL},
     {"dynamics_age_ticks", (getter)get_age, NULL, "ticks since the last set_dynamics", NULL},
     {"dynamics_updates", (getter)get_updates, NULL, "set_dynamics calls", NULL},
+    {"friction_scale", (getter)get_friction_scale, NULL, "lambda: the friction adaptation's scale of the SDFC's friction terms", NULL},
+    {"friction_adapt_ticks", (getter)get_friction_adapt_ticks, NULL, "ticks that updated lambda", NULL},
     {"last", (getter)get_last, NULL, "the last TickOutput (None before the first tick)", NULL},
     {"_hold_q", (getter)get_hold_q, NULL, "watchdog hold position [rad]", NULL},
     {NULL}

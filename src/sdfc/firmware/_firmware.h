@@ -134,6 +134,9 @@ struct sdfc_fw {
     int posture_on;              /* _posture is not None: the posture map extension */
     double posture_q_min, posture_q_max;              /* its knots' span [rad] */
     double posture_i[SDFC_FW_POSTURE_KNOTS];          /* its currents [A] */
+    int fr_on;                   /* _adapt is not None: the in-service friction adaptation extension */
+    double fr_rate, fr_vmin, fr_amax, fr_lo, fr_hi;   /* _adapt: rate [1/s], |qd_d| floor [rad/s], |qdd_d| ceiling [rad/s^2], lambda's bounds */
+    double cfg_friction_scale;   /* cfg.friction_scale: configure() resets lambda only when it changes */
     int sdfc_enabled, final_approach_enabled, velocity_feedforward_enabled, filter_velocity_reference,
         back_emf_feedforward_enabled;
     long long dynamics_stale_ticks, current_offset_calibration_ticks;
@@ -169,6 +172,8 @@ struct sdfc_fw {
     long long rest_ticks;        /* _rest_ticks */
     double v_applied;            /* _v_applied [V] */
     double i_total, i_servo;     /* _i_total, _i_servo [A] */
+    double friction_scale;       /* lambda: the friction adaptation's state (JointFirmware.friction_scale) */
+    long long friction_adapt_ticks;   /* ticks that updated lambda */
     int have_last;               /* last is set (JointFirmware.last is not None) */
     sdfc_fw_out last;            /* JointFirmware.last */
     unsigned long long out_serial;   /* incremented whenever last is written */

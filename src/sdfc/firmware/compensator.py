@@ -17,9 +17,29 @@ def sgn(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
+def friction_current_a(k_v0: float, k_v: float, qd_d: float, k_s: float = 0.0, v_s: float = 0.05,
+                       v_meas: float = 0.0, a_f: float = 0.0) -> float:
+    """The friction terms of eq. (12) [A], ``k_v0*sgn(qd_d) + k_v*qd_d``, with our Stribeck and
+    asymmetry extensions (see :func:`sdfc_current_a`); 0 while the command stands (qd_d = 0)."""
+    if qd_d > 0.0:
+        s = 1.0
+    elif qd_d < 0.0:
+        s = -1.0
+    else:
+        return 0.0
+    f = k_v0 * s + k_v * qd_d
+    if k_s != 0.0:
+        x = v_meas / v_s
+        f += k_s * s * math.exp(-x * x)
+    if a_f != 0.0:
+        f *= 1.0 + a_f * s
+    return f
+
+
 def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
                    M_k: int, G_k: int, qd_d: float, qdd_d: float,
-                   k_s: float = 0.0, v_s: float = 0.05, v_meas: float = 0.0, a_f: float = 0.0) -> float:
+                   k_s: float = 0.0, v_s: float = 0.05, v_meas: float = 0.0, a_f: float = 0.0,
+                   friction_scale: float = 1.0) -> float:
     """I_sdfc [A] of eq. (12), plus our optional Stribeck term (k_s = 0: eq. (12) exactly).
 
     The Stribeck term ``k_s * sgn(qd_d) * exp(-(v_meas / v_s)^2)`` ([A]; v_s [rad/s]; v_meas the
@@ -29,23 +49,14 @@ def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
     delay at every start. Its sign follows the command (hybrid approach (c)); only its fading
     uses the measured speed, which the Hall edges give well exactly where it matters (at rest).
     ``a_f`` (extension, 0 = the paper's direction-averaged gains) scales the friction terms by
-    ``1 + a_f * sgn(qd_d)``: harmonic drives rarely rub alike both ways.
+    ``1 + a_f * sgn(qd_d)``: harmonic drives rarely rub alike both ways. ``friction_scale``
+    (lambda, extension, 1 = as tuned) scales them once more: what the in-service adaptation
+    learned (joint_firmware.py).
     """
     # eq. (12): tau_d = (k_a0 + k_a*M_k)*qdd_d + k_v0*sgn(qd_d) + k_v*qd_d + k_g*G_k
-    if qd_d > 0.0:
-        s = 1.0
-        v = qd_d
-    elif qd_d < 0.0:
-        s = -1.0
-        v = -qd_d
-    else:
+    if not (qd_d > 0.0 or qd_d < 0.0):
         return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k
-    f = k_v0 * s + k_v * qd_d
-    if k_s != 0.0:
-        x = v_meas / v_s
-        f += k_s * s * math.exp(-x * x)
-    if a_f != 0.0:
-        f *= 1.0 + a_f * s
+    f = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_meas, a_f) * friction_scale
     return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k
 
 

@@ -108,6 +108,18 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("final_approach_creep_rad_s", _F, "rad/s", 1e-4, 1.0, "driver",
               "final approach: creep speed whose friction feedforward (SDFC gains) moves the joint count by count"),
     FieldSpec("final_approach_bleed_tau_s", _F, "s", 1e-3, 1000.0, "driver", "time constant of the servo current bleed while holding"),
+    FieldSpec("friction_adapt_rate_per_s", _F, "1/s", 0.0, 100.0, "driver",
+              "in-service friction adaptation extension: rate of the friction scale's update from the servo current "
+              "while the joint is commanded at a steady speed, lambda += rate*dt*I_servo/I_friction (0: off, the paper)"),
+    FieldSpec("friction_adapt_min_speed_rad_s", _F, "rad/s", 1e-3, 10.0, "driver",
+              "friction adaptation: only while |qd_d| >= this (the friction terms are then well above the servo noise)"),
+    FieldSpec("friction_adapt_max_accel_rad_s2", _F, "rad/s^2", 0.0, 1000.0, "driver",
+              "friction adaptation: only while |qdd_d| <= this (an inertia error must not be read as friction)"),
+    FieldSpec("friction_scale", _F, "-", 0.1, 2.0, "driver",
+              "friction scale lambda at power-up: the SDFC's friction terms (k_v0, k_v, k_s; the final approach's creep "
+              "feedforward) times lambda (1: as tuned); what the adaptation learned in service, carried over"),
+    FieldSpec("friction_scale_limit", _F, "-", 0.0, 0.9, "driver",
+              "friction adaptation: lambda stays within 1 +- this (what a wrong estimate can add is bounded)"),
     # --- eq. (12) SDFC gains, SI (INTERFACES.md) ------------------------------------------------
     FieldSpec("k_a0", _F, "A*s^2/rad", 0.0, 100.0, "sdfc", "eq. (12) constant inertia gain"),
     FieldSpec("k_a", _F, "A*s^2/rad per M_k count", 0.0, 10.0, "sdfc", "eq. (12) dynamic inertia gain"),
@@ -198,6 +210,11 @@ class FirmwareConfig:
     final_approach_ramp_max_a: float
     final_approach_bleed_tau_s: float
     final_approach_creep_rad_s: float
+    friction_adapt_rate_per_s: float
+    friction_adapt_min_speed_rad_s: float
+    friction_adapt_max_accel_rad_s2: float
+    friction_scale: float
+    friction_scale_limit: float
     # eq. (12)
     k_a0: float
     k_a: float
@@ -310,6 +327,9 @@ def validate(cfg: FirmwareConfig) -> None:
     if cfg.final_approach_ramp_max_a > cfg.rated_current_a:
         raise ConfigError(f"{j}.final_approach_ramp_max_a = {cfg.final_approach_ramp_max_a:g} must be <= "
                           f"rated_current_a = {cfg.rated_current_a:g} A")
+    if abs(cfg.friction_scale - 1.0) > cfg.friction_scale_limit + 1e-12:
+        raise ConfigError(f"{j}.friction_scale = {cfg.friction_scale:g} must be within 1 +- friction_scale_limit = "
+                          f"{cfg.friction_scale_limit:g}")
     if cfg.edge_timeout_s < cfg.dt_s:
         raise ConfigError(f"{j}.edge_timeout_s = {cfg.edge_timeout_s:g} must be >= dt_s = {cfg.dt_s:g} s")
 

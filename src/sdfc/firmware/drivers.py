@@ -71,7 +71,8 @@ class LocalDrivers:
     def configure(self, joint_index: int, cfg: FirmwareConfig) -> None:
         self.firmware[joint_index].configure(cfg)
 
-    def diagnostics(self, joint_index: int) -> tuple[int, int, dict[str, int]]:
-        """(status bits, fault, counters) of one joint."""
+    def diagnostics(self, joint_index: int) -> tuple[int, int, dict]:
+        """(status bits, fault, counters) of one joint; with the friction scale lambda the firmware
+        uses (1 unless the friction adaptation learned another or one was given)."""
         fw = self.firmware[joint_index]
-        return int(fw.status), int(fw.fault), fw.counters()
+        return int(fw.status), int(fw.fault), {**fw.counters(), "friction_scale": f"{fw.friction_scale:.4f}"}

@@ -16,6 +16,8 @@ voltage [V]):
    filtered like the measured velocity (``filter_velocity_reference``) -> velocity PI ->
    servo-output LPF -> I_servo (or the final-approach stage's current, final_approach.py).
 8. I_total = I_servo + I_sdfc, clipped to the rated current.
+   8a. (extension, ``friction_adapt_rate_per_s`` > 0) the friction scale lambda of step 6's friction
+   terms follows I_servo while the command is at a steady speed (in-service friction adaptation).
 9. Current PI on the signed, filtered measured current + voltage feedforward
    R*I_total + k_e*w_motor_est -> V, clipped to +-V_bus -> duty = V / V_bus.
 
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 from sdfc.errors import FirmwareError
-from sdfc.firmware.compensator import posture_current_a, sdfc_current_a
+from sdfc.firmware.compensator import friction_current_a, posture_current_a, sdfc_current_a
 from sdfc.firmware.config import FirmwareConfig, validate
 from sdfc.firmware.current_sign import VoltageSign, WindingObserver
 from sdfc.firmware.final_approach import HOLD, TRACK, FinalApproach
@@ -123,6 +125,8 @@ class JointFirmware:
         self._i_total = 0.0            # last I_total [A]
         self._i_servo = 0.0            # last I_servo [A]
         self.last: TickOutput | None = None
+        self.friction_scale = cfg.friction_scale   # lambda: the in-service friction adaptation's state
+        self.friction_adapt_ticks = 0              # ticks that updated lambda
         self._apply_config(cfg)
 
     # --- configuration --------------------------------------------------------------------
@@ -159,6 +163,8 @@ class JointFirmware:
             self.final_approach.reset()
         self.watchdog.timeout_ticks = cfg.watchdog_ticks
         self.overcurrent.limit_a, self.overcurrent.ticks = cfg.overcurrent_limit_a, cfg.overcurrent_ticks
+        if cfg.friction_scale != old.friction_scale:   # a new scale given; else what was learned stays
+            self.friction_scale = cfg.friction_scale
         self._apply_config(cfg)
 
     def _apply_config(self, cfg: FirmwareConfig) -> None:
@@ -184,6 +190,11 @@ class JointFirmware:
         # the posture map extension (None: off)
         self._posture = ((cfg.posture_q_min_rad, cfg.posture_q_max_rad, cfg.posture_i_a)
                          if cfg.posture_map_enabled else None)
+        # the in-service friction adaptation extension (None: off): rate, speed floor, accel ceiling, bounds
+        self._adapt = ((cfg.friction_adapt_rate_per_s, cfg.friction_adapt_min_speed_rad_s,
+                        cfg.friction_adapt_max_accel_rad_s2, 1.0 - cfg.friction_scale_limit,
+                        1.0 + cfg.friction_scale_limit)
+                       if cfg.friction_adapt_rate_per_s > 0.0 and cfg.sdfc_enabled else None)
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
@@ -255,7 +266,8 @@ class JointFirmware:
         """Event counters for diagnostics."""
         return {"ticks": self.ticks, "hall_invalid": self.hall.invalid_count, "hall_jumps": self.hall.jump_count,
                 "hall_double_steps": self.hall.double_step_count, "hall_gap_steps": self.hall.gap_steps, "watchdog_events": self.watchdog.events,
-                "dynamics_updates": self.dynamics_updates, "final_approach_arrivals": self.final_approach.arrivals}
+                "dynamics_updates": self.dynamics_updates, "final_approach_arrivals": self.final_approach.arrivals,
+                "friction_adapt_ticks": self.friction_adapt_ticks}
 
     # --- the 1 ms interrupt ------------------------------------------------------------------
     def tick(self, hall_code: int, current_a: float, q_d: float | None, qd_d: float | None,
@@ -403,7 +415,8 @@ class JointFirmware:
                 G_k += self._dG * age
                 M_k = 100.0 if M_k > 100.0 else (-100.0 if M_k < -100.0 else M_k)
                 G_k = 100.0 if G_k > 100.0 else (-100.0 if G_k < -100.0 else G_k)
-            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, M_k, G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f)
+            i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, M_k, G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f,
+                                    self.friction_scale)
             if self._posture is not None:   # extension: the posture map at the setpoint
                 i_sdfc += posture_current_a(q_d, *self._posture)
         else:
@@ -431,7 +444,8 @@ class JointFirmware:
                 # speed and 10x it, so a far-off joint comes back quickly and the last counts slowly
                 v_c = self._kp_pos * abs(err_counts) * self._res
                 v_c = self._creep if v_c < self._creep else (10.0 * self._creep if v_c > 10.0 * self._creep else v_c)
-                creep_ff = (k_v0 + k_s * math.exp(-x * x) + k_v * v_c) * (1.0 + a_f * (1 if err_counts > 0 else -1))
+                creep_ff = ((k_v0 + k_s * math.exp(-x * x) + k_v * v_c) * (1.0 + a_f * (1 if err_counts > 0 else -1))
+                            * self.friction_scale)
                 if cfg.final_approach_hold_creep_speed:
                     creep_interval = int(self._res / (v_c * dt))   # the creep speed as an edge interval
             ve = v_edge if v_edge >= 0.0 else -v_edge
@@ -468,6 +482,22 @@ class JointFirmware:
         elif i_total < -i_rated:
             i_total = -i_rated
             status |= _CURRENT_LIMIT
+
+        # 8a. extension: in-service friction adaptation. While the joint is commanded at a steady
+        # speed, what the servo loop adds is mostly the friction the SDFC misses (no inertia error at
+        # constant speed; a gravity or posture error has the same sign both ways and averages out
+        # over moves in both directions): lambda moves towards the friction the arm has, at
+        # rate * dt * I_servo / I_friction per tick, within its bounds (an estimate, not a gain: it
+        # changes what the feedforward supplies, not how stiff the joint is)
+        ad = self._adapt
+        if ad is not None and fresh and i_ff_a is None and fa_state == TRACK and v_abs >= ad[1] \
+                and -ad[2] <= qdd_d <= ad[2] and not status & _CURRENT_LIMIT:
+            k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
+            f1 = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_edge, a_f)
+            if f1 > 1e-3 or f1 < -1e-3:
+                lam = self.friction_scale + ad[0] * dt * i_servo / f1
+                self.friction_scale = ad[3] if lam < ad[3] else (ad[4] if lam > ad[4] else lam)
+                self.friction_adapt_ticks += 1
 
         # 9. current PI + resistive and back-EMF voltage feedforward -> duty
         v_bus = self._v_bus

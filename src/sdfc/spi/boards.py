@@ -132,7 +132,7 @@ class BoardDrivers:
         self.boards[b].firmware[s].configure(cfg)
         self.configs[joint_index] = cfg
 
-    def diagnostics(self, joint_index: int) -> tuple[int, int, dict[str, int]]:
+    def diagnostics(self, joint_index: int) -> tuple[int, int, dict]:
         b, _ = board_of(joint_index)
         link = self.links[b]
         st = self._last[joint_index]
@@ -140,6 +140,7 @@ class BoardDrivers:
         if self.emulated:
             fw = self.boards[b].firmware[board_of(joint_index)[1]]
             counters.update(fw.counters())
+            counters["friction_scale"] = f"{fw.friction_scale:.4f}"
             counters["board_rx_errors"] = self.boards[b].rx_errors
             return int(fw.status), int(fw.fault), counters
         return int(st.status), self._fault[joint_index], counters
