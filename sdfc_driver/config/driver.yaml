@@ -75,10 +75,18 @@
       # trajectory's constant-speed phase; its ramps are 1-4 rad/s^2), within 1 +- 0.4 (the family of arms
       # spans friction x0.8-1.2 and 0-20 K of warm-up; 0.4 bounds what a wrong estimate adds to ~0.3 A on J1)
       friction_adapt_rate_per_s: 0.0
-      friction_adapt_min_speed_rad_s: 0.1
-      friction_adapt_max_accel_rad_s2: 0.05
+      adapt_min_speed_rad_s: 0.1
+      adapt_max_accel_rad_s2: 0.05
       friction_scale: 1.0
       friction_scale_limit: 0.4
+      # in-service gravity adaptation (extension, off: rate 0; on with `--gravity-adaptation`: 1 /s): the
+      # gravity scale mu of k_g*G_k, learned jointly with lambda (a payload on link 7, link masses as built),
+      # within 1 +- 0.3 on J1-J4 (the family's +-10 % link masses and a 0.5 kg payload change J2's and J4's
+      # gravity by up to ~20 %); the wrist joints' limit is wider (their sections): link 7 is a flange of
+      # 1 g in the URDF, so a 0.5 kg payload about doubles J6's gravity torque
+      gravity_adapt_rate_per_s: 0.0
+      gravity_scale: 1.0
+      gravity_scale_limit: 0.3
     # type 1 motors (J1-J4): k_t 0.16 N*m/A, 1:80, 0.1875 deg per count
     J1:
       motor_resistance_ohm: 1.8
@@ -133,6 +141,7 @@
       overcurrent_limit_a: 6.5
       final_approach_ramp_a_per_s: 1.0
       final_approach_ramp_max_a: 0.8
+      gravity_scale_limit: 1.5   # a payload on link 7 (defaults above)
     J7:
       final_approach_window_counts: 100
       motor_resistance_ohm: 1.45
@@ -145,6 +154,7 @@
       overcurrent_limit_a: 6.5
       final_approach_ramp_a_per_s: 1.0
       final_approach_ramp_max_a: 0.8
+      gravity_scale_limit: 1.5   # a payload on link 7 (defaults above)
     # type 3 motor (J6): k_t 0.037 N*m/A, 1:120, 0.0625 deg per count
     J6:
       final_approach_window_counts: 240
@@ -157,3 +167,4 @@
       overcurrent_limit_a: 6.5
       final_approach_ramp_a_per_s: 1.0
       final_approach_ramp_max_a: 0.8
+      gravity_scale_limit: 1.5   # a payload on link 7 (defaults above)

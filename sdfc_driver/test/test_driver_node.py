@@ -204,8 +204,9 @@ def test_lock_step_ticks_give_duty_for_the_same_ticks_and_wait_for_dynamics(ctx)
         st = g.diag[-1].status[0]
         values = dict((kv.key, kv.value) for kv in st.values)
         assert st.name == "sdfc_driver: J2" and values["last_tick"] == "7"
-        # the friction scale the firmware uses (the parameter given; no adaptation: rate 0)
+        # the scales the firmware uses (the parameter given; no adaptation: rates 0)
         assert values["friction_scale"] == "1.1000" and values["friction_adapt_ticks"] == "0"
+        assert values["gravity_scale"] == "1.0000" and values["gravity_adapt_ticks"] == "0"
     finally:
         g.close()
 

@@ -625,6 +625,9 @@ def add_arguments(p) -> None:
                    help="compensator sdfc: every driver adapts its friction scale from its servo current in "
                         "service (the extension's friction_adapt_rate_per_s on every joint; /diagnostics shows "
                         "each joint's friction_scale)")
+    p.add_argument("--gravity-adaptation", action="store_true",
+                   help="compensator sdfc: the same for every driver's gravity scale (gravity_adapt_rate_per_s; "
+                        "/diagnostics: gravity_scale)")
     p.add_argument("--wiring", choices=WIRINGS, default="shm",
                    help="the motors' wires between sim and drivers: shm (shared memory, default) or dds (a "
                         "topic message per tick, slow: for inspection); --compensator model needs dds")
@@ -656,10 +659,12 @@ def options_from_args(args) -> GraphOptions:
         load_plant(args.plant)
     gains = args.gains if args.gains is not None else default_gains(compensator)
     firmware = compensators.firmware_overrides(compensator)
-    if getattr(args, "friction_adaptation", False):
-        if compensator != "sdfc":
-            raise BringupError(f"--friction-adaptation is an extension of compensator sdfc, not of {compensator}")
-        firmware["friction_adapt_rate_per_s"] = compensators.FRICTION_ADAPT_RATE_PER_S
+    for flag, field_name, rate in (("friction_adaptation", "friction_adapt_rate_per_s", compensators.FRICTION_ADAPT_RATE_PER_S),
+                                   ("gravity_adaptation", "gravity_adapt_rate_per_s", compensators.GRAVITY_ADAPT_RATE_PER_S)):
+        if getattr(args, flag, False):
+            if compensator != "sdfc":
+                raise BringupError(f"--{flag.replace('_', '-')} is an extension of compensator sdfc, not of {compensator}")
+            firmware[field_name] = rate
     return GraphOptions(realtime=args.realtime, driver_layout=args.driver_layout, keyframe=args.keyframe,
                         seed=args.seed, gains_path=gains, sdfc_enabled=compensators.sdfc_enabled(compensator),
                         model_feedforward=compensator == "model", firmware=firmware,

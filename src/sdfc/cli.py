@@ -106,9 +106,12 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
                                      driver_layout=args.driver_layout, log_dir=out / f"{name}-{compensator}-logs",
                                      plant_file=args.plant, realtime=args.realtime, **_kwargs_for(name, args))
     else:
-        adapt = getattr(args, "friction_adaptation", False) and compensator == "sdfc"
+        ours = compensator == "sdfc"   # the adaptation is its extension (checked in _cmd_experiment)
         report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
-                                      plant_file=args.plant, friction_adaptation=adapt, **_kwargs_for(name, args))
+                                      plant_file=args.plant,
+                                      friction_adaptation=ours and getattr(args, "friction_adaptation", False),
+                                      gravity_adaptation=ours and getattr(args, "gravity_adaptation", False),
+                                      **_kwargs_for(name, args))
     stem = f"{name}-{compensator}"
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
     if not args.no_bag:
@@ -162,12 +165,14 @@ def _cmd_experiment(args) -> int:
         compensators.check(c)
     if getattr(args, "realtime", False) and args.mode != "ros":
         raise ConfigError("--realtime needs --mode ros (in-process runs are lock-step by construction)")
-    if args.friction_adaptation:
+    for flag, on in (("--friction-adaptation", args.friction_adaptation), ("--gravity-adaptation", args.gravity_adaptation)):
+        if not on:
+            continue
         if "sdfc" not in comps:
-            raise ConfigError("--friction-adaptation is an extension of compensator sdfc (not in --compensator)")
+            raise ConfigError(f"{flag} is an extension of compensator sdfc (not in --compensator)")
         if args.mode != "inprocess":
-            raise ConfigError("--friction-adaptation runs in-process (on the ROS graph, set the drivers' "
-                              "friction_adapt_rate_per_s parameters)")
+            raise ConfigError(f"{flag} runs in-process (on the ROS graph: sdfc bringup {flag}, or the drivers' "
+                              "*_adapt_rate_per_s parameters)")
     _check_plant(args)
     out = _out_dir(args.out, args.name)
     reports, logs = [], []
@@ -269,7 +274,8 @@ def _cmd_sweep(args) -> int:
 
     spec = sweep.SweepSpec(arms=args.arms, seed=args.seed, experiments=sweep.parse_experiments(args.experiments),
                            targets=args.targets, gains=args.gains, retune=args.retune, base=args.base,
-                           posture_map=args.posture_map, friction_adaptation=args.friction_adaptation)
+                           posture_map=args.posture_map, friction_adaptation=args.friction_adaptation,
+                           gravity_adaptation=args.gravity_adaptation)
     try:
         summary = sweep.run(spec, args.out, executor=args.executor, workers=args.workers, address=args.address)
     except KeyboardInterrupt:
@@ -392,7 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--friction-adaptation", action="store_true",
                    help="extension (compensator sdfc, in-process): the in-service friction adaptation, each "
                         "driver's friction scale learned from its servo current in a warm-up motion first "
-                        "(one joint at a time, +-90 deg about home) and kept adapting during the experiment")
+                        "(one joint at a time, +-90 deg about home at 45 deg/s) and kept adapting during the experiment")
+    s.add_argument("--gravity-adaptation", action="store_true",
+                   help="extension (compensator sdfc, in-process): the same for each driver's gravity scale (a "
+                        "payload, link masses as built); with --friction-adaptation both are learned jointly")
     s.set_defaults(fn=_cmd_experiment)
 
     s = sub.add_parser("tune", help="section 4.2 tuning: gravity, friction, inertia gains per joint")
@@ -452,6 +461,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--friction-adaptation", action="store_true",
                    help="every run with the in-service friction adaptation extension after its warm-up motion "
                         "(`sdfc experiment --friction-adaptation`)")
+    s.add_argument("--gravity-adaptation", action="store_true",
+                   help="every run with the in-service gravity adaptation extension (`sdfc experiment "
+                        "--gravity-adaptation`)")
     s.add_argument("--executor", choices=["local", "ray"], default="local",
                    help="local: a process pool (default); ray: Ray tasks (a local instance, or --address)")
     s.add_argument("--address", metavar="ADDR", default=None, help="--executor ray: the cluster (host:port, ray://host:port, auto)")

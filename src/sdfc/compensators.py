@@ -35,6 +35,8 @@ GAINS_FILES = {"sdfc": "sdfc_gains_tuned.yaml", "sdfc-paper": "sdfc_gains_paper.
 # (``--friction-adaptation``) [1/s]: the friction scale's error falls e-fold per second of steady
 # commanded motion (joint_firmware.py step 8a); driver.yaml keeps it off (0).
 FRICTION_ADAPT_RATE_PER_S = 1.0
+# ... and of the gravity scale with ``--gravity-adaptation`` [1/s] (driver.yaml: off, 0)
+GRAVITY_ADAPT_RATE_PER_S = 1.0
 
 # The paper's FPGA driver (sections 2-4) against the project's firmware: the fields it switches.
 PAPER_PROFILE: dict[str, Any] = {
@@ -72,6 +74,9 @@ PAPER_PROFILE: dict[str, Any] = {
     # (the in-service friction adaptation extension off, its scale 1)
     "friction_adapt_rate_per_s": 0.0,
     "friction_scale": 1.0,
+    # section 4.2 (a): k_g from the holding current, used as tuned; no gravity scale learned in service
+    "gravity_adapt_rate_per_s": 0.0,
+    "gravity_scale": 1.0,
 }
 
 # Every other field of driver.yaml's ``defaults``: the paper's own behaviour (or a constant of a
@@ -111,9 +116,10 @@ PAPER_KEEPS: dict[str, str] = {
     "final_approach_settle_ticks": "unused: no final approach in the paper profile",
     "final_approach_creep_rad_s": "unused: no final approach in the paper profile",
     "final_approach_bleed_tau_s": "unused: no final approach in the paper profile",
-    "friction_adapt_min_speed_rad_s": "unused: no friction adaptation in the paper profile",
-    "friction_adapt_max_accel_rad_s2": "unused: no friction adaptation in the paper profile",
+    "adapt_min_speed_rad_s": "unused: no friction adaptation in the paper profile",
+    "adapt_max_accel_rad_s2": "unused: no friction adaptation in the paper profile",
     "friction_scale_limit": "unused: no friction adaptation in the paper profile",
+    "gravity_scale_limit": "unused: no gravity adaptation in the paper profile",
 }
 
 

@@ -17,12 +17,13 @@ Experiments:
   efficiency   experiment 3: each joint 0 -> 90 deg at 60 deg/s (J2: 0 -> -90 deg, its range),
                E of eq. (16) in periods I (accel), II (constant speed), III (decel).
 
-In-service friction adaptation (``friction_adaptation=True``, ``--friction-adaptation``; the
-project's extension, joint_firmware.py step 8a): the experiment's arm first goes through
-:func:`service_warm_up` with the adaptation on, and what each joint's firmware learned (its
-friction scale lambda) is carried into the experiment's drivers, as a driver keeps what it learned
-while powered (or a user writes it into the ``friction_scale`` parameters); the adaptation stays
-on during the experiment. The warm-up is its own motion (no experiment's targets) on a separate
+In-service adaptation (``friction_adaptation=True``, ``--friction-adaptation``: the friction scale
+lambda; ``gravity_adaptation=True``, ``--gravity-adaptation``: the gravity scale mu; the project's
+extension, joint_firmware.py step 8a): the experiment's arm first goes through
+:func:`service_warm_up` with the adaptation on, and what each joint's firmware learned is carried
+into the experiment's drivers, as a driver keeps what it learned while powered (or a user writes
+it into the ``friction_scale`` / ``gravity_scale`` parameters); the adaptation stays on during the
+experiment. The warm-up is its own motion (no experiment's targets) on a separate
 session of the same arm (same plant file and seed); its log is not in the experiment's.
 """
 from __future__ import annotations
@@ -46,9 +47,10 @@ EXPERIMENTS = ("phase", "single-axis", "multi-axis", "efficiency")
 TICK_S = bus.TICK_S
 SETTLE_S = 1.0     # wait after a trajectory ends before measuring the steady state [s]
 MEASURE_S = 0.2    # steady-state window [s]
-# in-service friction adaptation: its rate when on [1/s] (compensators.py; the warm-up gives each
-# joint 1.7-3.7 s of steady motion) and the warm-up's motion
+# in-service adaptation: the rates when on [1/s] (compensators.py; the warm-up gives each joint
+# 1.7-3.7 s of steady motion) and the warm-up's motion
 FRICTION_ADAPT_RATE_PER_S = compensators.FRICTION_ADAPT_RATE_PER_S
+GRAVITY_ADAPT_RATE_PER_S = compensators.GRAVITY_ADAPT_RATE_PER_S
 WARM_UP_SWING_DEG = 90.0     # each joint from home to +this, to -this and back, within its range
 WARM_UP_SPEED_FRACTION = 0.75   # of 60 deg/s: 45 deg/s, a speed no experiment of the paper's moves at
 WARM_UP_MARGIN_DEG = 5.0     # kept from the work range's ends
@@ -253,7 +255,7 @@ def service_warm_up(session: Session, swing_deg: float = WARM_UP_SWING_DEG,
     time (the others hold at home, as in experiment 1), home -> home + swing -> home - swing -> home
     at ``speed_fraction`` of 60 deg/s, each end within the work range less WARM_UP_MARGIN_DEG. Both
     directions over the same angles at the same speed: what goes with the angle (gravity, a cable)
-    and not with the direction cancels in what the friction adaptation learns. (A path that does not
+    and not with the direction is told apart from friction by the adaptation. (A path that does not
     retrace itself does not cancel it: after two of experiment 2's P1-P4 cycles J2's scale on twin_v2
     is 1.21 against 1.04 from this motion, the other joints within 0.05 of it.)"""
     ranges = description.load_work_ranges()
@@ -271,18 +273,26 @@ def service_warm_up(session: Session, swing_deg: float = WARM_UP_SWING_DEG,
     return (session.tick - k0) * TICK_S
 
 
-def adaptation_overrides(scales: dict | None = None) -> dict:
-    """Session.firmware_overrides that turn the friction adaptation on, each joint starting from
-    ``scales[joint]`` (lambda; 1 when not given)."""
-    over = {"*": {"friction_adapt_rate_per_s": FRICTION_ADAPT_RATE_PER_S}}
-    for joint, lam in (scales or {}).items():
-        over[joint] = {"friction_scale": float(lam)}
+def adaptation_overrides(friction: bool = True, gravity: bool = False, scales: dict | None = None) -> dict:
+    """Session.firmware_overrides that turn the in-service adaptation on (the friction scale, the
+    gravity scale or both), each joint starting from ``scales`` ({"friction_scale": {joint: lambda},
+    "gravity_scale": {joint: mu}}; 1 where not given)."""
+    on = {}
+    if friction:
+        on["friction_adapt_rate_per_s"] = FRICTION_ADAPT_RATE_PER_S
+    if gravity:
+        on["gravity_adapt_rate_per_s"] = GRAVITY_ADAPT_RATE_PER_S
+    over: dict = {"*": on}
+    for field_name, per_joint in (scales or {}).items():
+        for joint, value in per_joint.items():
+            over.setdefault(joint, {})[field_name] = float(value)
     return over
 
 
-def friction_scales(session: Session) -> dict:
-    """Each joint's friction scale lambda now, as its firmware has it."""
-    return {j: fw.friction_scale for j, fw in zip(JOINTS, session.firmwares)}
+def learned_scales(session: Session) -> dict:
+    """Each joint's friction scale lambda and gravity scale mu now, as its firmware has them."""
+    return {"friction_scale": {j: fw.friction_scale for j, fw in zip(JOINTS, session.firmwares)},
+            "gravity_scale": {j: fw.gravity_scale for j, fw in zip(JOINTS, session.firmwares)}}
 
 
 RUNNERS = {"phase": run_phase, "single-axis": run_single_axis, "multi-axis": run_multi_axis,
@@ -290,34 +300,36 @@ RUNNERS = {"phase": run_phase, "single-axis": run_single_axis, "multi-axis": run
 
 
 def run(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, plant_file=None,
-        friction_adaptation: bool = False, **kwargs) -> tuple[dict, RunLog]:
+        friction_adaptation: bool = False, gravity_adaptation: bool = False, **kwargs) -> tuple[dict, RunLog]:
     """Run one experiment in-process; returns (report dict in report.json's schema, RunLog).
 
     ``plant_file``: a plant file merged over sim.yaml (``--plant FILE``, :meth:`PlantParams.load`);
     the report's ``plant_file`` is its path and sha256 (None: sim.yaml's arm).
-    ``friction_adaptation``: the in-service friction adaptation after a warm-up (module docstring);
-    the report's ``friction_adaptation`` holds the rate, the warm-up's length and lambda per joint
-    after the warm-up and at the end. Only for the ``sdfc`` compensator (the paper's system has no
-    such term; ``none`` and ``model`` no SDFC)."""
+    ``friction_adaptation`` / ``gravity_adaptation``: the in-service adaptation after a warm-up
+    (module docstring); the report's ``adaptation`` holds what was on, the rates, the warm-up's
+    length and lambda, mu per joint after the warm-up and at the end. Only for the ``sdfc``
+    compensator (the paper's system has no such term; ``none`` and ``model`` no SDFC)."""
     from sdfc.plant.params import file_info, load_plant
 
     if name not in RUNNERS:
         raise ConfigError(f"experiment: must be one of {', '.join(EXPERIMENTS)}, got {name!r}")
-    if friction_adaptation and compensator != "sdfc":
-        raise ConfigError(f"--friction-adaptation is an extension of the project's SDFC (compensator sdfc), "
-                          f"not of {compensator!r}")
+    if (friction_adaptation or gravity_adaptation) and compensator != "sdfc":
+        flag = "--friction-adaptation" if friction_adaptation else "--gravity-adaptation"
+        raise ConfigError(f"{flag} is an extension of the project's SDFC (compensator sdfc), not of {compensator!r}")
     t0 = time.perf_counter()
     plant = load_plant(plant_file)
     adaptation = None
     overrides = {}
-    if friction_adaptation:
+    if friction_adaptation or gravity_adaptation:
         warm = Session(compensator=compensator, seed=seed, gains_path=gains_path, plant_params=plant,
-                       firmware_overrides=adaptation_overrides())
+                       firmware_overrides=adaptation_overrides(friction_adaptation, gravity_adaptation))
         warm_s = service_warm_up(warm)
-        learned = friction_scales(warm)
-        overrides = adaptation_overrides(learned)
-        adaptation = {"rate_per_s": FRICTION_ADAPT_RATE_PER_S, "warm_up_sim_s": warm_s,
-                      "scale_after_warm_up": learned}
+        learned = learned_scales(warm)
+        overrides = adaptation_overrides(friction_adaptation, gravity_adaptation, learned)
+        adaptation = {"friction": friction_adaptation, "gravity": gravity_adaptation,
+                      "friction_rate_per_s": FRICTION_ADAPT_RATE_PER_S if friction_adaptation else 0.0,
+                      "gravity_rate_per_s": GRAVITY_ADAPT_RATE_PER_S if gravity_adaptation else 0.0,
+                      "warm_up_sim_s": warm_s, "after_warm_up": learned}
     session = Session(compensator=compensator, seed=seed, gains_path=gains_path, plant_params=plant,
                       firmware_overrides=overrides)
     joints = RUNNERS[name](session, **kwargs)
@@ -325,7 +337,7 @@ def run(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, pl
               "sim_seconds": session.tick * TICK_S, "wall_seconds": time.perf_counter() - t0,
               "gains": session.log.meta["gains"], "plant_file": file_info(plant_file), "joints": joints}
     if adaptation is not None:
-        adaptation["scale_at_end"] = friction_scales(session)
-        report["friction_adaptation"] = adaptation
+        adaptation["at_end"] = learned_scales(session)
+        report["adaptation"] = adaptation
     session.log.meta.update({k: v for k, v in report.items() if k != "joints"})
     return report, session.log

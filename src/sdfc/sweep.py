@@ -128,6 +128,7 @@ class SweepSpec:
     joints: tuple[str, ...] | None = None
     posture_map: bool = False      # where the sweep tunes (the base arm, or each arm with retune): --posture-map
     friction_adaptation: bool = False   # every run with the in-service friction adaptation after a warm-up
+    gravity_adaptation: bool = False    # ... with the in-service gravity adaptation
 
     def identity(self) -> dict:
         """The JSON of sweep_args.json: the arguments with absolute paths and the files' sha256."""
@@ -144,6 +145,8 @@ class SweepSpec:
             out["posture_map"] = True
         if self.friction_adaptation:
             out["friction_adaptation"] = True
+        if self.gravity_adaptation:
+            out["gravity_adaptation"] = True
         return out
 
 
@@ -353,7 +356,8 @@ def _run_one(arm_dir: pathlib.Path, exp: str, seed: int, gains, plant, task: dic
     tmp = arm_dir / f".{exp}.tmp-{os.getpid()}"
     tmp.mkdir()
     record, _log = experiments.run(exp, compensator=COMPENSATOR, seed=seed, gains_path=gains, plant_file=str(plant),
-                                   friction_adaptation=task.get("friction_adaptation", False), **kw)
+                                   friction_adaptation=task.get("friction_adaptation", False),
+                                   gravity_adaptation=task.get("gravity_adaptation", False), **kw)
     text = json.dumps(record, indent=2)
     (tmp / f"{exp}-{COMPENSATOR}.json").write_text(text)
     (tmp / "report.json").write_text(text)
@@ -577,7 +581,7 @@ def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, wo
     tasks = [{"out": str(out), "index": i, "seed": arm_seed(spec.seed, i), "base": base, "gains": gains,
               "retune": spec.retune, "experiments": list(spec.experiments), "targets": spec.targets,
               "joints": list(spec.joints) if spec.joints else None, "posture_map": spec.posture_map,
-              "friction_adaptation": spec.friction_adaptation}
+              "friction_adaptation": spec.friction_adaptation, "gravity_adaptation": spec.gravity_adaptation}
              for i in range(spec.arms)]
     todo = [t for t in tasks if not all(_complete(out / "runs" / arm_name(t["index"]) / e) for e in spec.experiments)
             or not member_path(out, t["index"]).is_file()]

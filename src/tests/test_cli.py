@@ -16,6 +16,8 @@ from sdfc import cli
     (["experiment", "phase", "--compensator", "sdfc-paper", "--friction-adaptation"],
      "--friction-adaptation is an extension of compensator sdfc"),
     (["experiment", "phase", "--mode", "ros", "--friction-adaptation"], "--friction-adaptation runs in-process"),
+    (["experiment", "phase", "--compensator", "none", "--gravity-adaptation"],
+     "--gravity-adaptation is an extension of compensator sdfc"),
 ])
 def test_bad_input_is_one_error_line_and_exit_2(argv, needle, tmp_path, capsys):
     rc = cli.main(argv + ["--no-bag", "--out", str(tmp_path / "run")])

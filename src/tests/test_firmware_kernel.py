@@ -98,7 +98,8 @@ def py_state(fw: JointFirmware) -> dict:
 
 
 ATTRS = ("fault", "status", "homed", "M_k", "G_k", "q_hall_rad", "current_offset_a", "offset_calibration_rejected",
-         "ticks", "dynamics_age_ticks", "dynamics_updates", "_hold_q", "friction_scale", "friction_adapt_ticks")
+         "ticks", "dynamics_age_ticks", "dynamics_updates", "_hold_q", "friction_scale", "friction_adapt_ticks",
+         "gravity_scale", "gravity_adapt_ticks")
 
 
 class Pair:
@@ -213,8 +214,12 @@ POSTURE_MAP = {"posture_q_min_rad": 0.01, "posture_q_max_rad": 0.25,
                "posture_i_a": [0.05 * math.sin(0.7 * n) - 0.02 for n in range(13)]}
 
 # the friction adaptation on, fast enough that lambda moves a lot within the case, from a scale off 1
-FRICTION_ADAPTATION = {"friction_adapt_rate_per_s": 4.0, "friction_adapt_min_speed_rad_s": 0.1,
-                       "friction_adapt_max_accel_rad_s2": 0.05, "friction_scale": 1.15, "friction_scale_limit": 0.5}
+FRICTION_ADAPTATION = {"friction_adapt_rate_per_s": 4.0, "adapt_min_speed_rad_s": 0.1,
+                       "adapt_max_accel_rad_s2": 0.05, "friction_scale": 1.15, "friction_scale_limit": 0.5}
+# with the gravity scale too (the joint NLMS step), from a scale off 1; and the gravity scale alone
+BOTH_ADAPTATIONS = {**FRICTION_ADAPTATION, "gravity_adapt_rate_per_s": 3.0, "gravity_scale": 0.9,
+                    "gravity_scale_limit": 0.6}
+GRAVITY_ADAPTATION = {"gravity_adapt_rate_per_s": 3.0, "gravity_scale": 1.2, "gravity_scale_limit": 0.6}
 
 METHODS = [(j, m, e) for j in JOINTS for m in ("voltage", "model", "hybrid") for e in ("velocity", "observer")]
 
@@ -229,7 +234,8 @@ def test_closed_loop_tick_by_tick(cmod, index):
                        "sdfc_enabled": sdfc_on, "dynamics_extrapolation_enabled": extrap_on,
                        "final_approach_settle_ticks": 60, "filter_velocity_reference": bool(index % 3 == 0),
                        **(POSTURE_MAP if index % 5 in (1, 2) else {}),
-                       **(FRICTION_ADAPTATION if index % 3 == 1 else {})})
+                       **({1: FRICTION_ADAPTATION, 2: BOTH_ADAPTATIONS}.get(index % 3, {})
+                          if index % 7 else GRAVITY_ADAPTATION)})
     assert cfg.posture_map_enabled == (sdfc_on and index % 5 in (1, 2))
     pair = Pair(cmod, cfg, state_every=7)
     motor = MotorDouble(cfg)
@@ -250,8 +256,10 @@ def test_closed_loop_tick_by_tick(cmod, index):
         q_max = max(q_max, motor.q)
     assert pair.py.homed and not pair.py.offset_calibration_rejected and pair.py.current_offset_a > 0.0
     assert q_max > 0.05   # it moved (the comparison is not vacuous)
-    if index % 3 == 1 and sdfc_on and not ff_on:   # the adaptation ran: lambda left its start
+    if index % 7 and index % 3 and sdfc_on and not ff_on:   # the adaptation ran: lambda left its start
         assert pair.py.friction_adapt_ticks > 100 and abs(pair.py.friction_scale - 1.15) > 1e-3
+    if (index % 3 == 2 or not index % 7) and sdfc_on and not ff_on and cfg.k_g != 0.0:   # and mu its own
+        assert pair.py.gravity_adapt_ticks > 100 and abs(pair.py.gravity_scale - (1.2 if not index % 7 else 0.9)) > 1e-3
     if fa_on:
         assert statuses & (256 | 512)            # FINAL_APPROACH or HOLDING was reached
 

@@ -282,13 +282,16 @@ def test_posture_map_reaches_the_tuning_on_the_base_and_on_each_arm(tmp_path, mo
     assert [c["posture_map"] for c in calls] == [True, False]
 
 
-def test_friction_adaptation_reaches_every_run_and_the_identity(tmp_path):
-    spec = _spec(arms=1, friction_adaptation=True)
-    assert spec.identity()["friction_adaptation"] is True and "friction_adaptation" not in _spec(arms=1).identity()
-    sweep.run(spec, tmp_path / "fa", workers=1, progress=False)
-    r = json.loads((tmp_path / "fa" / "runs" / "arm-0000" / "phase" / "report.json").read_text())
-    assert r["friction_adaptation"]["rate_per_s"] == experiments.FRICTION_ADAPT_RATE_PER_S
-    assert set(r["friction_adaptation"]["scale_after_warm_up"]) == {f"J{i}" for i in range(1, 8)}
+def test_the_adaptations_reach_every_run_and_the_identity(tmp_path):
+    spec = _spec(arms=1, gravity_adaptation=True)
+    ident = spec.identity()
+    assert ident["gravity_adaptation"] is True and "friction_adaptation" not in ident
+    assert not {"friction_adaptation", "gravity_adaptation"} & set(_spec(arms=1).identity())
+    sweep.run(spec, tmp_path / "ga", workers=1, progress=False)
+    r = json.loads((tmp_path / "ga" / "runs" / "arm-0000" / "phase" / "report.json").read_text())["adaptation"]
+    assert (r["gravity"], r["friction"]) == (True, False)
+    assert r["gravity_rate_per_s"] == experiments.GRAVITY_ADAPT_RATE_PER_S and r["friction_rate_per_s"] == 0.0
+    assert set(r["after_warm_up"]["gravity_scale"]) == {f"J{i}" for i in range(1, 8)}
 
 
 # --- bad input -----------------------------------------------------------------------------------

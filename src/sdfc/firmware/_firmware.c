@@ -526,11 +526,11 @@ static inline double friction_current_a(double k_v0, double k_v, double qd_d, do
 
 static inline double sdfc_current_a(double k_a0, double k_a, double k_v0, double k_v, double k_g, double M_k,
                                     double G_k, double qd_d, double qdd_d, double k_s, double v_s,
-                                    double v_meas, double a_f, double friction_scale) {
+                                    double v_meas, double a_f, double friction_scale, double gravity_scale) {
     if (!(qd_d > 0.0 || qd_d < 0.0))
-        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k;
+        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k * gravity_scale;
     double f = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_meas, a_f) * friction_scale;
-    return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k;
+    return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k * gravity_scale;
 }
 
 /* ---- compensator.py: posture_current_a, the posture map extension (same operations, same order) ---- */
@@ -558,8 +558,8 @@ typedef struct {
         overcurrent_limit_a, current_offset_max_a, final_approach_ramp_a_per_s, final_approach_ramp_max_a,
         final_approach_bleed_tau_s, final_approach_creep_rad_s, k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f,
         k_t_nm_per_a, gear_stiffness_nm_per_rad, posture_q_min_rad, posture_q_max_rad,
-        friction_adapt_rate_per_s, friction_adapt_min_speed_rad_s, friction_adapt_max_accel_rad_s2, friction_scale,
-        friction_scale_limit;
+        friction_adapt_rate_per_s, adapt_min_speed_rad_s, adapt_max_accel_rad_s2, friction_scale,
+        friction_scale_limit, gravity_adapt_rate_per_s, gravity_scale, gravity_scale_limit;
     double posture_i_a[SDFC_FW_POSTURE_KNOTS];
     int posture_map_enabled;
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
@@ -600,13 +600,18 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     fw->posture_q_min = c->posture_q_min_rad;
     fw->posture_q_max = c->posture_q_max_rad;
     for (int n = 0; n < SDFC_FW_POSTURE_KNOTS; n++) fw->posture_i[n] = c->posture_i_a[n];
-    fw->fr_on = c->friction_adapt_rate_per_s > 0.0 && c->sdfc_enabled;
-    fw->fr_rate = c->friction_adapt_rate_per_s;
-    fw->fr_vmin = c->friction_adapt_min_speed_rad_s;
-    fw->fr_amax = c->friction_adapt_max_accel_rad_s2;
-    fw->fr_lo = 1.0 - c->friction_scale_limit;
-    fw->fr_hi = 1.0 + c->friction_scale_limit;
+    fw->ad_on = (c->friction_adapt_rate_per_s > 0.0 || c->gravity_adapt_rate_per_s > 0.0) && c->sdfc_enabled;
+    fw->ad_rate_f = c->friction_adapt_rate_per_s;
+    fw->ad_rate_g = c->gravity_adapt_rate_per_s;
+    fw->ad_vmin = c->adapt_min_speed_rad_s;
+    fw->ad_amax = c->adapt_max_accel_rad_s2;
+    fw->ad_lo_f = 1.0 - c->friction_scale_limit;
+    fw->ad_hi_f = 1.0 + c->friction_scale_limit;
+    double mu_lo = 1.0 - c->gravity_scale_limit;
+    fw->ad_lo_g = mu_lo > 0.0 ? mu_lo : 0.0;
+    fw->ad_hi_g = 1.0 + c->gravity_scale_limit;
     fw->cfg_friction_scale = c->friction_scale;
+    fw->cfg_gravity_scale = c->gravity_scale;
     /* the cfg fields the Python reads from self.cfg at tick / home time */
     fw->sdfc_enabled = c->sdfc_enabled;
     fw->final_approach_enabled = c->final_approach_enabled;
@@ -663,6 +668,8 @@ static void fw_init(sdfc_fw *fw, const fw_config *c) {   /* JointFirmware.__init
     fw->cal_left = 0;
     fw->friction_scale = c->friction_scale;
     fw->friction_adapt_ticks = 0;
+    fw->gravity_scale = c->gravity_scale;
+    fw->gravity_adapt_ticks = 0;
     fw->current_offset_a = 0.0;
     fw->offset_calibration_rejected = 0;
     fw->fault = FAULT_NONE;
@@ -720,6 +727,8 @@ static void fw_configure(sdfc_fw *fw, const fw_config *c) {
     fw->overcurrent.ticks = c->overcurrent_ticks;
     if (c->friction_scale != fw->cfg_friction_scale)   /* a new scale given; else what was learned stays */
         fw->friction_scale = c->friction_scale;
+    if (c->gravity_scale != fw->cfg_gravity_scale)
+        fw->gravity_scale = c->gravity_scale;
     fw_apply_config(fw, c);
 }
 
@@ -954,6 +963,8 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
 
     /* 6. SDFC, eq. (12) (hybrid approach (c): qd_d, qdd_d from the commands) */
     double i_sdfc;
+    double g1 = 0.0;       /* the gravity term at mu = 1 [A] (step 8a's regressor) */
+    double g_used = 0.0;   /* the G_k it used */
     if (have_ff) {
         i_sdfc = i_ff_a;
     } else if (fw->sdfc_enabled) {
@@ -967,7 +978,9 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
             G_k = G_k > 100.0 ? 100.0 : (G_k < -100.0 ? -100.0 : G_k);
         }
         i_sdfc = sdfc_current_a(fw->k_a0, fw->k_a, fw->k_v0, fw->k_v, fw->k_g, M_k, G_k, qd_d, qdd_d, fw->k_s,
-                                fw->v_s, v_edge, fw->a_f, fw->friction_scale);
+                                fw->v_s, v_edge, fw->a_f, fw->friction_scale, fw->gravity_scale);
+        g1 = fw->k_g * G_k;
+        g_used = G_k;
         if (fw->posture_on)   /* extension: the posture map at the setpoint */
             i_sdfc += posture_current_a(q_d, fw->posture_q_min, fw->posture_q_max, fw->posture_i, SDFC_FW_POSTURE_KNOTS);
     } else {
@@ -1044,14 +1057,21 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
         status |= CURRENT_LIMIT;
     }
 
-    /* 8a. extension: in-service friction adaptation (joint_firmware.py says why) */
-    if (fw->fr_on && fresh && !have_ff && fa_state == TRACK && v_abs >= fw->fr_vmin && -fw->fr_amax <= qdd_d
-        && qdd_d <= fw->fr_amax && !(status & CURRENT_LIMIT)) {
-        double f1 = friction_current_a(fw->k_v0, fw->k_v, qd_d, fw->k_s, fw->v_s, v_edge, fw->a_f);
-        if (f1 > 1e-3 || f1 < -1e-3) {
-            double lam = fw->friction_scale + fw->fr_rate * dt * i_servo / f1;
-            fw->friction_scale = lam < fw->fr_lo ? fw->fr_lo : (lam > fw->fr_hi ? fw->fr_hi : lam);
-            fw->friction_adapt_ticks++;
+    /* 8a. extension: in-service adaptation of lambda and mu (joint_firmware.py says why) */
+    if (fw->ad_on && fresh && !have_ff && fa_state == TRACK && v_abs >= fw->ad_vmin && -fw->ad_amax <= qdd_d
+        && qdd_d <= fw->ad_amax && !(status & CURRENT_LIMIT)) {
+        if (fw->ad_rate_f > 0.0) {
+            double phi_f = friction_current_a(fw->k_v0, fw->k_v, qd_d, fw->k_s, fw->v_s, v_edge, fw->a_f);
+            if (phi_f > 1e-3 || phi_f < -1e-3) {
+                double lam = fw->friction_scale + fw->ad_rate_f * dt * i_servo / phi_f;
+                fw->friction_scale = lam < fw->ad_lo_f ? fw->ad_lo_f : (lam > fw->ad_hi_f ? fw->ad_hi_f : lam);
+                fw->friction_adapt_ticks++;
+            }
+        }
+        if (fw->ad_rate_g > 0.0 && (g_used >= 20.0 || g_used <= -20.0) && (g1 > 1e-4 || g1 < -1e-4)) {
+            double mu = fw->gravity_scale + fw->ad_rate_g * dt * i_servo / g1;
+            fw->gravity_scale = mu < fw->ad_lo_g ? fw->ad_lo_g : (mu > fw->ad_hi_g ? fw->ad_hi_g : mu);
+            fw->gravity_adapt_ticks++;
         }
     }
 
@@ -1219,8 +1239,9 @@ static int read_config(PyObject *cfg, fw_config *c) {
     F(final_approach_bleed_tau_s); F(final_approach_creep_rad_s);
     F(k_a0); F(k_a); F(k_v0); F(k_v); F(k_g); F(k_s); F(v_s); F(a_f); F(k_t_nm_per_a); F(gear_stiffness_nm_per_rad);
     F(posture_q_min_rad); F(posture_q_max_rad); B(posture_map_enabled);
-    F(friction_adapt_rate_per_s); F(friction_adapt_min_speed_rad_s); F(friction_adapt_max_accel_rad_s2);
-    F(friction_scale); F(friction_scale_limit);
+    F(friction_adapt_rate_per_s); F(adapt_min_speed_rad_s); F(adapt_max_accel_rad_s2);
+    F(friction_scale); F(friction_scale_limit); F(gravity_adapt_rate_per_s); F(gravity_scale);
+    F(gravity_scale_limit);
     if (get_fa(cfg, "posture_i_a", c->posture_i_a, SDFC_FW_POSTURE_KNOTS) < 0) return -1;
     I(hall_error_limit); I(hall_error_window_ticks); I(watchdog_ticks); I(dynamics_stale_ticks);
     I(overcurrent_ticks); I(current_offset_calibration_ticks); I(final_approach_window_counts);
@@ -1442,11 +1463,12 @@ static PyObject *Firmware_configure(FirmwareObject *self, PyObject *args, PyObje
 static PyObject *Firmware_counters(FirmwareObject *self, PyObject *Py_UNUSED(ignored)) {
     if (need_init(self) < 0) return NULL;
     const sdfc_fw *fw = &self->fw;
-    return Py_BuildValue("{sLsLsLsLsLsLsLsLsL}", "ticks", fw->ticks, "hall_invalid", fw->hall.invalid_count,
+    return Py_BuildValue("{sLsLsLsLsLsLsLsLsLsL}", "ticks", fw->ticks, "hall_invalid", fw->hall.invalid_count,
                          "hall_jumps", fw->hall.jump_count, "hall_double_steps", fw->hall.double_step_count,
                          "hall_gap_steps", fw->hall.gap_steps, "watchdog_events", fw->watchdog.events,
                          "dynamics_updates", fw->dynamics_updates, "final_approach_arrivals",
-                         fw->final_approach.arrivals, "friction_adapt_ticks", fw->friction_adapt_ticks);
+                         fw->final_approach.arrivals, "friction_adapt_ticks", fw->friction_adapt_ticks,
+                         "gravity_adapt_ticks", fw->gravity_adapt_ticks);
 }
 
 /* _state(): the blocks' state under the reference's names (for the tests that compare both) */
@@ -1626,6 +1648,10 @@ static PyObject *get_friction_scale(FirmwareObject *self, void *c) { return PyFl
 static PyObject *get_friction_adapt_ticks(FirmwareObject *self, void *c) {
     return PyLong_FromLongLong(self->fw.friction_adapt_ticks);
 }
+static PyObject *get_gravity_scale(FirmwareObject *self, void *c) { return PyFloat_FromDouble(self->fw.gravity_scale); }
+static PyObject *get_gravity_adapt_ticks(FirmwareObject *self, void *c) {
+    return PyLong_FromLongLong(self->fw.gravity_adapt_ticks);
+}
 static PyObject *get_hold_q(FirmwareObject *self, void *c) { return PyFloat_FromDouble(self->fw.hold_q); }
 static PyObject *get_last(FirmwareObject *self, void *c) {
     if (!self->fw.have_last) Py_RETURN_NONE;
@@ -1654,6 +1680,8 @@ static PyGetSetDef Firmware_getset[] = {
     {"dynamics_updates", (getter)get_updates, NULL, "set_dynamics calls", NULL},
     {"friction_scale", (getter)get_friction_scale, NULL, "lambda: the friction adaptation's scale of the SDFC's friction terms", NULL},
     {"friction_adapt_ticks", (getter)get_friction_adapt_ticks, NULL, "ticks that updated lambda", NULL},
+    {"gravity_scale", (getter)get_gravity_scale, NULL, "mu: the gravity adaptation's scale of the SDFC's gravity term", NULL},
+    {"gravity_adapt_ticks", (getter)get_gravity_adapt_ticks, NULL, "ticks that updated mu", NULL},
     {"last", (getter)get_last, NULL, "the last TickOutput (None before the first tick)", NULL},
     {"_hold_q", (getter)get_hold_q, NULL, "watchdog hold position [rad]", NULL},
     {NULL}

@@ -134,9 +134,10 @@ struct sdfc_fw {
     int posture_on;              /* _posture is not None: the posture map extension */
     double posture_q_min, posture_q_max;              /* its knots' span [rad] */
     double posture_i[SDFC_FW_POSTURE_KNOTS];          /* its currents [A] */
-    int fr_on;                   /* _adapt is not None: the in-service friction adaptation extension */
-    double fr_rate, fr_vmin, fr_amax, fr_lo, fr_hi;   /* _adapt: rate [1/s], |qd_d| floor [rad/s], |qdd_d| ceiling [rad/s^2], lambda's bounds */
-    double cfg_friction_scale;   /* cfg.friction_scale: configure() resets lambda only when it changes */
+    int ad_on;                   /* _adapt is not None: the in-service adaptation extension */
+    double ad_rate_f, ad_rate_g, ad_vmin, ad_amax, ad_lo_f, ad_hi_f, ad_lo_g, ad_hi_g;
+                                 /* _adapt: rates of lambda, mu [1/s], |qd_d| floor [rad/s], |qdd_d| ceiling [rad/s^2], bounds */
+    double cfg_friction_scale, cfg_gravity_scale;   /* configure() resets lambda / mu only when these change */
     int sdfc_enabled, final_approach_enabled, velocity_feedforward_enabled, filter_velocity_reference,
         back_emf_feedforward_enabled;
     long long dynamics_stale_ticks, current_offset_calibration_ticks;
@@ -174,6 +175,8 @@ struct sdfc_fw {
     double i_total, i_servo;     /* _i_total, _i_servo [A] */
     double friction_scale;       /* lambda: the friction adaptation's state (JointFirmware.friction_scale) */
     long long friction_adapt_ticks;   /* ticks that updated lambda */
+    double gravity_scale;        /* mu: the gravity adaptation's state (JointFirmware.gravity_scale) */
+    long long gravity_adapt_ticks;    /* ticks that updated mu */
     int have_last;               /* last is set (JointFirmware.last is not None) */
     sdfc_fw_out last;            /* JointFirmware.last */
     unsigned long long out_serial;   /* incremented whenever last is written */

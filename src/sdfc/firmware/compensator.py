@@ -39,7 +39,7 @@ def friction_current_a(k_v0: float, k_v: float, qd_d: float, k_s: float = 0.0, v
 def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
                    M_k: int, G_k: int, qd_d: float, qdd_d: float,
                    k_s: float = 0.0, v_s: float = 0.05, v_meas: float = 0.0, a_f: float = 0.0,
-                   friction_scale: float = 1.0) -> float:
+                   friction_scale: float = 1.0, gravity_scale: float = 1.0) -> float:
     """I_sdfc [A] of eq. (12), plus our optional Stribeck term (k_s = 0: eq. (12) exactly).
 
     The Stribeck term ``k_s * sgn(qd_d) * exp(-(v_meas / v_s)^2)`` ([A]; v_s [rad/s]; v_meas the
@@ -50,14 +50,14 @@ def sdfc_current_a(k_a0: float, k_a: float, k_v0: float, k_v: float, k_g: float,
     uses the measured speed, which the Hall edges give well exactly where it matters (at rest).
     ``a_f`` (extension, 0 = the paper's direction-averaged gains) scales the friction terms by
     ``1 + a_f * sgn(qd_d)``: harmonic drives rarely rub alike both ways. ``friction_scale``
-    (lambda, extension, 1 = as tuned) scales them once more: what the in-service adaptation
-    learned (joint_firmware.py).
+    (lambda, extension, 1 = as tuned) scales them once more, ``gravity_scale`` (mu, 1 = as tuned)
+    the gravity term: what the in-service adaptation learned (joint_firmware.py step 8a).
     """
     # eq. (12): tau_d = (k_a0 + k_a*M_k)*qdd_d + k_v0*sgn(qd_d) + k_v*qd_d + k_g*G_k
     if not (qd_d > 0.0 or qd_d < 0.0):
-        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k
+        return (k_a0 + k_a * M_k) * qdd_d + k_g * G_k * gravity_scale
     f = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_meas, a_f) * friction_scale
-    return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k
+    return (k_a0 + k_a * M_k) * qdd_d + f + k_g * G_k * gravity_scale
 
 
 def posture_current_a(q: float, q_min: float, q_max: float, table) -> float:

@@ -111,15 +111,26 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("friction_adapt_rate_per_s", _F, "1/s", 0.0, 100.0, "driver",
               "in-service friction adaptation extension: rate of the friction scale's update from the servo current "
               "while the joint is commanded at a steady speed, lambda += rate*dt*I_servo/I_friction (0: off, the paper)"),
-    FieldSpec("friction_adapt_min_speed_rad_s", _F, "rad/s", 1e-3, 10.0, "driver",
-              "friction adaptation: only while |qd_d| >= this (the friction terms are then well above the servo noise)"),
-    FieldSpec("friction_adapt_max_accel_rad_s2", _F, "rad/s^2", 0.0, 1000.0, "driver",
-              "friction adaptation: only while |qdd_d| <= this (an inertia error must not be read as friction)"),
+    FieldSpec("gravity_adapt_rate_per_s", _F, "1/s", 0.0, 100.0, "driver",
+              "in-service gravity adaptation extension: rate of the gravity scale mu's update from the servo current "
+              "(a payload, link masses as built), jointly with lambda: (lambda, mu) += rate*dt*I_servo*phi/|phi|^2, "
+              "phi = (I_friction, k_g*G_k) (0: off, the paper)"),
+    FieldSpec("adapt_min_speed_rad_s", _F, "rad/s", 1e-3, 10.0, "driver",
+              "friction and gravity adaptation: only while |qd_d| >= this (static friction makes the servo current at "
+              "rest ambiguous; the friction terms are then well above the servo noise)"),
+    FieldSpec("adapt_max_accel_rad_s2", _F, "rad/s^2", 0.0, 1000.0, "driver",
+              "friction and gravity adaptation: only while |qdd_d| <= this (an inertia error must not be read as "
+              "friction or gravity)"),
     FieldSpec("friction_scale", _F, "-", 0.1, 2.0, "driver",
               "friction scale lambda at power-up: the SDFC's friction terms (k_v0, k_v, k_s; the final approach's creep "
               "feedforward) times lambda (1: as tuned); what the adaptation learned in service, carried over"),
     FieldSpec("friction_scale_limit", _F, "-", 0.0, 0.9, "driver",
               "friction adaptation: lambda stays within 1 +- this (what a wrong estimate can add is bounded)"),
+    FieldSpec("gravity_scale", _F, "-", 0.0, 3.0, "driver",
+              "gravity scale mu at power-up: the SDFC's gravity term k_g*G_k times mu (1: as tuned); what the "
+              "gravity adaptation learned in service, carried over"),
+    FieldSpec("gravity_scale_limit", _F, "-", 0.0, 2.0, "driver",
+              "gravity adaptation: mu stays within 1 +- this, and >= 0"),
     # --- eq. (12) SDFC gains, SI (INTERFACES.md) ------------------------------------------------
     FieldSpec("k_a0", _F, "A*s^2/rad", 0.0, 100.0, "sdfc", "eq. (12) constant inertia gain"),
     FieldSpec("k_a", _F, "A*s^2/rad per M_k count", 0.0, 10.0, "sdfc", "eq. (12) dynamic inertia gain"),
@@ -211,10 +222,13 @@ class FirmwareConfig:
     final_approach_bleed_tau_s: float
     final_approach_creep_rad_s: float
     friction_adapt_rate_per_s: float
-    friction_adapt_min_speed_rad_s: float
-    friction_adapt_max_accel_rad_s2: float
+    adapt_min_speed_rad_s: float
+    adapt_max_accel_rad_s2: float
     friction_scale: float
     friction_scale_limit: float
+    gravity_adapt_rate_per_s: float
+    gravity_scale: float
+    gravity_scale_limit: float
     # eq. (12)
     k_a0: float
     k_a: float
@@ -330,6 +344,9 @@ def validate(cfg: FirmwareConfig) -> None:
     if abs(cfg.friction_scale - 1.0) > cfg.friction_scale_limit + 1e-12:
         raise ConfigError(f"{j}.friction_scale = {cfg.friction_scale:g} must be within 1 +- friction_scale_limit = "
                           f"{cfg.friction_scale_limit:g}")
+    if abs(cfg.gravity_scale - 1.0) > cfg.gravity_scale_limit + 1e-12:
+        raise ConfigError(f"{j}.gravity_scale = {cfg.gravity_scale:g} must be within 1 +- gravity_scale_limit = "
+                          f"{cfg.gravity_scale_limit:g}")
     if cfg.edge_timeout_s < cfg.dt_s:
         raise ConfigError(f"{j}.edge_timeout_s = {cfg.edge_timeout_s:g} must be >= dt_s = {cfg.dt_s:g} s")
 

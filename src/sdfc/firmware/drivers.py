@@ -72,7 +72,8 @@ class LocalDrivers:
         self.firmware[joint_index].configure(cfg)
 
     def diagnostics(self, joint_index: int) -> tuple[int, int, dict]:
-        """(status bits, fault, counters) of one joint; with the friction scale lambda the firmware
-        uses (1 unless the friction adaptation learned another or one was given)."""
+        """(status bits, fault, counters) of one joint; with the friction and gravity scales lambda,
+        mu the firmware uses (1 unless the in-service adaptation learned others or they were given)."""
         fw = self.firmware[joint_index]
-        return int(fw.status), int(fw.fault), {**fw.counters(), "friction_scale": f"{fw.friction_scale:.4f}"}
+        return int(fw.status), int(fw.fault), {**fw.counters(), "friction_scale": f"{fw.friction_scale:.4f}",
+                                               "gravity_scale": f"{fw.gravity_scale:.4f}"}

@@ -16,8 +16,9 @@ voltage [V]):
    filtered like the measured velocity (``filter_velocity_reference``) -> velocity PI ->
    servo-output LPF -> I_servo (or the final-approach stage's current, final_approach.py).
 8. I_total = I_servo + I_sdfc, clipped to the rated current.
-   8a. (extension, ``friction_adapt_rate_per_s`` > 0) the friction scale lambda of step 6's friction
-   terms follows I_servo while the command is at a steady speed (in-service friction adaptation).
+   8a. (extension, ``friction_adapt_rate_per_s`` / ``gravity_adapt_rate_per_s`` > 0) the friction
+   scale lambda of step 6's friction terms and the gravity scale mu of its gravity term follow
+   I_servo while the command is at a steady speed (in-service adaptation).
 9. Current PI on the signed, filtered measured current + voltage feedforward
    R*I_total + k_e*w_motor_est -> V, clipped to +-V_bus -> duty = V / V_bus.
 
@@ -127,6 +128,8 @@ class JointFirmware:
         self.last: TickOutput | None = None
         self.friction_scale = cfg.friction_scale   # lambda: the in-service friction adaptation's state
         self.friction_adapt_ticks = 0              # ticks that updated lambda
+        self.gravity_scale = cfg.gravity_scale     # mu: the in-service gravity adaptation's state
+        self.gravity_adapt_ticks = 0               # ticks that updated mu
         self._apply_config(cfg)
 
     # --- configuration --------------------------------------------------------------------
@@ -165,6 +168,8 @@ class JointFirmware:
         self.overcurrent.limit_a, self.overcurrent.ticks = cfg.overcurrent_limit_a, cfg.overcurrent_ticks
         if cfg.friction_scale != old.friction_scale:   # a new scale given; else what was learned stays
             self.friction_scale = cfg.friction_scale
+        if cfg.gravity_scale != old.gravity_scale:
+            self.gravity_scale = cfg.gravity_scale
         self._apply_config(cfg)
 
     def _apply_config(self, cfg: FirmwareConfig) -> None:
@@ -190,11 +195,14 @@ class JointFirmware:
         # the posture map extension (None: off)
         self._posture = ((cfg.posture_q_min_rad, cfg.posture_q_max_rad, cfg.posture_i_a)
                          if cfg.posture_map_enabled else None)
-        # the in-service friction adaptation extension (None: off): rate, speed floor, accel ceiling, bounds
-        self._adapt = ((cfg.friction_adapt_rate_per_s, cfg.friction_adapt_min_speed_rad_s,
-                        cfg.friction_adapt_max_accel_rad_s2, 1.0 - cfg.friction_scale_limit,
-                        1.0 + cfg.friction_scale_limit)
-                       if cfg.friction_adapt_rate_per_s > 0.0 and cfg.sdfc_enabled else None)
+        # the in-service adaptation extension (None: off): the rates of lambda and mu, the speed floor,
+        # the acceleration ceiling, lambda's bounds, mu's bounds
+        on = cfg.friction_adapt_rate_per_s > 0.0 or cfg.gravity_adapt_rate_per_s > 0.0
+        mu_lo = 1.0 - cfg.gravity_scale_limit
+        self._adapt = ((cfg.friction_adapt_rate_per_s, cfg.gravity_adapt_rate_per_s, cfg.adapt_min_speed_rad_s,
+                        cfg.adapt_max_accel_rad_s2, 1.0 - cfg.friction_scale_limit, 1.0 + cfg.friction_scale_limit,
+                        mu_lo if mu_lo > 0.0 else 0.0, 1.0 + cfg.gravity_scale_limit)
+                       if on and cfg.sdfc_enabled else None)
 
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int) -> None:
@@ -267,7 +275,7 @@ class JointFirmware:
         return {"ticks": self.ticks, "hall_invalid": self.hall.invalid_count, "hall_jumps": self.hall.jump_count,
                 "hall_double_steps": self.hall.double_step_count, "hall_gap_steps": self.hall.gap_steps, "watchdog_events": self.watchdog.events,
                 "dynamics_updates": self.dynamics_updates, "final_approach_arrivals": self.final_approach.arrivals,
-                "friction_adapt_ticks": self.friction_adapt_ticks}
+                "friction_adapt_ticks": self.friction_adapt_ticks, "gravity_adapt_ticks": self.gravity_adapt_ticks}
 
     # --- the 1 ms interrupt ------------------------------------------------------------------
     def tick(self, hall_code: int, current_a: float, q_d: float | None, qd_d: float | None,
@@ -402,6 +410,8 @@ class JointFirmware:
             return out
 
         # 6. SDFC, eq. (12) (hybrid approach (c): qd_d, qdd_d from the commands)
+        g1 = 0.0       # the gravity term at mu = 1 [A] (step 8a's regressor)
+        g_used = 0.0   # the G_k it used
         if i_ff_a is not None:
             i_sdfc = i_ff_a
         elif cfg.sdfc_enabled:
@@ -416,7 +426,9 @@ class JointFirmware:
                 M_k = 100.0 if M_k > 100.0 else (-100.0 if M_k < -100.0 else M_k)
                 G_k = 100.0 if G_k > 100.0 else (-100.0 if G_k < -100.0 else G_k)
             i_sdfc = sdfc_current_a(k_a0, k_a, k_v0, k_v, k_g, M_k, G_k, qd_d, qdd_d, k_s, v_s, v_edge, a_f,
-                                    self.friction_scale)
+                                    self.friction_scale, self.gravity_scale)
+            g1 = k_g * G_k
+            g_used = G_k
             if self._posture is not None:   # extension: the posture map at the setpoint
                 i_sdfc += posture_current_a(q_d, *self._posture)
         else:
@@ -483,21 +495,29 @@ class JointFirmware:
             i_total = -i_rated
             status |= _CURRENT_LIMIT
 
-        # 8a. extension: in-service friction adaptation. While the joint is commanded at a steady
-        # speed, what the servo loop adds is mostly the friction the SDFC misses (no inertia error at
-        # constant speed; a gravity or posture error has the same sign both ways and averages out
-        # over moves in both directions): lambda moves towards the friction the arm has, at
-        # rate * dt * I_servo / I_friction per tick, within its bounds (an estimate, not a gain: it
-        # changes what the feedforward supplies, not how stiff the joint is)
+        # 8a. extension: in-service adaptation. While the joint is commanded at a steady speed, what
+        # the servo loop adds is mostly what the SDFC misses of friction and gravity (no inertia error
+        # at constant speed): I_servo ~ (lambda* - lambda) phi_f + (mu* - mu) phi_g, phi_f the friction
+        # terms and phi_g the gravity term at scale 1. Each scale moves by rate * dt * I_servo / phi
+        # (its own regressor: the two differ by 100x in size on the wrist joints), within its bounds;
+        # mu only where gravity is a fifth of its normalised range or more (|G_k| >= 20). phi_f changes
+        # sign with the direction and phi_g does not, so over moves both ways across the same angles
+        # what each scale took of the other's error cancels (a cable's error, in neither, too). An
+        # estimate, not a gain: it changes what the feedforward supplies, not how stiff the joint is.
         ad = self._adapt
-        if ad is not None and fresh and i_ff_a is None and fa_state == TRACK and v_abs >= ad[1] \
-                and -ad[2] <= qdd_d <= ad[2] and not status & _CURRENT_LIMIT:
-            k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
-            f1 = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_edge, a_f)
-            if f1 > 1e-3 or f1 < -1e-3:
-                lam = self.friction_scale + ad[0] * dt * i_servo / f1
-                self.friction_scale = ad[3] if lam < ad[3] else (ad[4] if lam > ad[4] else lam)
-                self.friction_adapt_ticks += 1
+        if ad is not None and fresh and i_ff_a is None and fa_state == TRACK and v_abs >= ad[2] \
+                and -ad[3] <= qdd_d <= ad[3] and not status & _CURRENT_LIMIT:
+            if ad[0] > 0.0:
+                k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f = self._gains
+                phi_f = friction_current_a(k_v0, k_v, qd_d, k_s, v_s, v_edge, a_f)
+                if phi_f > 1e-3 or phi_f < -1e-3:
+                    lam = self.friction_scale + ad[0] * dt * i_servo / phi_f
+                    self.friction_scale = ad[4] if lam < ad[4] else (ad[5] if lam > ad[5] else lam)
+                    self.friction_adapt_ticks += 1
+            if ad[1] > 0.0 and (g_used >= 20.0 or g_used <= -20.0) and (g1 > 1e-4 or g1 < -1e-4):
+                mu = self.gravity_scale + ad[1] * dt * i_servo / g1
+                self.gravity_scale = ad[6] if mu < ad[6] else (ad[7] if mu > ad[7] else mu)
+                self.gravity_adapt_ticks += 1
 
         # 9. current PI + resistive and back-EMF voltage feedforward -> duty
         v_bus = self._v_bus

@@ -141,6 +141,7 @@ class BoardDrivers:
             fw = self.boards[b].firmware[board_of(joint_index)[1]]
             counters.update(fw.counters())
             counters["friction_scale"] = f"{fw.friction_scale:.4f}"
+            counters["gravity_scale"] = f"{fw.gravity_scale:.4f}"
             counters["board_rx_errors"] = self.boards[b].rx_errors
             return int(fw.status), int(fw.fault), counters
         return int(st.status), self._fault[joint_index], counters
