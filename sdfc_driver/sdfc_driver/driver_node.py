@@ -176,6 +176,7 @@ class DriverNode(Node):
         self._ff_missing_reported = 0
         self._q0 = self._initial_positions()
         self._home_ref = self._q0            # what the next homing takes as the joints' angles [rad]
+        self._home_on_grid = False           # the next homing on the count grid (a rejoin; HallDecoder.home)
         self._pending_dynamics = None
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -651,6 +652,9 @@ class DriverNode(Node):
         joined = k > 0 and not self.epochs_seen and getattr(self.harness_driver, "rejoined", False)
         ref = self._rejoin_reference(k) if joined else None
         self._home_ref = ref if ref is not None else self._q0
+        # a rejoin homes on its predecessor's angles on the count grid, where the code corrects what
+        # the joint moved meanwhile (HallDecoder.home); at power-up the sector it stands in is q0
+        self._home_on_grid = ref is not None
         with self._plans_lock:
             if ref is None:
                 self.plans.reset()
@@ -664,7 +668,7 @@ class DriverNode(Node):
             self._outbox_guard.trigger()
         if self._cloop is not None:
             self._cloop.clear_dynamics()
-            self._cloop.set_home(list(self._home_ref))   # homed on this frame's Hall codes
+            self._cloop.set_home(list(self._home_ref), self._home_on_grid)   # homed on this frame's Hall codes
         with self._dyn_cv:
             self._dyn.clear()
             self._dyn_applied = -1
@@ -980,7 +984,7 @@ class DriverNode(Node):
         ticks before them it did not cover."""
         if not self.backend.homed:
             try:
-                self.backend.home(self._home_ref, halls)
+                self.backend.home(self._home_ref, halls, on_grid=self._home_on_grid)
             except SdfcError as exc:
                 self.get_logger().error(f"homing at tick {k} failed: {exc}", throttle_duration_sec=1.0)
             elapsed_ticks, missed_hall_codes = 1, None

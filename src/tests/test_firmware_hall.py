@@ -64,6 +64,40 @@ def test_home_aligns_count_with_angle_and_code(q0_deg):
     assert abs(d.count * RES - q0) <= 0.5 * RES + 1e-12
 
 
+@pytest.mark.parametrize("phase", [0.0, 0.3, 0.5, 0.7, 0.95])
+@pytest.mark.parametrize("q0_deg", [0.0, -30.0, 12.34])
+def test_with_the_sectors_at_any_phase_the_position_is_within_half_a_count_of_the_sector(phase, q0_deg):
+    """Sectors centred on q = (n - phase) * resolution (a magnet mounted at a phase to the joint
+    zero: the plant's hall_phase_offset); the arm at q0 when homed. The firmware's position of
+    every sector it passes is off the true centre by one constant within half a count. (Homing on
+    the count grid, as before, was phase of a count off: 0.95 of one at the last phase.)"""
+    def code(q):
+        th = 4 * 80 * q + math.pi / 6 + phase * math.pi / 3
+        return CODE_OF_SECTOR[int(math.floor(th / (math.pi / 3))) % 6]
+
+    def centre(q):
+        n = math.floor((4 * 80 * q + math.pi / 6 + phase * math.pi / 3) / (math.pi / 3))
+        return (n - phase) * RES
+    q0 = math.radians(q0_deg)
+    d = decoder()
+    d.home(q0, code(q0))
+    assert d.count * RES + d.origin_rad == pytest.approx(q0, abs=1e-12)   # the sector it stands in is q0
+    assert code_of_count(d.count) == code(q0)                              # the count still follows the code
+    errors = set()
+    for k in range(1, 4000):
+        q = q0 + k * RES / 7.0
+        d.update(code(q), v_hint_rad_s=RES / 7.0 / DT)
+        errors.add(round((d.count * RES + d.origin_rad - centre(q)) / RES, 9))
+    assert len(errors) == 1 and abs(errors.pop()) <= 0.5 + 1e-9
+
+
+def test_home_on_the_grid_keeps_the_origin_zero():
+    d = decoder()
+    for q0 in (0.0, math.radians(-30.0), math.radians(60.0), -480 * RES):
+        d.home(q0, code_of_count(round(q0 / RES)))
+        assert d.origin_rad == 0.0 and d.count == round(q0 / RES)
+
+
 def test_home_rejects_invalid_code():
     with pytest.raises(FirmwareError, match="invalid Hall code 7"):
         decoder().home(0.0, 7)

@@ -75,7 +75,7 @@ def py_state(fw: JointFirmware) -> dict:
     last_error = fa._last_error if abs(fa._last_error) < 2 ** 62 else HUGE
     return {
         "hall": (h.count, h.sector, h.invalid_count, h.jump_count, h.double_step_count, h.gap_steps,
-                 int(h.invalid), int(h.jump), h._tick, list(h._errors)),
+                 int(h.invalid), int(h.jump), h._tick, list(h._errors), h.origin_rad),
         "edge_velocity": (ev.v_rad_s, ev._ticks_since_edge, ev._last_interval_s, ev._last_interval_ticks,
                           ev._last_steps, ev._last_dir),
         "velocity_lpf": lpf(fw.velocity_lpf), "reference_lpf": lpf(fw.reference_lpf),
@@ -333,6 +333,11 @@ def test_hall_fault_reset_and_rehome(cmod):
     pair.call("home", 0.3, walk(5))               # home twice: a new reference mid-run
     for k in range(60):
         pair.tick(walk(5 + k // 10), 0.1, 0.3 + 0.001 * k, 0.1, 0.0)
+    assert pair.py.hall.origin_rad != 0.0          # 0.3 rad is off the count grid: the origin carries it
+    pair.call("home", 0.31, walk(6), on_grid=True)   # a rejoin's homing: on the count grid
+    assert pair.py.hall.origin_rad == 0.0
+    for k in range(30):
+        pair.tick(walk(6 + k // 10), 0.1, 0.31 + 0.001 * k, 0.1, 0.0)
     assert pair.call("home", 0.0, 0) is not None  # invalid code: FirmwareError, same message
     assert pair.call("home", 0.0, 7)[0] is FirmwareError
     assert pair.call("home", math.nan, 1)[0] is FirmwareError

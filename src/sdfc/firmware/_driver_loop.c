@@ -245,6 +245,7 @@ typedef struct {
     PyObject *fw_obj[MAXJ];
     sdfc_fw *fw[MAXJ];
     int need_home;
+    int home_on_grid;            /* set_home(q, on_grid): HallDecoder.home's on_grid (a rejoin) */
     double home_ref[NJ_ARM];
     long home_failures;
     char home_error[256];
@@ -584,7 +585,7 @@ static int run_pending(DriverLoop *s) {
         for (int i = 0; i < s->n; i++) {
             const char *err = NULL;
             int j = s->idx[i];
-            if (sdfc_fw_home(s->fw[i], s->home_ref[j], s->f_hall[i], &err) < 0) {
+            if (sdfc_fw_home(s->fw[i], s->home_ref[j], s->f_hall[i], s->home_on_grid, &err) < 0) {
                 s->home_failures++;
                 snprintf(s->home_error, sizeof s->home_error, "%s", err ? err : "homing failed");
                 ok = 0;
@@ -810,15 +811,17 @@ static PyObject *DL_detach(DriverLoop *s, PyObject *Py_UNUSED(a)) {
     Py_RETURN_NONE;
 }
 
-/* set_home(q_ref): home every joint on the next tick, from q_ref (arm-wide [rad]) and that tick's Hall
-   codes (LocalDrivers.home); epoch_first_tick = the pending frame's tick; the last_k chain restarts */
+/* set_home(q_ref, on_grid=False): home every joint on the next tick, from q_ref (arm-wide [rad]) and that
+   tick's Hall codes (LocalDrivers.home); epoch_first_tick = the pending frame's tick; the last_k chain restarts */
 static PyObject *DL_set_home(DriverLoop *s, PyObject *args) {
     PyObject *q;
-    if (!PyArg_ParseTuple(args, "O", &q)) return NULL;
+    int on_grid = 0;
+    if (!PyArg_ParseTuple(args, "O|p", &q, &on_grid)) return NULL;
     double ref[NJ_ARM];
     if (double_list(q, ref, NJ_ARM, "set_home") < 0) return NULL;
     lock_nogil(s);
     memcpy(s->home_ref, ref, sizeof ref);
+    s->home_on_grid = on_grid;
     s->need_home = 1;
     s->epoch_first_tick = s->pending ? (long long)s->f_tick : 0;
     pthread_mutex_unlock(&s->mu);
@@ -1097,7 +1100,7 @@ static PyMethodDef DL_methods[] = {
     {"run", (PyCFunction)DL_run, METH_VARARGS, "run(timeout_s) -> event tuple (GIL released while ticking)"},
     {"attach", (PyCFunction)DL_attach, METH_VARARGS, "attach(name, joints, n_joints, slice_s, instance)"},
     {"detach", (PyCFunction)DL_detach, METH_NOARGS, "unmap the harness"},
-    {"set_home", (PyCFunction)DL_set_home, METH_VARARGS, "set_home(q_ref): home on the next tick"},
+    {"set_home", (PyCFunction)DL_set_home, METH_VARARGS, "set_home(q_ref, on_grid=False): home on the next tick"},
     {"push_dynamics", (PyCFunction)DL_push_dynamics, METH_VARARGS, "push_dynamics(tick, M_k, G_k) -> taken"},
     {"clear_dynamics", (PyCFunction)DL_clear_dynamics, METH_NOARGS, "forget held dynamics (new epoch)"},
     {"plan_reset", (PyCFunction)DL_plan_reset, METH_VARARGS, "PlanBuffer.reset with q_initial [rad]"},

@@ -732,8 +732,8 @@ static void fw_configure(sdfc_fw *fw, const fw_config *c) {
     fw_apply_config(fw, c);
 }
 
-int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, const char **err) {
-    /* HallDecoder.home: the count nearest q0 whose sector matches the code (sector centre) */
+int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, int on_grid, const char **err) {
+    /* HallDecoder.home: the count nearest q0 whose sector matches the code, its position q0 */
     sdfc_fw_hall *h = &fw->hall;
     int s = (0 <= hall_code && hall_code <= 7) ? SECTOR_OF_CODE[hall_code] : -1;
     if (s < 0) {
@@ -756,7 +756,9 @@ int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, const char **err) {
     }
     long long n = (long long)nr;
     n += floor_mod(floor_mod(s - n, 6) + 3, 6) - 3;   /* nearest n' = n + d with n' = s (mod 6), d in -3..2 */
+    double frac = x - (double)n;   /* Python: q0 / res - n (n an int: exact below 2**53) */
     h->count = n;
+    h->origin_rad = (!on_grid && (frac > 1e-9 || frac < -1e-9)) ? frac * h->resolution_rad : 0.0;
     h->sector = s;
     h->invalid = h->jump = 0;
     /* JointFirmware.home */
@@ -767,7 +769,7 @@ int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, const char **err) {
     fw->cal_moved = 0;
     fw->current_offset_a = 0.0;
     fw->offset_calibration_rejected = 0;
-    double q = (double)h->count * fw->res;
+    double q = (double)h->count * fw->res + h->origin_rad;
     fw->sp_q = q;
     fw->sp_qd = 0.0;
     fw->sp_qdd = 0.0;
@@ -806,7 +808,7 @@ void sdfc_fw_reset(sdfc_fw *fw) {
     hall_clear_errors(&fw->hall);
     fw->overcurrent.over = 0;
     fw_reset_loops(fw);
-    double q = (double)fw->hall.count * fw->res;
+    double q = (double)fw->hall.count * fw->res + fw->hall.origin_rad;
     fw->hold_q = q;
     fw->sp_q = q;
     fw->sp_qd = 0.0;
@@ -865,7 +867,7 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
                 fw->offset_calibration_rejected = 1;
             }
         }
-        double q = (double)hall->count * fw->res;
+        double q = (double)hall->count * fw->res + hall->origin_rad;
         set_out(out, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, 0.0, 0.0, CALIBRATING, 0);
         store_last(fw, out);
         return;
@@ -894,7 +896,7 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
         status |= HALL_JUMP;
     double v_edge = ev_update(ev, steps);
     long long count = hall->count;
-    double q_hall = (double)count * fw->res;
+    double q_hall = (double)count * fw->res + hall->origin_rad;
 
     /* 2. setpoint, watchdog */
     int fresh = have_setpoint && isfinite(q_d) && isfinite(qd_d) && isfinite(qdd_d);
@@ -996,7 +998,7 @@ void sdfc_fw_tick(sdfc_fw *fw, int hall_code, double current_a, int have_setpoin
     int fa_state = TRACK;
     if (fw->final_approach_enabled) {
         sdfc_fw_final_approach *fa = &fw->final_approach;
-        double x_counts = q_d / fw->res;
+        double x_counts = (q_d - hall->origin_rad) / fw->res;
         if (!isfinite(x_counts)) {   /* round(inf) raises OverflowError here in Python (NaN: ValueError) */
             fw->tick_error = isnan(x_counts) ? MSG_NAN_TO_INT : MSG_INF_TO_INT;
             set_out(out, 0.0, 0.0, 0.0, 0.0, i_meas, i_f, q_hall, qd_f, 0.0, status, 0);
@@ -1342,9 +1344,10 @@ static inline int as_double(PyObject *o, double *out) {
 }
 
 static PyObject *Firmware_home(FirmwareObject *self, PyObject *args, PyObject *kwds) {
-    static char *kwlist[] = {"q0_rad", "hall_code", NULL};
+    static char *kwlist[] = {"q0_rad", "hall_code", "on_grid", NULL};
     PyObject *q0_obj, *code_obj;
-    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OO:home", kwlist, &q0_obj, &code_obj)) return NULL;
+    int on_grid = 0;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OO|p:home", kwlist, &q0_obj, &code_obj, &on_grid)) return NULL;
     if (need_init(self) < 0) return NULL;
     int code;
     if (as_code(code_obj, &code) < 0) return NULL;
@@ -1359,7 +1362,7 @@ static PyObject *Firmware_home(FirmwareObject *self, PyObject *args, PyObject *k
         return NULL;
     }
     const char *err = NULL;
-    if (sdfc_fw_home(&self->fw, q0, code, &err) < 0) {
+    if (sdfc_fw_home(&self->fw, q0, code, on_grid, &err) < 0) {
         PyErr_SetString(PyExc_OverflowError, err);
         return NULL;
     }
@@ -1484,11 +1487,11 @@ static PyObject *Firmware_state(FirmwareObject *self, PyObject *Py_UNUSED(ignore
     const sdfc_fw_winding *w = &fw->winding;
     const sdfc_fw_final_approach *fa = &fw->final_approach;
     return Py_BuildValue(
-        "{s:(LiLLLLiiLN), s:(dLdLii), s:(dddd), s:(dddd), s:(dddd), s:(dddd), s:d,"
+        "{s:(LiLLLLiiLNd), s:(dLdLii), s:(dddd), s:(dddd), s:(dddd), s:(dddd), s:d,"
         " s:(ddddddddiiL), s:(di), s:(di), s:(iddidLLLL), s:(LiL), s:L,"
         " s:(dd), s:L, s:(dLi), s:(ddd), s:L, s:d, s:L, s:(ddd)}",
         "hall", h->count, h->sector, h->invalid_count, h->jump_count, h->double_step_count, h->gap_steps,
-        h->invalid, h->jump, h->tick, errors,
+        h->invalid, h->jump, h->tick, errors, h->origin_rad,
         "edge_velocity", ev->v_rad_s, ev->ticks_since_edge, ev->last_interval_s, ev->last_interval_ticks,
         ev->last_steps, ev->last_dir,
         "velocity_lpf", fw->velocity_lpf.y, fw->velocity_lpf.f_c, fw->velocity_lpf.alpha, fw->velocity_lpf.f_cached,
@@ -1635,7 +1638,7 @@ static PyObject *get_homed(FirmwareObject *self, void *c) { return PyBool_FromLo
 static PyObject *get_M_k(FirmwareObject *self, void *c) { return PyLong_FromDouble(self->fw.M_k); }
 static PyObject *get_G_k(FirmwareObject *self, void *c) { return PyLong_FromDouble(self->fw.G_k); }
 static PyObject *get_q_hall(FirmwareObject *self, void *c) {
-    return PyFloat_FromDouble((double)self->fw.hall.count * self->fw.res);
+    return PyFloat_FromDouble((double)self->fw.hall.count * self->fw.res + self->fw.hall.origin_rad);
 }
 static PyObject *get_offset(FirmwareObject *self, void *c) { return PyFloat_FromDouble(self->fw.current_offset_a); }
 static PyObject *get_rejected(FirmwareObject *self, void *c) {
@@ -1672,7 +1675,7 @@ static PyGetSetDef Firmware_getset[] = {
     {"homed", (getter)get_homed, NULL, "home() was called", NULL},
     {"M_k", (getter)get_M_k, NULL, "normalised inertia M_k (int, [-100, 100])", NULL},
     {"G_k", (getter)get_G_k, NULL, "normalised gravity G_k (int, [-100, 100])", NULL},
-    {"q_hall_rad", (getter)get_q_hall, NULL, "Hall position [rad] (count * resolution)", NULL},
+    {"q_hall_rad", (getter)get_q_hall, NULL, "Hall position [rad] (count * resolution + origin)", NULL},
     {"current_offset_a", (getter)get_offset, NULL, "current-sensor offset [A] from the calibration", NULL},
     {"offset_calibration_rejected", (getter)get_rejected, NULL, "the offset calibration was implausible", NULL},
     {"ticks", (getter)get_ticks, NULL, "ticks run", NULL},

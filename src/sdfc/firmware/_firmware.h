@@ -48,6 +48,7 @@ typedef struct {
     long long error_limit, error_window_ticks;
     long long count;             /* Hall count since homing */
     int sector;                  /* 0..5, -1 before homing */
+    double origin_rad;           /* position of count 0 [rad] (home) */
     long long invalid_count, jump_count, double_step_count, gap_steps;
     int invalid, jump;           /* this tick's code was invalid / an impossible jump */
     long long tick;              /* _tick */
@@ -184,7 +185,7 @@ struct sdfc_fw {
 };
 
 /* JointFirmware.home(q0_rad, hall_code); returns 0, or -1 where Python raises (set *err to a static message) */
-int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, const char **err);
+int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, int on_grid, const char **err);
 /* JointFirmware.set_dynamics(M_k, G_k) (the float arguments as the node passes them: round half-even, clip).
    A NaN or inf argument (where Python raises ValueError / OverflowError before changing anything) is ignored. */
 void sdfc_fw_set_dynamics(sdfc_fw *fw, double M_k, double G_k);

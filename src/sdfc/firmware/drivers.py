@@ -24,10 +24,10 @@ class LocalDrivers:
         self.firmware = {j: make_firmware(configs[j], kernel) for j in self.joint_indices}
         self.homed = False
 
-    def home(self, q0: Sequence[float], hall_codes: Sequence[int]) -> None:
-        """q0 [rad], hall codes: arm-wide lists (index = joint index)."""
+    def home(self, q0: Sequence[float], hall_codes: Sequence[int], on_grid: bool = False) -> None:
+        """q0 [rad], hall codes: arm-wide lists (index = joint index); ``on_grid``: JointFirmware.home."""
         for j, fw in self.firmware.items():
-            fw.home(q0[j], hall_codes[j])
+            fw.home(q0[j], hall_codes[j], on_grid)
         self.homed = True
 
     def step(self, tick: int, hall_codes, currents_a, setpoints, dynamics, feedforward=None, elapsed_ticks: int = 1,

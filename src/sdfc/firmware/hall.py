@@ -1,9 +1,13 @@
 """Hall decoding (3-bit code -> sector -> signed count) and edge-timing velocity.
 
 Hall geometry (docs/INTERFACES.md): ``code = A | B << 1 | C << 2``; positive joint motion runs
-the valid codes 1 -> 3 -> 2 -> 6 -> 4 -> 5 -> 1, i.e. sectors 0..5. Joint angle
-q = n * resolution is the centre of sector n mod 6, so the firmware's position is
-``q_hall = count * resolution`` with ``count`` the signed number of sector steps since homing.
+the valid codes 1 -> 3 -> 2 -> 6 -> 4 -> 5 -> 1, i.e. sectors 0..5. The firmware's position is
+``q_hall = count * resolution + origin`` with ``count`` the signed number of sector steps (count =
+sector mod 6) and ``origin`` set at homing so that the sector the joint stands in is at the homing
+angle q0 (:meth:`HallDecoder.home`): the Hall sectors' phase to the joint zero (where the magnet
+sits on the shaft) is not known to the driver, so the code says nothing absolute below a sector,
+and the sector the arm stands in is taken to be where the arm is known to stand. (With the sectors
+centred on q = n * resolution, sim.yaml's arm, the origin is 0 at every keyframe.)
 
 Per tick the decoder sees one code (the firmware samples the Hall lines once per 1 ms tick):
 
@@ -54,6 +58,7 @@ class HallDecoder:
         self.error_window_ticks = error_window_ticks
         self.count = 0
         self.sector = -1
+        self.origin_rad = 0.0        # position of count 0 [rad] (home)
         self.invalid_count = 0       # invalid codes seen since construction
         self.jump_count = 0          # impossible jumps seen since construction
         self.double_step_count = 0   # +-2 jumps accepted as two steps
@@ -63,8 +68,17 @@ class HallDecoder:
         self._errors: deque[int] = deque()  # ticks of recent errors
         self._tick = 0
 
-    def home(self, q0_rad: float, code: int) -> None:
-        """Set the count to the one nearest q0 whose sector matches ``code`` (sector centre)."""
+    def home(self, q0_rad: float, code: int, on_grid: bool = False) -> None:
+        """Set the count to the one nearest q0 whose sector matches ``code``, and the origin so that
+        this count's position is q0 (a q0 within 1e-9 of a count of the grid: origin 0). With
+        ``on_grid`` the origin is 0 (the count's own grid point): a driver re-homing on a running
+        arm from its predecessor's last angles, which the code corrects by up to 3 sectors of
+        motion meanwhile (driver_node's rejoin; the predecessor's origin is not known to it).
+
+        Before, the position was the count's own grid point, which assumes the sectors centred on
+        q = n * resolution: with the sectors at a phase o (fraction of a sector) to the joint zero,
+        that was o of a count off (up to a whole one); taking q0 for the sector the joint stands in
+        keeps it within half a count."""
         s = sector_of_code(code)
         if s < 0:
             raise FirmwareError(f"cannot home on invalid Hall code {code!r} (valid: 1..6)")
@@ -72,7 +86,9 @@ class HallDecoder:
             raise FirmwareError(f"cannot home at non-finite angle {q0_rad!r} rad")
         n = round(q0_rad / self.resolution_rad)
         n += ((s - n) % 6 + 3) % 6 - 3  # nearest n' = n + d with n' = s (mod 6), d in -3..2
+        frac = q0_rad / self.resolution_rad - n
         self.count = n
+        self.origin_rad = frac * self.resolution_rad if (not on_grid and (frac > 1e-9 or frac < -1e-9)) else 0.0
         self.sector = s
         self.invalid = self.jump = False
 

@@ -3,7 +3,7 @@
 Signal flow of one tick (joint-side angles/velocities [rad], [rad/s]; motor current [A],
 voltage [V]):
 
-1. Hall: code -> sector -> signed count; q_hall = count * resolution; edge-timing velocity.
+1. Hall: code -> sector -> signed count; q_hall = count * resolution + origin (hall.py); edge-timing velocity.
 2. Setpoint (q_d, qd_d, qdd_d) or, when missing, the last one extrapolated (q_d += qd_d*dt);
    after ``watchdog_ticks`` missing ticks: hold the Hall position of that moment, qd_d = qdd_d = 0.
 3. Velocity feedback LPF with the adaptive cut-off of eq. (2), f_c = k_T * |qd_d|.
@@ -205,9 +205,10 @@ class JointFirmware:
                        if on and cfg.sdfc_enabled else None)
 
     # --- commands from outside the interrupt ---------------------------------------------------
-    def home(self, q0_rad: float, hall_code: int) -> None:
-        """Homing reference at power-up: the Hall count nearest q0 [rad] that matches ``hall_code``."""
-        self.hall.home(q0_rad, hall_code)
+    def home(self, q0_rad: float, hall_code: int, on_grid: bool = False) -> None:
+        """Homing reference at power-up: the Hall count nearest q0 [rad] that matches ``hall_code``,
+        at q0 (or, ``on_grid``, at its grid point; HallDecoder.home)."""
+        self.hall.home(q0_rad, hall_code, on_grid)
         self.homed = True
         # current-sensor offset: measured with the bridge off (duty 0) for a few ticks, as a
         # driver does at power-up; subtracted from every reading afterwards
@@ -217,7 +218,7 @@ class JointFirmware:
         self._cal_moved = False
         self.current_offset_a = 0.0
         self.offset_calibration_rejected = False
-        q = self.hall.count * self._res
+        q = self.hall.count * self._res + self.hall.origin_rad
         self._sp = (q, 0.0, 0.0)
         self._hold_q = q
         self.edge_velocity.reset()
@@ -247,7 +248,7 @@ class JointFirmware:
         self.hall.clear_errors()
         self.overcurrent.reset()
         self._reset_loops()
-        q = self.hall.count * self._res
+        q = self.hall.count * self._res + self.hall.origin_rad
         self._hold_q = q
         self._sp = (q, 0.0, 0.0)
         self.watchdog.fired = True  # hold here until a fresh setpoint
@@ -267,8 +268,8 @@ class JointFirmware:
 
     @property
     def q_hall_rad(self) -> float:
-        """Hall position [rad] (count * resolution)."""
-        return self.hall.count * self._res
+        """Hall position [rad] (count * resolution + origin, HallDecoder.home)."""
+        return self.hall.count * self._res + self.hall.origin_rad
 
     def counters(self) -> dict[str, int]:
         """Event counters for diagnostics."""
@@ -318,7 +319,7 @@ class JointFirmware:
                 else:
                     self.current_offset_a = 0.0
                     self.offset_calibration_rejected = True
-            q = self.hall.count * self._res
+            q = self.hall.count * self._res + self.hall.origin_rad
             out = TickOutput(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, q, 0.0, 0.0, _CALIBRATING, 0)
             self.last = out
             return out
@@ -346,7 +347,7 @@ class JointFirmware:
             status |= _HALL_JUMP
         v_edge = ev.update(steps)
         count = hall.count
-        q_hall = count * self._res
+        q_hall = count * self._res + hall.origin_rad
 
         # 2. setpoint, watchdog
         fresh = (q_d is not None and qd_d is not None and qdd_d is not None
@@ -443,7 +444,7 @@ class JointFirmware:
         fa_state = TRACK
         if cfg.final_approach_enabled:
             fa = self.final_approach
-            x_counts = q_d / self._res
+            x_counts = (q_d - hall.origin_rad) / self._res
             target = round(x_counts)
             err_counts = target - count
             was = fa.state

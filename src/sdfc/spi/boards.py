@@ -57,8 +57,9 @@ class BoardDrivers:
     def emulated(self) -> bool:
         return bool(self.boards)
 
-    def home(self, q0: Sequence[float], hall_codes: Sequence[int] | None = None) -> None:
-        """Homing angles [rad] (arm-wide list), sent with the next frame; the boards use their own Hall codes."""
+    def home(self, q0: Sequence[float], hall_codes: Sequence[int] | None = None, on_grid: bool = False) -> None:
+        """Homing angles [rad] (arm-wide list), sent with the next frame; the boards use their own Hall codes
+        and their own rule (the frame's HOME flag carries no ``on_grid``: a board homes at q0)."""
         self._q0 = list(q0)
         self._home_pending = True
         self.homed = True
