@@ -166,6 +166,8 @@ def test_without_the_variable_or_with_another_parent_nothing_is_armed():
 
 STOPPER = """
 import pathlib, signal, sys, threading, time, os
+signal.signal(signal.SIGINT, signal.default_int_handler)   # as an interactive shell starts it (a background
+                                                           # job inherits SIGINT ignored: no Ctrl-C to hurry)
 from sdfc import bringup
 spec = bringup.ProcessSpec("child", [sys.executable, "-c",
     "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); print('ready', flush=True); time.sleep(120)"])

@@ -154,7 +154,9 @@ def test_a_sweep_interrupted_by_ctrl_c_resumes_to_the_same_numbers(tmp_path):
     ref = tmp_path / "ref"
     assert sweep.run(_spec(arms=3, seed=5), ref, workers=1, progress=False)["arms"][2]["status"] == "done"
     out = tmp_path / "cut"
-    proc = subprocess.Popen(argv + ["--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C as a terminal delivers it: a test run started in the background inherits SIGINT ignored
+    proc = subprocess.Popen(argv + ["--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     first = out / "runs" / "arm-0000" / "phase" / "done"
     t0 = time.monotonic()
     while not first.exists() and proc.poll() is None and time.monotonic() - t0 < 120:
