@@ -193,7 +193,8 @@ def _cmd_tune(args) -> int:
     if args.plant and not args.out:   # the committed gains are the nominal arm's: never overwritten by a twin's
         raise ConfigError("--plant needs --out FILE (the default gains file is tuned on sim.yaml's arm)")
     tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None, profile=profile,
-                     plant_file=args.plant, posture_map=args.posture_map)
+                     plant_file=args.plant, posture_map=args.posture_map,
+                     deflection_compensation=args.deflection_compensation)
     return 0
 
 
@@ -274,7 +275,8 @@ def _cmd_sweep(args) -> int:
 
     spec = sweep.SweepSpec(arms=args.arms, seed=args.seed, experiments=sweep.parse_experiments(args.experiments),
                            targets=args.targets, gains=args.gains, retune=args.retune, base=args.base,
-                           posture_map=args.posture_map, friction_adaptation=args.friction_adaptation,
+                           posture_map=args.posture_map, deflection_compensation=args.deflection_compensation,
+                           friction_adaptation=args.friction_adaptation,
                            gravity_adaptation=args.gravity_adaptation)
     try:
         summary = sweep.run(spec, args.out, executor=args.executor, workers=args.workers, address=args.address)
@@ -418,6 +420,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="extension (project profile only): after section 4.2, sweep each joint over its range and "
                         "tune the posture map, the current eq. (12) misses as a function of the joint's own angle "
                         "(a cable harness); a few seconds more per joint")
+    s.add_argument("--deflection-compensation", action="store_true",
+                   help="extension (project profile only): write each joint's datasheet gear stiffness "
+                        "(sdfc_description/config/gears.yaml) into the gains, so the firmware moves the position "
+                        "command by the gear's wind-up under the gravity current")
     s.set_defaults(fn=_cmd_tune)
 
     s = sub.add_parser("demo", help="the main job: phase, short experiments 1-3, report and bags")
@@ -458,6 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--posture-map", action="store_true",
                    help="tune the posture map extension too (`sdfc tune --posture-map`), on the base arm or, with "
                         "--retune, on each arm")
+    s.add_argument("--deflection-compensation", action="store_true",
+                   help="the tuning writes the datasheet gear stiffness too (`sdfc tune --deflection-compensation`), "
+                        "on the base arm or, with --retune, on each arm")
     s.add_argument("--friction-adaptation", action="store_true",
                    help="every run with the in-service friction adaptation extension after its warm-up motion "
                         "(`sdfc experiment --friction-adaptation`)")

@@ -184,6 +184,20 @@ def load_work_ranges(path=None) -> dict[str, tuple[float, float]]:
     return out
 
 
+def load_gear_stiffness(path=None) -> dict[str, float]:
+    """The harmonic drives' datasheet torsional stiffness [N*m/rad at the joint], one number per
+    joint (``gears.yaml``: its source and the rule that reduces a catalogue curve to it)."""
+    path = pathlib.Path(path or config_path("gears.yaml"))
+    data = read_yaml(path)
+    out = {}
+    for j in JOINTS:
+        k = _num(data, path, f"gear_stiffness_nm_per_rad.{j}", positive=True)
+        if k > 1e7:
+            raise DescriptionError(path, f"gear_stiffness_nm_per_rad.{j}", f"must be within (0, 1e7] N*m/rad, got {k!r}")
+        out[j] = k
+    return out
+
+
 def load_postures(path=None) -> dict[str, list[float]]:
     """Named postures (home, P1..P4) in rad."""
     path = pathlib.Path(path or config_path("postures.yaml"))

@@ -578,13 +578,16 @@ def _writable_folder(path) -> None:
 
 
 def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", plant_file=None,
-              posture_map: bool = False) -> dict:
+              posture_map: bool = False, deflection_compensation: bool = False) -> dict:
     """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10.
 
     ``profile`` ``sdfc``: default file ``sdfc_gains_tuned.yaml``; ``paper`` (``sdfc tune
     --compensator sdfc-paper``): default file ``sdfc_gains_paper.yaml``. ``plant_file``: tune on
     that arm (sim.yaml with the file merged over it); its path and sha256 go into the gains'
-    provenance and the fit data. ConfigError for a bad file before anything runs."""
+    provenance and the fit data. ``deflection_compensation`` (``--deflection-compensation``): the
+    gains file carries each joint's datasheet gear stiffness (``gears.yaml``) as
+    ``gear_stiffness_nm_per_rad``, which the tuning cannot identify (the wind-up is at the link,
+    beyond the Hall sensors). ConfigError for a bad file before anything runs."""
     import json
     import pathlib
     import time
@@ -601,13 +604,22 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
     t0 = time.perf_counter()
     if posture_map and profile == "paper":
         raise ConfigError("--posture-map is a project extension: the paper's profile (sdfc-paper) has none")
+    if deflection_compensation and profile == "paper":
+        raise ConfigError("--deflection-compensation is a project extension: the paper's profile (sdfc-paper) has none")
+    stiffness = description.load_gear_stiffness() if deflection_compensation else None   # a bad file: before tuning
     gains, data = tune_all(seed, joints, initial, profile=profile, plant=plant, posture_map=posture_map)
+    if stiffness:   # the datasheet's, not identified: written as given (gears.yaml)
+        for joint in joints:
+            gains[joint] = replace(gains[joint], gear_stiffness_nm_per_rad=stiffness[joint])
+            print(f"tune deflection compensation {joint}: K = {stiffness[joint]:.4g} N*m/rad (gears.yaml)")
     if profile == "paper":
         provenance = (f"sdfc tune --compensator sdfc-paper --seed {seed} (section 4.2 as the paper describes "
                       f"it, eq. (12) only: k_s = a_f = 0, the paper profile firmware, on the simulated arm)")
     else:
-        provenance = (f"sdfc tune --seed {seed}{' --posture-map' if posture_map else ''} (section 4.2 procedures "
-                      f"on the simulated arm{', then the posture map' if posture_map else ''})")
+        flags = (" --posture-map" if posture_map else "") + (" --deflection-compensation" if deflection_compensation else "")
+        provenance = (f"sdfc tune --seed {seed}{flags} (section 4.2 procedures "
+                      f"on the simulated arm{', then the posture map' if posture_map else ''}"
+                      f"{'; gear stiffness from the datasheet (gears.yaml)' if deflection_compensation else ''})")
     if info:
         provenance += f"; plant file {info['path']} (sha256 {info['sha256']})"
         data = {"plant_file": info, **data}

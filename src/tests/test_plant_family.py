@@ -120,6 +120,35 @@ def test_friction_level_and_link_masses_match_the_documented_spread(members, twi
     assert np.all((phase >= 0) & (phase < 1)) and 0.4 < phase.mean() < 0.6
 
 
+def test_gear_stiffness_drawn_per_joint_within_its_band_shape_kept(members, twin):
+    jp = twin.joints[1]   # J2: a compliant gear in the twin
+    ratios = [joint_values(members, "J2", k) / getattr(jp.compliance, k)
+              for k in ("gear_stiffness_k1_nm_per_rad", "gear_stiffness_k2_nm_per_rad", "gear_stiffness_k3_nm_per_rad")]
+    assert np.allclose(ratios[0], ratios[1]) and np.allclose(ratios[0], ratios[2])   # one factor: the curve's shape
+    assert np.all(np.abs(ratios[0] - 1.0) <= family.GEAR_STIFFNESS + 1e-12)
+    assert np.abs(ratios[0] - 1.0).max() > 0.9 * family.GEAR_STIFFNESS and abs(ratios[0].mean() - 1.0) < 0.03
+    other = joint_values(members, "J3", "gear_stiffness_k1_nm_per_rad") / twin.joints[2].compliance.gear_stiffness_k1_nm_per_rad
+    assert not np.allclose(ratios[0], other)   # per joint
+    # the torques at the segment ends are the catalogue's: not drawn
+    assert all(m["joints"]["J2"].get("gear_stiffness_t1_nm", jp.compliance.gear_stiffness_t1_nm)
+               == jp.compliance.gear_stiffness_t1_nm for m in members[:20])
+
+
+def test_a_draw_added_in_a_later_version_leaves_the_earlier_draws_values(twin):
+    # the generators are keyed by SEED_VERSION, not FAMILY_VERSION: v3 added the gear stiffness draw,
+    # and without it a member is what v2 drew (the current-sensor gain of seed 5 on J1, from its key)
+    assert family.SEED_VERSION == 2 and family.FAMILY_VERSION >= 3
+    no_stiffness = family.Spreads(gear_stiffness=0.0)
+    a, b = family.draw(5)[0], family.draw(5, spreads=no_stiffness)[0]
+    for j in JOINTS:
+        diff = {k for k in a["joints"][j] if a["joints"][j][k] != b["joints"][j].get(k)}
+        assert diff <= {"gear_stiffness_k1_nm_per_rad", "gear_stiffness_k2_nm_per_rad", "gear_stiffness_k3_nm_per_rad"}
+    key = int.from_bytes(hashlib.sha256(b"current_gain.J1").digest()[:8], "big")
+    u = np.random.default_rng(np.random.SeedSequence(5, spawn_key=(family.SPAWN_KEY, 2, key))).uniform(-1.0, 1.0)
+    cs = twin.joints[0].current_sensor
+    assert a["joints"]["J1"]["current_gain_ratio"] == cs.current_gain_ratio * (1.0 + family.CURRENT_GAIN * u)
+
+
 def test_changing_one_spread_leaves_the_other_fields_draws_unchanged(twin):
     wide = family.Spreads(payload_max_kg=1.0, friction_level=0.3)
     nominal = PlantParams.load()

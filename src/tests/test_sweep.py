@@ -317,6 +317,7 @@ def _bad_plant(tmp_path, body: str) -> str:
     ("bad gains", "--gains"),
     ("gains and retune", "exclude each other"),
     ("gains and posture map", "--posture-map is a tuning option"),
+    ("gains and deflection compensation", "--deflection-compensation is a tuning option"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, request, case, needle):
     out = tmp_path / "out"
@@ -358,6 +359,8 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, requ
         argv += ["--retune"]
     elif case == "gains and posture map":
         argv += ["--posture-map"]
+    elif case == "gains and deflection compensation":
+        argv += ["--deflection-compensation"]
     t0 = time.monotonic()
     if case == "a port that is not ray":   # a fresh interpreter, as from a shell: ray not imported yet
         run = subprocess.run([sys.executable, "-m", "sdfc.cli", *argv], capture_output=True, text=True, timeout=120)

@@ -12,11 +12,12 @@ clipped to the range and the member's header names it.
 
 Seed scheme (reproducible, and one field's draws independent of every other's): each named draw
 ``name`` (e.g. ``friction_level.J3``) has its own generator
-``numpy.random.default_rng(SeedSequence(seed, spawn_key=(SPAWN_KEY, FAMILY_VERSION, key(name))))``,
+``numpy.random.default_rng(SeedSequence(seed, spawn_key=(SPAWN_KEY, SEED_VERSION, key(name))))``,
 ``key(name)`` the first 8 bytes of sha256(name) as a big-endian integer. The generator gives
 unit draws (u in [-1, 1) or [0, 1)); the spread only scales them. So a member's values depend on
-(seed, FAMILY_VERSION, base file) only, and changing one spread, or adding a draw, leaves every
-other field's values unchanged. The written file holds floats by ``repr`` (round-trip exact).
+(seed, base file) and the draws of its FAMILY_VERSION only, and changing one spread, or adding a
+draw, leaves every other field's values unchanged, across versions too (SEED_VERSION stays 2:
+a v3 member is its v2 self with its gears' stiffness drawn). The written file holds floats by ``repr`` (round-trip exact).
 
 The paper (section 3.2) adjusts link 7's mass for its gripper: the payload here is added to link
 7's mass the same way (``plant.joints.J7.link_mass_offset_kg``, inertia scaled with the mass).
@@ -40,9 +41,12 @@ from sdfc.description import JOINTS, scene_path
 from sdfc.errors import ConfigError
 from sdfc.plant.params import PlantParams, ROS_NODE_KEY, default_config_path, read_overrides
 
-FAMILY_VERSION = 2
+FAMILY_VERSION = 3
 """Bumped whenever a draw or a default spread changes: members of another version differ
-(v2: the current-sensor gain draw added)."""
+(v2: the current-sensor gain draw added; v3: the gear stiffness draw added)."""
+SEED_VERSION = 2
+"""Second spawn-key word of every generator: the version the seed scheme was fixed in (v2). Kept
+when FAMILY_VERSION moves, so that a draw added later leaves the earlier draws' values as they were."""
 SPAWN_KEY = 14
 """First spawn-key word of every family generator (issue 14); keeps them apart from the plant's
 own streams (noise: ``SeedSequence(seed)`` spawned; as built: spawn_key (13,))."""
@@ -88,6 +92,13 @@ sector in the base: 1-3 %): sensor soldering and magnet ring tolerance."""
 CURRENT_OFFSET_A = 0.02
 """+- current-sensor offset added to the base's ``current_offset_a`` [A]: shunt-amplifier input
 offset and PWM coupling, the base offsets' own magnitude (0.01-0.03 A)."""
+GEAR_STIFFNESS = 0.20
+"""+- fraction of the harmonic drive's torsional stiffness per joint (one factor on K1, K2 and K3 of
+the base's three-segment curve, so its shape stays) [-]. Catalogues give the stiffness as average
+values of a size; flexspline wall and tooth engagement differ unit to unit, and the wind-up of a
+gear measured on a test bench is commonly 10-30 % off its catalogue curve (an assumption: no
+catalogue states a tolerance). The firmware's deflection compensation takes the catalogue's number
+(sdfc_description/config/gears.yaml), never the member's."""
 CURRENT_GAIN = 0.02
 """+- fraction of the base's current-sensor gain ``current_gain_ratio`` [-]: a 1 % shunt resistor
 plus a current-sense amplifier's gain error (datasheets: +-0.2 % to +-1 %), summed: +-2 %."""
@@ -110,6 +121,7 @@ class Spreads:
     hall_edge: float = HALL_EDGE
     current_offset_a: float = CURRENT_OFFSET_A
     current_gain: float = CURRENT_GAIN
+    gear_stiffness: float = GEAR_STIFFNESS
 
 
 _FRICTION_LEVEL_FIELDS = ("motor_coulomb_nm", "motor_viscous_nms", "gear_breakaway_nm", "gear_coulomb_nm",
@@ -119,7 +131,7 @@ _FRICTION_LEVEL_FIELDS = ("motor_coulomb_nm", "motor_viscous_nms", "gear_breakaw
 def generator(seed: int, name: str) -> np.random.Generator:
     """The generator of draw ``name`` of member ``seed`` (module doc: the seed scheme)."""
     key = int.from_bytes(hashlib.sha256(name.encode()).digest()[:8], "big")
-    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(SPAWN_KEY, FAMILY_VERSION, key)))
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(SPAWN_KEY, SEED_VERSION, key)))
 
 
 def _sym(seed: int, name: str, n: int | None = None):
@@ -222,6 +234,11 @@ def draw(seed: int, base=None, spreads: Spreads = Spreads()) -> tuple[dict, list
             + sp.current_offset_a * float(_sym(seed, f"current_offset.{j}")))
         put(j, "current_gain_ratio", jp.current_sensor.current_gain_ratio * (
             1.0 + sp.current_gain * float(_sym(seed, f"current_gain.{j}"))))
+        co = jp.compliance
+        if co.gear_stiffness_k1_nm_per_rad > 0.0:   # a rigid base gear stays rigid
+            stiff = 1.0 + sp.gear_stiffness * float(_sym(seed, f"gear_stiffness.{j}"))
+            for k in ("gear_stiffness_k1_nm_per_rad", "gear_stiffness_k2_nm_per_rad", "gear_stiffness_k3_nm_per_rad"):
+                put(j, k, getattr(co, k) * stiff)
     drawn = {"link_mass_tolerance": 0.0, "link_com_tolerance_m": 0.0, "joints": joints}
     member = _merged(base_over, drawn)
     params.with_overrides(member, source=f"family member {seed}")   # the plant's own validation
