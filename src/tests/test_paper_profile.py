@@ -132,9 +132,13 @@ def test_readme_table_lists_the_profile_as_the_code_has_it():
 
     def text(value):
         return ("true" if value else "false") if isinstance(value, bool) else str(value)
+    # gains-file columns are "tuned", but the gear stiffness, which the tuning cannot identify: it
+    # writes the datasheet's (gears.yaml) with --deflection-compensation
+    gains_source = {"gear_stiffness_nm_per_rad": "datasheet (`--deflection-compensation`)"}
     for name, value in compensators.PAPER_PROFILE.items():
         assert rows[name][1] == text(value), name
-        assert rows[name][0] == (f"`{text(defaults[name])}`" if name in defaults else "tuned"), name
+        assert rows[name][0] == (f"`{text(defaults[name])}`" if name in defaults
+                                 else gains_source.get(name, "tuned")), name
     assert set(re.findall(r"`(\w+)`", kept_text)) == set(compensators.PAPER_KEEPS)
 
 
