@@ -193,7 +193,8 @@ def load_gear_stiffness(path=None) -> dict[str, float]:
     for j in JOINTS:
         k = _num(data, path, f"gear_stiffness_nm_per_rad.{j}", positive=True)
         if k > 1e7:
-            raise DescriptionError(path, f"gear_stiffness_nm_per_rad.{j}", f"must be within (0, 1e7] N*m/rad, got {k!r}")
+            raise DescriptionError(path, f"gear_stiffness_nm_per_rad.{j}",
+                                   f"must be within (0, 1e7] N*m/rad, got {k!r}")
         out[j] = k
     return out
 

@@ -616,7 +616,8 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
         provenance = (f"sdfc tune --compensator sdfc-paper --seed {seed} (section 4.2 as the paper describes "
                       f"it, eq. (12) only: k_s = a_f = 0, the paper profile firmware, on the simulated arm)")
     else:
-        flags = (" --posture-map" if posture_map else "") + (" --deflection-compensation" if deflection_compensation else "")
+        flags = ((" --posture-map" if posture_map else "")
+                 + (" --deflection-compensation" if deflection_compensation else ""))
         provenance = (f"sdfc tune --seed {seed}{flags} (section 4.2 procedures "
                       f"on the simulated arm{', then the posture map' if posture_map else ''}"
                       f"{'; gear stiffness from the datasheet (gears.yaml)' if deflection_compensation else ''})")

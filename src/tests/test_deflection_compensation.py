@@ -28,8 +28,8 @@ def test_the_datasheet_stiffness_is_one_number_per_joint_and_not_a_plant_constan
         c = jp.compliance
         assert k[jp.name] not in (c.gear_stiffness_k1_nm_per_rad, c.gear_stiffness_k2_nm_per_rad,
                                   c.gear_stiffness_k3_nm_per_rad)
-        secant = c.gear_stiffness_t2_nm / (c.gear_stiffness_t1_nm / c.gear_stiffness_k1_nm_per_rad
-                                           + (c.gear_stiffness_t2_nm - c.gear_stiffness_t1_nm) / c.gear_stiffness_k2_nm_per_rad)
+        t1, t2 = c.gear_stiffness_t1_nm, c.gear_stiffness_t2_nm
+        secant = t2 / (t1 / c.gear_stiffness_k1_nm_per_rad + (t2 - t1) / c.gear_stiffness_k2_nm_per_rad)
         assert k[jp.name] == pytest.approx(secant, rel=0.005)
 
 
@@ -65,7 +65,8 @@ def fast_tune(monkeypatch):
 
 def test_tune_writes_the_datasheet_stiffness_only_when_asked(tmp_path, fast_tune, capsys):
     k = description.load_gear_stiffness()
-    assert cli.main(["tune", "--joints", "J2", "J6", "--deflection-compensation", "--out", str(tmp_path / "k.yaml")]) == 0
+    argv = ["tune", "--joints", "J2", "J6", "--deflection-compensation", "--out", str(tmp_path / "k.yaml")]
+    assert cli.main(argv) == 0
     doc = yaml.safe_load((tmp_path / "k.yaml").read_text())
     assert doc["gains"]["J2"]["gear_stiffness_nm_per_rad"] == k["J2"]
     assert doc["gains"]["J6"]["gear_stiffness_nm_per_rad"] == k["J6"]

@@ -16,8 +16,9 @@ Seed scheme (reproducible, and one field's draws independent of every other's): 
 ``key(name)`` the first 8 bytes of sha256(name) as a big-endian integer. The generator gives
 unit draws (u in [-1, 1) or [0, 1)); the spread only scales them. So a member's values depend on
 (seed, base file) and the draws of its FAMILY_VERSION only, and changing one spread, or adding a
-draw, leaves every other field's values unchanged, across versions too (SEED_VERSION stays 2:
-a v3 member is its v2 self with its gears' stiffness drawn). The written file holds floats by ``repr`` (round-trip exact).
+draw, leaves every other field's values unchanged, across versions too (SEED_VERSION stays 2: a v3
+member is its v2 self with its gears' stiffness drawn). The written file holds floats by ``repr``
+(round-trip exact).
 
 The paper (section 3.2) adjusts link 7's mass for its gripper: the payload here is added to link
 7's mass the same way (``plant.joints.J7.link_mass_offset_kg``, inertia scaled with the mass).
