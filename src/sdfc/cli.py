@@ -194,7 +194,7 @@ def _cmd_tune(args) -> int:
         raise ConfigError("--plant needs --out FILE (the default gains file is tuned on sim.yaml's arm)")
     tuning.main_tune(out_path=args.out, seed=args.seed, joints=args.joints or None, profile=profile,
                      plant_file=args.plant, posture_map=args.posture_map,
-                     deflection_compensation=args.deflection_compensation)
+                     deflection_compensation=args.deflection_compensation, hall_calibration=args.hall_calibration)
     return 0
 
 
@@ -276,7 +276,7 @@ def _cmd_sweep(args) -> int:
     spec = sweep.SweepSpec(arms=args.arms, seed=args.seed, experiments=sweep.parse_experiments(args.experiments),
                            targets=args.targets, gains=args.gains, retune=args.retune, base=args.base,
                            posture_map=args.posture_map, deflection_compensation=args.deflection_compensation,
-                           friction_adaptation=args.friction_adaptation,
+                           hall_calibration=args.hall_calibration, friction_adaptation=args.friction_adaptation,
                            gravity_adaptation=args.gravity_adaptation)
     try:
         summary = sweep.run(spec, args.out, executor=args.executor, workers=args.workers, address=args.address)
@@ -424,6 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="extension (project profile only): write each joint's datasheet gear stiffness "
                         "(sdfc_description/config/gears.yaml) into the gains, so the firmware moves the position "
                         "command by the gear's wind-up under the gravity current")
+    s.add_argument("--hall-calibration", action="store_true",
+                   help="commissioning (project profile only): after the tuning, move every joint 4.5 deg each "
+                        "way and measure its Hall phase to the joint zero against the fixture's reference "
+                        "(sdfc.hall_calibration); homing then puts each count at its sector's centre")
     s.set_defaults(fn=_cmd_tune)
 
     s = sub.add_parser("demo", help="the main job: phase, short experiments 1-3, report and bags")
@@ -467,6 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--deflection-compensation", action="store_true",
                    help="the tuning writes the datasheet gear stiffness too (`sdfc tune --deflection-compensation`), "
                         "on the base arm or, with --retune, on each arm")
+    s.add_argument("--hall-calibration", action="store_true",
+                   help="with --retune: each arm's Hall phase measured after its tuning (`sdfc tune "
+                        "--hall-calibration`); one arm's phase says nothing of another's, so not without --retune")
     s.add_argument("--friction-adaptation", action="store_true",
                    help="every run with the in-service friction adaptation extension after its warm-up motion "
                         "(`sdfc experiment --friction-adaptation`)")

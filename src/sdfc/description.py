@@ -243,6 +243,9 @@ class SdfcGains:
     # a datasheet gives it (one number); the position setpoint moves by the wind-up
     # k_t r k_g G_k / K that the gravity current causes (0: off, the paper)
     gear_stiffness_nm_per_rad: float = 0.0
+    # commissioning: the Hall sectors' phase to the joint zero [sector, in [-3, 3)], measured against
+    # an external reference (`sdfc tune --hall-calibration`, sdfc.hall_calibration); None: not measured
+    hall_phase_sectors: float | None = None
     # extension: the posture map, POSTURE_KNOTS currents [A] at evenly spaced joint angles from
     # posture_q_min_rad to posture_q_max_rad [rad], interpolated at q_d and added to the SDFC current
     # (sdfc.firmware.compensator.posture_current_a); all 0: off, the paper
@@ -307,6 +310,11 @@ def load_sdfc_gains(path) -> dict[str, SdfcGains]:
         if not 0.0 <= vals.get("gear_stiffness_nm_per_rad", 0.0) <= 1e7:
             raise DescriptionError(path, f"gains.{j}.gear_stiffness_nm_per_rad",
                                    f"must be within [0, 1e7] N*m/rad (0: off), got {vals['gear_stiffness_nm_per_rad']}")
+        if "hall_phase_sectors" in row:   # optional: a commissioning measurement
+            vals["hall_phase_sectors"] = _num(data, path, f"gains.{j}.hall_phase_sectors")
+            if not -3.0 <= vals["hall_phase_sectors"] <= 3.0:
+                raise DescriptionError(path, f"gains.{j}.hall_phase_sectors",
+                                       f"must be within [-3, 3] sectors, got {vals['hall_phase_sectors']}")
         out[j] = SdfcGains(**vals)
     return out
 

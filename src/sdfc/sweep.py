@@ -128,6 +128,7 @@ class SweepSpec:
     joints: tuple[str, ...] | None = None
     posture_map: bool = False      # where the sweep tunes (the base arm, or each arm with retune): --posture-map
     deflection_compensation: bool = False   # ... it writes the datasheet gear stiffness: --deflection-compensation
+    hall_calibration: bool = False   # with retune, each arm's Hall phase measured: --hall-calibration
     friction_adaptation: bool = False   # every run with the in-service friction adaptation after a warm-up
     gravity_adaptation: bool = False    # ... with the in-service gravity adaptation
 
@@ -146,6 +147,8 @@ class SweepSpec:
             out["posture_map"] = True
         if self.deflection_compensation:
             out["deflection_compensation"] = True
+        if self.hall_calibration:
+            out["hall_calibration"] = True
         if self.friction_adaptation:
             out["friction_adaptation"] = True
         if self.gravity_adaptation:
@@ -191,6 +194,9 @@ def validate(spec: SweepSpec) -> None:
     if spec.gains and spec.deflection_compensation:
         raise ConfigError("--deflection-compensation is a tuning option: --gains FILE is used as given (tune it "
                           "with `sdfc tune --deflection-compensation`)")
+    if spec.hall_calibration and not spec.retune:
+        raise ConfigError("--hall-calibration needs --retune: a Hall phase is measured on each arm (one arm's "
+                          "says nothing of another's)")
     if spec.base is not None and not pathlib.Path(spec.base).is_file():
         raise ConfigError(f"--base: {spec.base}: plant file not found")
     family.draw(0, spec.base)   # the base file validated as the plant (file, field, range) and as a family base
@@ -283,7 +289,8 @@ def _publish(tmp: pathlib.Path, final: pathlib.Path, done: dict) -> None:
 
 
 def tune_into(folder: pathlib.Path, name: str, plant_file, seed: int, joints=None,
-              posture_map: bool = False, deflection_compensation: bool = False) -> pathlib.Path:
+              posture_map: bool = False, deflection_compensation: bool = False,
+              hall_calibration: bool = False) -> pathlib.Path:
     """``sdfc tune --plant FILE --out folder/name``'s code path (:func:`sdfc.tuning.main_tune`)
     into ``folder`` atomically (skipped when complete); returns the gains YAML. Printed progress
     goes to ``folder/tune.log``."""
@@ -297,7 +304,7 @@ def tune_into(folder: pathlib.Path, name: str, plant_file, seed: int, joints=Non
     t0 = time.perf_counter()
     with open(tmp / "tune.log", "w") as log, contextlib.redirect_stdout(log):
         tuning.main_tune(out_path=tmp / name, seed=seed, joints=joints, plant_file=plant_file, posture_map=posture_map,
-                         deflection_compensation=deflection_compensation)
+                         deflection_compensation=deflection_compensation, hall_calibration=hall_calibration)
     _publish(tmp, folder, {"wall_seconds": time.perf_counter() - t0, "seed": seed,
                            "plant_file": str(plant_file) if plant_file else None})
     return folder / name
@@ -321,7 +328,8 @@ def run_arm(task: dict) -> dict:
             gains = task["gains"]
             if task["retune"]:
                 gains = str(tune_into(arm_dir / "gains", "tuned.yaml", plant, seed, task["joints"],
-                                      task.get("posture_map", False), task.get("deflection_compensation", False)))
+                                      task.get("posture_map", False), task.get("deflection_compensation", False),
+                                      task.get("hall_calibration", False)))
             _clean_tmp(arm_dir)
             for exp in task["experiments"]:
                 if _complete(arm_dir / exp):
@@ -588,7 +596,7 @@ def _run_locked(spec: SweepSpec, out: pathlib.Path, t0: float, executor: str, wo
     tasks = [{"out": str(out), "index": i, "seed": arm_seed(spec.seed, i), "base": base, "gains": gains,
               "retune": spec.retune, "experiments": list(spec.experiments), "targets": spec.targets,
               "joints": list(spec.joints) if spec.joints else None, "posture_map": spec.posture_map,
-              "deflection_compensation": spec.deflection_compensation,
+              "deflection_compensation": spec.deflection_compensation, "hall_calibration": spec.hall_calibration,
               "friction_adaptation": spec.friction_adaptation, "gravity_adaptation": spec.gravity_adaptation}
              for i in range(spec.arms)]
     todo = [t for t in tasks if not all(_complete(out / "runs" / arm_name(t["index"]) / e) for e in spec.experiments)

@@ -70,6 +70,8 @@ def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, e
     for j in JOINTS:
         g = joint_gains if j == joint else gains[j]
         over[j] = asdict(g)
+        phase = over[j].pop("hall_phase_sectors")   # a gains column; the firmware has it as two fields
+        over[j].update(hall_phase_calibrated=phase is not None, hall_phase_sectors=phase or 0.0)
     over[joint].update(extra or {})
     s = Session(compensator=compensator, seed=seed, keyframe="home", firmware_overrides=over, plant_params=plant)
     s.run_for(0.1)
@@ -427,7 +429,9 @@ def write_gains(path, gains: dict, provenance: str) -> None:
         "provenance": provenance,
         "gains": {j: {**{k: float(getattr(gains[j], k)) for k in description.GAIN_NAMES + description.EXTENSION_GAIN_NAMES},
                       **({"posture_i_a": [float(v) for v in gains[j].posture_i_a]}
-                         if any(v != 0.0 for v in gains[j].posture_i_a) else {})}
+                         if any(v != 0.0 for v in gains[j].posture_i_a) else {}),
+                      **({"hall_phase_sectors": float(gains[j].hall_phase_sectors)}
+                         if gains[j].hall_phase_sectors is not None else {})}
                   for j in JOINTS},
     }
     with open(path, "w") as fh:
@@ -578,7 +582,8 @@ def _writable_folder(path) -> None:
 
 
 def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", plant_file=None,
-              posture_map: bool = False, deflection_compensation: bool = False) -> dict:
+              posture_map: bool = False, deflection_compensation: bool = False,
+              hall_calibration: bool = False) -> dict:
     """`sdfc tune`: tune, write the gains YAML (Table 6 layout), fit data JSON and Figure 10.
 
     ``profile`` ``sdfc``: default file ``sdfc_gains_tuned.yaml``; ``paper`` (``sdfc tune
@@ -587,7 +592,9 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
     provenance and the fit data. ``deflection_compensation`` (``--deflection-compensation``): the
     gains file carries each joint's datasheet gear stiffness (``gears.yaml``) as
     ``gear_stiffness_nm_per_rad``, which the tuning cannot identify (the wind-up is at the link,
-    beyond the Hall sensors). ConfigError for a bad file before anything runs."""
+    beyond the Hall sensors). ``hall_calibration`` (``--hall-calibration``): then each joint's Hall
+    phase is measured against the commissioning fixture's reference (:mod:`sdfc.hall_calibration`)
+    and written as ``hall_phase_sectors``. ConfigError for a bad file before anything runs."""
     import json
     import pathlib
     import time
@@ -606,6 +613,9 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
         raise ConfigError("--posture-map is a project extension: the paper's profile (sdfc-paper) has none")
     if deflection_compensation and profile == "paper":
         raise ConfigError("--deflection-compensation is a project extension: the paper's profile (sdfc-paper) has none")
+    if hall_calibration and profile == "paper":
+        raise ConfigError("--hall-calibration is a project extension: the paper's profile (sdfc-paper) homes on "
+                          "the Hall sectors alone")
     stiffness = description.load_gear_stiffness() if deflection_compensation else None   # a bad file: before tuning
     gains, data = tune_all(seed, joints, initial, profile=profile, plant=plant, posture_map=posture_map)
     if stiffness:   # the datasheet's, not identified: written as given (gears.yaml)
@@ -617,14 +627,24 @@ def main_tune(out_path=None, seed: int = 0, joints=None, profile: str = "sdfc", 
                       f"it, eq. (12) only: k_s = a_f = 0, the paper profile firmware, on the simulated arm)")
     else:
         flags = ((" --posture-map" if posture_map else "")
-                 + (" --deflection-compensation" if deflection_compensation else ""))
+                 + (" --deflection-compensation" if deflection_compensation else "")
+                 + (" --hall-calibration" if hall_calibration else ""))
         provenance = (f"sdfc tune --seed {seed}{flags} (section 4.2 procedures "
                       f"on the simulated arm{', then the posture map' if posture_map else ''}"
-                      f"{'; gear stiffness from the datasheet (gears.yaml)' if deflection_compensation else ''})")
+                      f"{'; gear stiffness from the datasheet (gears.yaml)' if deflection_compensation else ''}"
+                      f"{'; Hall phase measured against the fixture reference' if hall_calibration else ''})")
     if info:
         provenance += f"; plant file {info['path']} (sha256 {info['sha256']})"
         data = {"plant_file": info, **data}
     write_gains(out_path, gains, provenance=provenance)
+    if hall_calibration:   # on the arm running the gains just written; then written again with the phases
+        from sdfc import hall_calibration as hall_cal
+
+        phases = hall_cal.calibrate(out_path, plant=plant, seed=seed, joints=joints)
+        for joint in joints:
+            gains[joint] = replace(gains[joint], hall_phase_sectors=phases[joint]["hall_phase_sectors"])
+        write_gains(out_path, gains, provenance=provenance)
+        data = {**data, "hall_calibration": phases}
     fit_path = out_path.with_suffix(".fits.json")
     fit_path.write_text(json.dumps(data, indent=1, default=float))
     try:

@@ -318,6 +318,7 @@ def _bad_plant(tmp_path, body: str) -> str:
     ("gains and retune", "exclude each other"),
     ("gains and posture map", "--posture-map is a tuning option"),
     ("gains and deflection compensation", "--deflection-compensation is a tuning option"),
+    ("hall calibration without retune", "--hall-calibration needs --retune"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, request, case, needle):
     out = tmp_path / "out"
@@ -361,6 +362,10 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, requ
         argv += ["--posture-map"]
     elif case == "gains and deflection compensation":
         argv += ["--deflection-compensation"]
+    elif case == "hall calibration without retune":
+        i = argv.index("--gains")
+        del argv[i:i + 2]
+        argv += ["--hall-calibration"]
     t0 = time.monotonic()
     if case == "a port that is not ray":   # a fresh interpreter, as from a shell: ray not imported yet
         run = subprocess.run([sys.executable, "-m", "sdfc.cli", *argv], capture_output=True, text=True, timeout=120)

@@ -557,11 +557,11 @@ typedef struct {
         edge_timeout_s, current_sign_hysteresis_a, current_observer_tau_s, current_observer_anchor_tau_s,
         overcurrent_limit_a, current_offset_max_a, final_approach_ramp_a_per_s, final_approach_ramp_max_a,
         final_approach_bleed_tau_s, final_approach_creep_rad_s, k_a0, k_a, k_v0, k_v, k_g, k_s, v_s, a_f,
-        k_t_nm_per_a, gear_stiffness_nm_per_rad, posture_q_min_rad, posture_q_max_rad,
+        k_t_nm_per_a, gear_stiffness_nm_per_rad, hall_phase_sectors, posture_q_min_rad, posture_q_max_rad,
         friction_adapt_rate_per_s, adapt_min_speed_rad_s, adapt_max_accel_rad_s2, friction_scale,
         friction_scale_limit, gravity_adapt_rate_per_s, gravity_scale, gravity_scale_limit;
     double posture_i_a[SDFC_FW_POSTURE_KNOTS];
-    int posture_map_enabled;
+    int posture_map_enabled, hall_phase_calibrated;
     long long hall_error_limit, hall_error_window_ticks, watchdog_ticks, dynamics_stale_ticks, overcurrent_ticks,
         current_offset_calibration_ticks, final_approach_window_counts, final_approach_settle_ticks;
     int filter_velocity_reference, velocity_feedforward_enabled, sdfc_enabled, back_emf_feedforward_enabled,
@@ -599,6 +599,8 @@ static void fw_apply_config(sdfc_fw *fw, const fw_config *c) {   /* _apply_confi
     fw->posture_on = c->posture_map_enabled;
     fw->posture_q_min = c->posture_q_min_rad;
     fw->posture_q_max = c->posture_q_max_rad;
+    fw->hall_phase_known = c->hall_phase_calibrated;
+    fw->hall_phase = c->hall_phase_sectors;
     for (int n = 0; n < SDFC_FW_POSTURE_KNOTS; n++) fw->posture_i[n] = c->posture_i_a[n];
     fw->ad_on = (c->friction_adapt_rate_per_s > 0.0 || c->gravity_adapt_rate_per_s > 0.0) && c->sdfc_enabled;
     fw->ad_rate_f = c->friction_adapt_rate_per_s;
@@ -745,6 +747,7 @@ int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, int on_grid, const c
         return -1;
     }
     double x = q0_rad / h->resolution_rad;
+    if (fw->hall_phase_known) x = x - fw->hall_phase;   /* each count at its sector's centre */
     if (isinf(x)) {   /* round(inf): OverflowError */
         if (err) *err = MSG_INF_TO_INT;
         return -1;
@@ -758,7 +761,10 @@ int sdfc_fw_home(sdfc_fw *fw, double q0_rad, int hall_code, int on_grid, const c
     n += floor_mod(floor_mod(s - n, 6) + 3, 6) - 3;   /* nearest n' = n + d with n' = s (mod 6), d in -3..2 */
     double frac = x - (double)n;   /* Python: q0 / res - n (n an int: exact below 2**53) */
     h->count = n;
-    h->origin_rad = (!on_grid && (frac > 1e-9 || frac < -1e-9)) ? frac * h->resolution_rad : 0.0;
+    if (fw->hall_phase_known)
+        h->origin_rad = fw->hall_phase * h->resolution_rad;
+    else
+        h->origin_rad = (!on_grid && (frac > 1e-9 || frac < -1e-9)) ? frac * h->resolution_rad : 0.0;
     h->sector = s;
     h->invalid = h->jump = 0;
     /* JointFirmware.home */
@@ -1240,6 +1246,7 @@ static int read_config(PyObject *cfg, fw_config *c) {
     F(overcurrent_limit_a); F(current_offset_max_a); F(final_approach_ramp_a_per_s); F(final_approach_ramp_max_a);
     F(final_approach_bleed_tau_s); F(final_approach_creep_rad_s);
     F(k_a0); F(k_a); F(k_v0); F(k_v); F(k_g); F(k_s); F(v_s); F(a_f); F(k_t_nm_per_a); F(gear_stiffness_nm_per_rad);
+    B(hall_phase_calibrated); F(hall_phase_sectors);
     F(posture_q_min_rad); F(posture_q_max_rad); B(posture_map_enabled);
     F(friction_adapt_rate_per_s); F(adapt_min_speed_rad_s); F(adapt_max_accel_rad_s2);
     F(friction_scale); F(friction_scale_limit); F(gravity_adapt_rate_per_s); F(gravity_scale);

@@ -132,6 +132,8 @@ struct sdfc_fw {
     int fa_in_sector;            /* cfg.final_approach_in_sector */
     int fa_speed_held;           /* cfg.final_approach_hold_creep_speed */
     double defl_per_g;           /* _defl_per_g: deflection compensation k_t r k_g / K [rad per G_k count] (0: off) */
+    int hall_phase_known;        /* cfg.hall_phase_calibrated */
+    double hall_phase;           /* cfg.hall_phase_sectors [sector] */
     int posture_on;              /* _posture is not None: the posture map extension */
     double posture_q_min, posture_q_max;              /* its knots' span [rad] */
     double posture_i[SDFC_FW_POSTURE_KNOTS];          /* its currents [A] */

@@ -145,6 +145,13 @@ SCHEMA: tuple[FieldSpec, ...] = (
     FieldSpec("gear_stiffness_nm_per_rad", _F, "N*m/rad", 0.0, 1e7, "sdfc",
               "deflection compensation extension: the harmonic drive's torsional stiffness K (a datasheet's one number); "
               "the position setpoint moves by k_t*gear_ratio*k_g*G_k/K, the wind-up under the gravity current (0: off, the paper)"),
+    FieldSpec("hall_phase_calibrated", _B, "", None, None, "sdfc",
+              "commissioning: hall_phase_sectors was measured (`sdfc tune --hall-calibration`); homing puts the count at "
+              "its sector's centre (false: the sector the arm stands in is taken to be at the homing angle, within "
+              "half a count)"),
+    FieldSpec("hall_phase_sectors", _F, "sector", -3.0, 3.0, "sdfc",
+              "commissioning: the Hall sectors' phase to the joint zero, measured against an external reference; the "
+              "sector with count n's code is centred on (n + phase) * resolution (used while hall_phase_calibrated)"),
     FieldSpec("posture_q_min_rad", _F, "rad", -10.0, 10.0, "sdfc",
               "posture map extension: the joint angle of its first knot (the map is off while posture_q_max_rad <= this)"),
     FieldSpec("posture_q_max_rad", _F, "rad", -10.0, 10.0, "sdfc", "posture map extension: the joint angle of its last knot"),
@@ -239,6 +246,8 @@ class FirmwareConfig:
     v_s: float
     a_f: float
     gear_stiffness_nm_per_rad: float
+    hall_phase_calibrated: bool
+    hall_phase_sectors: float
     posture_q_min_rad: float
     posture_q_max_rad: float
     posture_i_a: tuple
@@ -389,6 +398,8 @@ def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None
     gains = (description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6())[joint]
     values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g,
                   k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f, gear_stiffness_nm_per_rad=gains.gear_stiffness_nm_per_rad,
+                  hall_phase_calibrated=gains.hall_phase_sectors is not None,
+                  hall_phase_sectors=gains.hall_phase_sectors if gains.hall_phase_sectors is not None else 0.0,
                   posture_q_min_rad=gains.posture_q_min_rad, posture_q_max_rad=gains.posture_q_max_rad,
                   posture_i_a=gains.posture_i_a)
     values.update(overrides or {})

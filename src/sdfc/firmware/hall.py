@@ -68,7 +68,7 @@ class HallDecoder:
         self._errors: deque[int] = deque()  # ticks of recent errors
         self._tick = 0
 
-    def home(self, q0_rad: float, code: int, on_grid: bool = False) -> None:
+    def home(self, q0_rad: float, code: int, on_grid: bool = False, phase_sectors: float | None = None) -> None:
         """Set the count to the one nearest q0 whose sector matches ``code``, and the origin so that
         this count's position is q0 (a q0 within 1e-9 of a count of the grid: origin 0). With
         ``on_grid`` the origin is 0 (the count's own grid point): a driver re-homing on a running
@@ -78,12 +78,27 @@ class HallDecoder:
         Before, the position was the count's own grid point, which assumes the sectors centred on
         q = n * resolution: with the sectors at a phase o (fraction of a sector) to the joint zero,
         that was o of a count off (up to a whole one); taking q0 for the sector the joint stands in
-        keeps it within half a count."""
+        keeps it within half a count.
+
+        ``phase_sectors`` (a commissioning measurement, ``sdfc tune --hall-calibration``; None: not
+        measured): the sector with the code of count n is centred on (n + phase_sectors) *
+        resolution [rad], phase in [-3, 3] sectors (the code pattern repeats every 6). Then the count
+        is the one nearest q0 with the code's sector and its position is that sector's centre (origin
+        phase * resolution): q0 needs to be right within +-3 sectors only, and ``on_grid`` changes
+        nothing (the predecessor's origin was the same)."""
         s = sector_of_code(code)
         if s < 0:
             raise FirmwareError(f"cannot home on invalid Hall code {code!r} (valid: 1..6)")
         if not math.isfinite(q0_rad):
             raise FirmwareError(f"cannot home at non-finite angle {q0_rad!r} rad")
+        if phase_sectors is not None:   # the sectors' measured phase: each count at its sector's centre
+            n = round(q0_rad / self.resolution_rad - phase_sectors)
+            n += ((s - n) % 6 + 3) % 6 - 3
+            self.count = n
+            self.origin_rad = phase_sectors * self.resolution_rad
+            self.sector = s
+            self.invalid = self.jump = False
+            return
         n = round(q0_rad / self.resolution_rad)
         n += ((s - n) % 6 + 3) % 6 - 3  # nearest n' = n + d with n' = s (mod 6), d in -3..2
         frac = q0_rad / self.resolution_rad - n

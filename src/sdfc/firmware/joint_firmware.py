@@ -207,8 +207,10 @@ class JointFirmware:
     # --- commands from outside the interrupt ---------------------------------------------------
     def home(self, q0_rad: float, hall_code: int, on_grid: bool = False) -> None:
         """Homing reference at power-up: the Hall count nearest q0 [rad] that matches ``hall_code``,
-        at q0 (or, ``on_grid``, at its grid point; HallDecoder.home)."""
-        self.hall.home(q0_rad, hall_code, on_grid)
+        at q0 (or, ``on_grid``, at its grid point; with a commissioned Hall phase, at its sector's
+        centre; HallDecoder.home)."""
+        self.hall.home(q0_rad, hall_code, on_grid,
+                       self.cfg.hall_phase_sectors if self.cfg.hall_phase_calibrated else None)
         self.homed = True
         # current-sensor offset: measured with the bridge off (duty 0) for a few ticks, as a
         # driver does at power-up; subtracted from every reading afterwards
