@@ -175,7 +175,10 @@ def run_phase(session: Session, joint: str = "J1", distance_deg: float = 90.0) -
     """Figure 12: one joint 0 -> 90 deg at 60 deg/s (accel 0.5 s, decel 1 s)."""
     session.run_for(0.5)
     target = list(session.traj.q_final)
-    target[JOINTS.index(joint)] += math.radians(distance_deg)
+    j = JOINTS.index(joint)
+    # from the homing posture: with a measured Hall phase the drivers report the sector's centre,
+    # up to half a count off it, and J1's 90 deg is the end of its range
+    target[j] = session.q_home[j] + math.radians(distance_deg)
     session.move(target, 1.0, joint)
     session.measure([joint], target)
     return {joint: metrics.phase(session.log, joint) | metrics.accuracy(session.log, joint)}

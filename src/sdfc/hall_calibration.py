@@ -10,10 +10,10 @@ is zeroed once when it is built ("mastering": a fixture or a reference instrumen
 new gear or motor means doing it again), and the result is kept in its configuration; this is that
 step for the Hall sectors.
 
-The procedure (:func:`calibrate`), all joints together, on the arm under its own cascade
-(the gains just tuned): from the start posture each joint moves :data:`SPAN_DEG` up, twice
-that down and back, slowly. At every Hall edge the driver sees at constant speed (the
-code it samples changes by one sector in the direction of motion) the reference instrument is read; the edge between the sector of
+The procedure (:func:`calibrate`), all joints together, on the arm under its own cascade (the gains
+just tuned): from the start posture each joint moves :data:`SPAN_DEG` up, twice that down and back,
+slowly. At every Hall edge the driver sees at constant speed (the code it samples changes by one
+sector in the direction of motion) the reference instrument is read; the edge between the sector of
 code index n (mod 6) and n + 1 is at (n + phase + 1/2) * resolution on the motor side, so each edge
 gives one estimate of the phase, modulo the code pattern's 6 sectors. The instrument reads the
 link; the motor side is the link plus the gear's wind-up, which the driver's own deflection model

@@ -166,3 +166,20 @@ def test_tune_writes_the_measured_phases(tmp_path, monkeypatch, capsys):
     assert "hall_phase_sectors" not in doc["gains"]["J1"]   # only the joints tuned
     fits = yaml.safe_load(out.with_suffix(".fits.json").read_text())
     assert fits["hall_calibration"]["J2"]["edges"] >= 20
+
+
+def test_the_phase_experiment_runs_from_the_homing_posture_with_a_measured_phase(tmp_path):
+    """With J1's sectors at 0.3 of a sector, the driver reports the arm at home 0.056 deg above the
+    zero; Figure 12's move goes from home to +90 deg, the end of J1's range, not to 90.056 deg."""
+    from sdfc import experiments
+
+    plant = _arm_with_phases(tmp_path, {"J1": 0.3})
+    g = description.load_sdfc_gains(description.config_path("sdfc_gains_tuned.yaml"))
+    g["J1"] = tuning.replace(g["J1"], hall_phase_sectors=0.3)
+    p = tmp_path / "g.yaml"
+    tuning.write_gains(p, g, provenance="test")
+    s = experiments.Session(gains_path=p, plant_params=plant)
+    assert s.firmwares[0].q_hall_rad == pytest.approx(0.3 * RES, abs=1e-15)
+    out = experiments.run_phase(s)
+    assert s.traj.q_final[0] == pytest.approx(math.pi / 2, abs=1e-12)
+    assert out["J1"]["max_dynamic_error_deg"] < 5.0

@@ -146,9 +146,9 @@ SCHEMA: tuple[FieldSpec, ...] = (
               "deflection compensation extension: the harmonic drive's torsional stiffness K (a datasheet's one number); "
               "the position setpoint moves by k_t*gear_ratio*k_g*G_k/K, the wind-up under the gravity current (0: off, the paper)"),
     FieldSpec("hall_phase_calibrated", _B, "", None, None, "sdfc",
-              "commissioning: hall_phase_sectors was measured (`sdfc tune --hall-calibration`); homing puts the count at "
-              "its sector's centre (false: the sector the arm stands in is taken to be at the homing angle, within "
-              "half a count)"),
+              "commissioning: hall_phase_sectors was measured (`sdfc tune --hall-calibration`); homing puts the "
+              "count at its sector's centre (false: the sector the arm stands in is taken to be at the homing "
+              "angle, within half a count)"),
     FieldSpec("hall_phase_sectors", _F, "sector", -3.0, 3.0, "sdfc",
               "commissioning: the Hall sectors' phase to the joint zero, measured against an external reference; the "
               "sector with count n's code is centred on (n + phase) * resolution (used while hall_phase_calibrated)"),
