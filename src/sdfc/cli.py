@@ -425,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(sdfc_description/config/gears.yaml) into the gains, so the firmware moves the position "
                         "command by the gear's wind-up under the gravity current")
     s.add_argument("--hall-calibration", action="store_true",
-                   help="commissioning (project profile only): after the tuning, move every joint 4.5 deg each "
+                   help="commissioning (project profile only): after the tuning, move every joint 12 deg each "
                         "way and measure its Hall phase to the joint zero against the fixture's reference "
                         "(sdfc.hall_calibration); homing then puts each count at its sector's centre")
     s.set_defaults(fn=_cmd_tune)

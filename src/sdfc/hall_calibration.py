@@ -35,18 +35,20 @@ import random
 from sdfc.description import JOINTS
 from sdfc.firmware.hall import sector_of_code
 
-SPAN_DEG = 4.5
-"""Each way from the start posture [deg]: J1-J4 24 Hall counts (four electrical cycles of edges,
-so the edges' placement errors, 1-3 % of a sector, average out), J5/J7 30, J6 72; the same angle
-on every joint, so all move at the same speed."""
-SPEED_FRACTION = 0.15
-"""The moves' speed, a fraction of the joints' top speed (J1-J4: 11 deg/s; the others move in the
-same time). Slower is not better here: below a few deg/s the SDFC's friction feedforward
-(its sign from the command) breaks a joint away ahead of a crawling command and it moves in
-jumps; at this speed the joint follows, and an edge falls between two 1 ms samples 0.011 deg
-apart, read at their mean."""
+SPAN_DEG = 12.0
+"""Each way from the start posture [deg]: J1-J4 64 Hall counts, J5/J7 80, J6 192 (many electrical
+cycles of edges, so the edges' placement errors, 1-3 % of a sector, average out); the same angle on
+every joint, so all move at the same speed."""
+SPEED_FRACTION = 0.3
+"""The moves' speed, a fraction of the joints' top speed (J1-J4: 22.5 deg/s; the others move in the
+same time), a speed experiment 1 moves at. Slower is not better: below about 10 deg/s the SDFC's
+friction feedforward (its sign from the command) breaks a joint away ahead of a crawling command
+and it moves in jumps, and a joint whose static friction exceeds the tuned Coulomb friction sticks
+while the low-gain servo loop winds up (J3 of one arm of the family stood still for 0.5 s of an
+11 deg/s move). An edge falls between two 1 ms samples 0.023 deg apart, read at their mean."""
 RAMP_S = 0.2
-"""Acceleration and deceleration time of each move [s]; only edges crossed at constant speed count."""
+"""Acceleration and deceleration time of each move [s] (2.25 deg each at 22.5 deg/s); only edges
+crossed at constant speed count."""
 REFERENCE_SIGMA_DEG = 0.005
 """The reference's reading noise, one standard deviation [deg]: an optical reference encoder's
 interpolation error on a fixture (+-0.005-0.01 deg class), or a 0.01-deg inclinometer."""
