@@ -6,6 +6,7 @@
 #   - generates and compiles the interface packages under interfaces/ (control_msgs, tf2_msgs, sdfc_msgs)
 #     into .venv with tools/build_interfaces.py (cached: re-run on every set-up, < 1 s when current)
 #   - builds the ament_python packages with colcon into install/
+#   - byte-compiles the project's Python (byte_compile below: every run)
 #   - writes env.sh, the one script to source in your own shells
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -26,11 +27,26 @@ find_python312() {
   return 1
 }
 
+# Byte-compile the project's own Python: the core library, the ROS packages and the generated interface
+# packages. Where PYTHONDONTWRITEBYTECODE is set (this machine's kind sets it) no interpreter writes a
+# cache, and every node process would compile every project module again at each start: about 0.15 s
+# of CPU per process, twelve processes in the graph (measured Dec 25, `sdfc bench`'s start-up). A source
+# edited later only makes its stale cache unused (Python compares the source's mtime), never wrong;
+# compileall skips what is current, so this is < 1 s when nothing changed.
+byte_compile() {
+  local site
+  site="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
+  "$VENV/bin/python" -m compileall -q -j 0 "$ROOT/src/sdfc" "$ROOT/sdfc_sim/sdfc_sim" "$ROOT/sdfc_driver/sdfc_driver" \
+    "$ROOT/sdfc_controller/sdfc_controller" "$site/sdfc_msgs" "$site/control_msgs" "$site/tf2_msgs" >/dev/null \
+    || echo "sdfc setup: byte-compiling the project's Python failed (the nodes will compile it at each start)" >&2
+}
+
 # What the stamp covers: dependency pins and the package manifests colcon builds from.
 want="$(cat requirements.txt requirements.lock src/pyproject.toml sdfc_*/setup.py sdfc_*/setup.cfg sdfc_*/package.xml 2>/dev/null | sha256sum | cut -d' ' -f1)"
 if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ] && [ -f "$ROOT/install/setup.sh" ]; then
   # the generated interface packages have their own cache (a changed .msg rebuilds only them)
   "$VENV/bin/python" "$ROOT/tools/build_interfaces.py" --quiet
+  byte_compile
   exit 0
 fi
 
@@ -93,5 +109,7 @@ export ROS_DOMAIN_ID="\${ROS_DOMAIN_ID:-42}"
 export MUJOCO_GL="\${MUJOCO_GL:-egl}"
 export MPLBACKEND=Agg
 ENV
+echo "sdfc setup: byte-compiling the project's Python"
+byte_compile
 echo "$want" > "$STAMP"
 echo "sdfc setup: done in $(( $(date +%s) - t0 )) s. In your own shells: . $ROOT/env.sh"
