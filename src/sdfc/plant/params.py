@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from sdfc.description import JOINTS, MotorSpec, load_motors, read_yaml
+from sdfc.description import JOINTS, MotorSpec, load_motors, parse_yaml, read_yaml
 from sdfc.errors import ConfigError, DescriptionError
 
 TICK_S = 0.001
@@ -487,7 +487,7 @@ def read_overrides(path) -> dict:
     if not path.is_file():
         raise ConfigError(f"{path}: plant file not found")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = parse_yaml(path.read_text())
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: malformed YAML: {' '.join(str(exc).split())}") from exc
     if data is None:
