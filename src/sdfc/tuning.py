@@ -53,6 +53,7 @@ from sdfc import trajectory as tj
 from sdfc.description import JOINTS, SdfcGains
 from sdfc.errors import ConfigError
 from sdfc.experiments import Session
+from sdfc.firmware import config as fw_config
 
 TICK_S = 0.001
 FRICTION_SPEEDS_DEG_S = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0)
@@ -70,8 +71,7 @@ def _session(gains: dict, pose, seed: int, joint: str, joint_gains: SdfcGains, e
     for j in JOINTS:
         g = joint_gains if j == joint else gains[j]
         over[j] = asdict(g)
-        phase = over[j].pop("hall_phase_sectors")   # a gains column; the firmware has it as two fields
-        over[j].update(hall_phase_calibrated=phase is not None, hall_phase_sectors=phase or 0.0)
+        over[j].update(fw_config.hall_phase_fields(over[j].pop("hall_phase_sectors")))   # a gains column: two fields
     over[joint].update(extra or {})
     s = Session(compensator=compensator, seed=seed, keyframe="home", firmware_overrides=over, plant_params=plant)
     s.run_for(0.1)

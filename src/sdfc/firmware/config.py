@@ -380,6 +380,13 @@ def read_driver_yaml(path=None) -> dict[str, dict[str, Any]]:
     return out
 
 
+def hall_phase_fields(phase_sectors: float | None) -> dict:
+    """The gains column ``hall_phase_sectors`` [sector; None: not measured] as the firmware's two
+    fields ``hall_phase_calibrated`` / ``hall_phase_sectors``."""
+    return {"hall_phase_calibrated": phase_sectors is not None,
+            "hall_phase_sectors": 0.0 if phase_sectors is None else float(phase_sectors)}
+
+
 def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None,
          driver_path=None, motors_path=None) -> FirmwareConfig:
     """The validated FirmwareConfig of ``joint`` ('J1'..'J7'); see the module docstring for the merge order."""
@@ -398,8 +405,7 @@ def load(joint: str, overrides: Mapping[str, Any] | None = None, gains_path=None
     gains = (description.load_sdfc_gains(gains_path) if gains_path else description.gains_from_table6())[joint]
     values.update(k_a0=gains.k_a0, k_a=gains.k_a, k_v0=gains.k_v0, k_v=gains.k_v, k_g=gains.k_g,
                   k_s=gains.k_s, v_s=gains.v_s, a_f=gains.a_f, gear_stiffness_nm_per_rad=gains.gear_stiffness_nm_per_rad,
-                  hall_phase_calibrated=gains.hall_phase_sectors is not None,
-                  hall_phase_sectors=gains.hall_phase_sectors if gains.hall_phase_sectors is not None else 0.0,
+                  **hall_phase_fields(gains.hall_phase_sectors),
                   posture_q_min_rad=gains.posture_q_min_rad, posture_q_max_rad=gains.posture_q_max_rad,
                   posture_i_a=gains.posture_i_a)
     values.update(overrides or {})
