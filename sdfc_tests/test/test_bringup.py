@@ -369,3 +369,37 @@ def test_a_composed_realtime_graph_ticks_and_stops_on_one_sigint_with_exit_code_
     for name in pids:
         text = (log_dir / f"{name}.log").read_text()
         assert "Traceback" not in text and "fault HALL" not in text, name
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_forked_realtime_graph_ticks_reports_a_killed_driver_and_stops_the_rest(tmp_path):
+    """The fork server (default): the twelve processes of the per-joint real-time graph are forked from one
+    pre-imported process (each its own pid, log and exit code, as without it); the arm ticks
+    without a Hall fault; a driver killed with SIGKILL is reported by name and signal and the
+    rest are stopped, each with exit code 0."""
+    proc, log_dir = _bringup(tmp_path, "--realtime", "--driver-layout", "per-joint")
+    _wait_for_line(proc, log_dir / "sim_node.log", "every joint's driver attached",
+                   "the forked graph did not start ticking")
+    time.sleep(2.0)
+    pids = _pids(log_dir)
+    assert len(pids) == 5 + len(JOINTS) and len(set(pids.values())) == len(pids)
+    server = (log_dir / "fork_server.log").read_text()
+    server_pid = int(server.split("fork server: pid ", 1)[1].split(",", 1)[0])
+    for name, pid in pids.items():   # each a child of the fork server, in a session of its own
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        assert int(fields[1]) == server_pid and int(fields[3]) == pid, name
+    argv = {i["name"]: i["argv"] for i in json.loads((log_dir / "graph.json").read_text())}
+    with open(f"/proc/{pids['driver_J3']}/cmdline") as fh:   # what ps and pgrep -f show: its own command line
+        assert fh.read().rstrip("\0") == " ".join(argv["driver_J3"])
+    os.kill(pids["driver_J3"], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, out
+    assert "driver_J3 ended (killed by signal 9)" in out
+    assert all(_gone(p) for p in pids.values()) and _gone(server_pid)
+    codes = {i["name"]: i["exit_code"] for i in json.loads((log_dir / "graph.json").read_text())}
+    assert codes.pop("driver_J3") == -9 and codes == {n: 0 for n in codes}, codes
+    for name in pids:
+        text = (log_dir / f"{name}.log").read_text()
+        assert "Traceback" not in text and "fault HALL" not in text, name

@@ -3,7 +3,8 @@ numbers: the same report.json figures and the same RunLog, bit for bit.
 
 The full Figure 12 run with the SDFC (J1 0 -> 90 deg at 60 deg/s), a shortened one without it
 (30 deg, another plant seed: the compensator switch and the seed reach the nodes; its drivers run
-the Python tick loop, the reference of the compiled one the others run) and a shortened
+the Python tick loop, the reference of the compiled one the others run; its processes are new
+interpreters, the others' are forked from the fork server, sdfc.forkserver) and a shortened
 one with the full rigid-body model (30 deg, seed 1: model_feedforward_node's current feedforward
 reaches the drivers' firmware, one more hop per tick) and the full run of the paper's system
 (``sdfc-paper``: the paper profile's firmware fields reach the drivers as per-joint parameters and
@@ -22,13 +23,17 @@ from sdfc.runlog import DRIVER_COL, STREAMS  # noqa: E402
 
 @pytest.mark.parametrize("compensator, seed, kwargs", [
     ("sdfc", 0, {}),
-    ("none", 3, {"distance_deg": 30.0, "driver_params": {"tick_loop": "python"}}),   # the reference loop
+    ("none", 3, {"distance_deg": 30.0, "driver_params": {"tick_loop": "python"},   # the reference loop,
+                 "fork_server": False}),                                             # new interpreters
     ("model", 1, {"distance_deg": 30.0}),
     ("sdfc-paper", 0, {}),
 ])
 def test_ros_phase_equals_in_process(tmp_path, compensator, seed, kwargs):
     ros, ros_log = rosrun.run_ros("phase", compensator=compensator, seed=seed, log_dir=tmp_path / "logs", **kwargs)
     kwargs.pop("driver_params", None)
+    forked = kwargs.pop("fork_server", True)
+    server_log = tmp_path / "logs" / "fork_server.log"    # forked from the fork server, or new interpreters
+    assert ("entry points preloaded" in server_log.read_text()) if forked else not server_log.exists()
     ref, ref_log = experiments.run("phase", compensator=compensator, seed=seed, **kwargs)
     r = ros["ros"]
     print(f"\nphase/{compensator}: ROS run {ros['wall_seconds']:.1f} s wall ({r['graph_wall_seconds']:.1f} s "

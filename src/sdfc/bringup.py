@@ -35,6 +35,11 @@ driver has attached to the harness (``realtime_start_wait_s``), so the physics s
 drivers and the start-ups overlap. Real time on the dds wiring: sim_node last, as trajectory_node
 in lock-step.
 
+Processes: each child is forked from a fork server (:mod:`sdfc.forkserver`, ``<run dir>/fork_server.log``)
+that has imported the nodes' modules: the same separate processes, command lines and logs as new
+interpreters, without twelve interpreters importing rclpy at once (``--no-fork-server``: new
+interpreters, as `ros2 run` starts them).
+
 Supervision: every child's output goes to ``<run dir>/<name>.log``; warnings, errors and each
 node's first line are echoed with a ``[name]`` prefix. One Ctrl-C (SIGINT) or SIGTERM stops
 the graph: SIGINT to the sim first (the arm is not left driven by a half-stopped graph), then
@@ -141,7 +146,10 @@ class GraphOptions:
     wires, ``shm`` (shared memory, sdfc.wiring) or ``dds`` (a topic per tick); ``extra`` adds
     ``-p name:=value`` arguments per process name; ``compose`` True runs the driver nodes in one
     process and the controller nodes in another (``node_container``: the same nodes, names,
-    parameters and topics, one interpreter each group instead of one per node).
+    parameters and topics, one interpreter each group instead of one per node); ``fork_server``
+    True (default) has the Supervisor fork every process from one that imported their modules
+    (:mod:`sdfc.forkserver`: the same processes, command lines and logs, a shorter start-up);
+    False starts a new interpreter for each, as `ros2 run` does.
     """
 
     realtime: bool = False
@@ -162,6 +170,7 @@ class GraphOptions:
     plant_file: str | None = None
     extra: dict = field(default_factory=dict)
     compose: bool = False
+    fork_server: bool = True
 
     def wires(self) -> str:
         """The motors' wires this graph uses: ``shm`` unless asked for ``dds`` or the model
@@ -338,8 +347,15 @@ class Exit:
         return f"{self.name} ended ({how}); last lines of {self.log_path}:\n{lines}"
 
 
+def _popen(argv: list[str], env: dict) -> subprocess.Popen:
+    """A child as `ros2 run` starts it: a new interpreter, its own session, output to a pipe."""
+    return subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            env=env, start_new_session=True, text=True, errors="replace", bufsize=1)
+
+
 class _Child:
-    def __init__(self, spec: ProcessSpec, log_path: pathlib.Path, env: dict, echo, restarted: bool = False):
+    def __init__(self, spec: ProcessSpec, log_path: pathlib.Path, env: dict, echo, restarted: bool = False,
+                 spawn=_popen):
         self.spec = spec
         self.log_path = log_path
         self.tail: collections.deque[str] = collections.deque(maxlen=TAIL_LINES)
@@ -352,9 +368,7 @@ class _Child:
             env[process_guard.ENV_SUPERVISOR] = str(os.getpid())
         else:
             env.pop(process_guard.ENV_SUPERVISOR, None)
-        self.proc = subprocess.Popen(spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, env=env, start_new_session=True,
-                                     text=True, errors="replace", bufsize=1)
+        self.proc = spawn(spec.argv, env)
         self._pump = threading.Thread(target=self._read, name=f"log:{spec.name}", daemon=True)
         self._pump.start()
 
@@ -396,8 +410,10 @@ class Supervisor:
 
     def __init__(self, specs: list[ProcessSpec], run_dir, env: dict | None = None, echo=_stderr_echo,
                  finish_on: frozenset = frozenset(), sigint_timeout_s: float = 8.0,
-                 sigterm_timeout_s: float = 3.0):
+                 sigterm_timeout_s: float = 3.0, fork_server: bool = False):
         self.specs = list(specs)
+        self.fork_server = fork_server      # fork the children from one pre-imported process (sdfc.forkserver)
+        self._server = None
         self.run_dir = pathlib.Path(run_dir)
         self.env = env if env is not None else child_environment()
         self.echo = echo
@@ -411,10 +427,11 @@ class Supervisor:
     def start(self, only=None) -> None:
         """Start the specs (or just those named in ``only``) in order, without waiting."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        spawn = self._spawner()
         for spec in self.specs:
             if only is not None and spec.name not in only:
                 continue
-            self.children.append(_Child(spec, self.run_dir / f"{spec.name}.log", self.env, self.echo))
+            self.children.append(_Child(spec, self.run_dir / f"{spec.name}.log", self.env, self.echo, spawn=spawn))
         self._write_graph()
 
     def start_staged(self, stop_event: threading.Event | None = None, ready_timeout_s: float = 60.0,
@@ -439,6 +456,35 @@ class Supervisor:
             self.start(only={sp.name for sp in self.specs if sp.stage == stage})
         return True
 
+    def _spawner(self):
+        """How a child starts: a new interpreter (`ros2 run`'s way), or forked from the fork server,
+        which is started at the first call with every spec's executable preloaded. An executable
+        the server could not preload, or a server that could not start, gets new interpreters
+        (said once on the echo, the reason in fork_server.log)."""
+        if not self.fork_server:
+            return _popen
+        from sdfc import forkserver
+        if self._server is None:
+            scripts = list(dict.fromkeys(sp.argv[0] for sp in self.specs))
+            try:
+                self._server = forkserver.ForkServer(scripts, self.run_dir / "fork_server.log", env=self.env)
+            except forkserver.ForkServerError as exc:
+                self.echo("bringup", f"[WARN] no fork server ({exc}): every process a new interpreter")
+                self.fork_server = False
+                return _popen
+            for path, why in self._server.skipped.items():
+                self.echo("bringup", f"[WARN] fork server: {why}: a new interpreter")
+        server = self._server
+
+        def spawn(argv, env):
+            if not server.can_spawn(argv[0]):
+                return _popen(argv, env)
+            try:
+                return server.spawn(argv, env)
+            except forkserver.ForkServerError as exc:
+                raise BringupError(str(exc)) from None
+        return spawn
+
     def _write_graph(self) -> None:
         info = [{"name": c.spec.name, "pid": c.proc.pid, "argv": c.spec.argv, "log": str(c.log_path),
                  "exit_code": c.proc.returncode} for c in self.children]
@@ -462,7 +508,8 @@ class Supervisor:
             old.proc.wait()
         old.finish()
         ex = Exit(name, old.proc.returncode, old.log_path, list(old.tail))
-        self.children[self.children.index(old)] = _Child(old.spec, old.log_path, self.env, self.echo, restarted=True)
+        self.children[self.children.index(old)] = _Child(old.spec, old.log_path, self.env, self.echo, restarted=True,
+                                                         spawn=self._spawner())
         self.exits.pop(name, None)
         self._write_graph()
         return ex
@@ -528,6 +575,11 @@ class Supervisor:
                 self.exits[c.spec.name] = Exit(c.spec.name, c.proc.returncode, c.log_path, list(c.tail))
             codes[c.spec.name] = c.proc.returncode
         self._write_graph()
+        if self._server is not None:   # after its children: its death would SIGTERM them
+            code = self._server.close()
+            if code:
+                self.echo("bringup", f"the fork server exited with code {code}; see {self._server.log_path}")
+            self._server = None
         return codes
 
     def run(self, stop_event: threading.Event | None = None, start: bool = True) -> int:
@@ -548,7 +600,12 @@ class Supervisor:
         code = 0
         try:
             if start:
-                self.start_staged(stop_event)
+                try:
+                    self.start_staged(stop_event)
+                except BringupError as exc:    # (the fork server failed): stop what did start
+                    self.echo("bringup", f"could not start the graph: {exc}")
+                    code = 1
+                    stop_event.set()
             while not stop_event.is_set():
                 ex = self.poll()
                 if ex is not None:
@@ -634,6 +691,10 @@ def add_arguments(p) -> None:
     p.add_argument("--compose", action="store_true",
                    help="the driver nodes in one process and the controller nodes in another "
                         "(sdfc_controller node_container; the same nodes, names and topics): a faster start-up")
+    p.add_argument("--no-fork-server", dest="fork_server", action="store_false",
+                   help="start every node as a new interpreter, as `ros2 run` does (default: forked from one "
+                        "process that imported their modules, sdfc.forkserver: the same separate processes, a "
+                        "faster start-up)")
     p.add_argument("--max-ticks", type=int, default=0, help="lock-step: stop the graph after this many "
                    "ticks (0 = run until Ctrl-C)")
     p.add_argument("--log-dir", default=None, help="folder for the per-process logs "
@@ -670,7 +731,7 @@ def options_from_args(args) -> GraphOptions:
                         model_feedforward=compensator == "model", firmware=firmware,
                         record_dir=args.record, storage=args.storage, max_ticks=args.max_ticks,
                         wiring=args.wiring, plant_file=getattr(args, "plant", None),
-                        compose=getattr(args, "compose", False))
+                        compose=getattr(args, "compose", False), fork_server=getattr(args, "fork_server", True))
 
 
 def cmd_bringup(args) -> int:
@@ -682,10 +743,13 @@ def cmd_bringup(args) -> int:
         return 2
     run_dir = pathlib.Path(args.log_dir) if args.log_dir else default_run_dir()
     sup = Supervisor(specs, run_dir, env=child_environment(args.domain_id),
-                     finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset())
+                     finish_on=frozenset({"sim_node"}) if opts.max_ticks else frozenset(),
+                     fork_server=opts.fork_server)
     mode = "real time" if opts.realtime else "lock-step"
     comp = compensator_of(args)
-    print(f"bringup: {len(specs)} processes{' (composed)' if opts.compose else ''}, {mode}, "
+    how = " (composed)" if opts.compose else ""
+    how += " (forked from a fork server)" if sup.fork_server else ""
+    print(f"bringup: {len(specs)} processes{how}, {mode}, "
           f"{opts.driver_layout} drivers, wiring {opts.wires()}, "
           f"compensator {comp}, keyframe {opts.keyframe}, "
           f"gains {opts.gains_path or 'Table 6'}, plant {opts.plant_file or 'sim.yaml'}; logs in {run_dir}/ "

@@ -104,7 +104,8 @@ def _run_experiment(name: str, compensator: str, args, out) -> dict:
 
         report, log = rosrun.run_ros(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
                                      driver_layout=args.driver_layout, log_dir=out / f"{name}-{compensator}-logs",
-                                     plant_file=args.plant, realtime=args.realtime, **_kwargs_for(name, args))
+                                     plant_file=args.plant, realtime=args.realtime,
+                                     fork_server=getattr(args, "fork_server", True), **_kwargs_for(name, args))
     else:
         ours = compensator == "sdfc"   # the adaptation is its extension (checked in _cmd_experiment)
         report, log = experiments.run(name, compensator=compensator, seed=args.seed, gains_path=args.gains,
@@ -386,6 +387,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--realtime", action="store_true",
                         help="--mode ros: the graph on the wall clock (the sim free-running at 1 kHz, each goal sent "
                              "ahead of its start tick); the figures then include real time's timing faults")
+        sp.add_argument("--no-fork-server", dest="fork_server", action="store_false",
+                        help="--mode ros: every process of the graph a new interpreter (sdfc bringup "
+                             "--no-fork-server; default: forked from the fork server, the same figures)")
 
     s = sub.add_parser("experiment", help="run one of the paper's experiments on the simulated arm",
                        description="Experiments: phase (Figure 12), single-axis (experiment 1), "

@@ -383,7 +383,7 @@ class RosGraph:
         self._executor.add_node(self.node)
         self._spin_thread = threading.Thread(target=self._spin, name="sdfc_experiment", daemon=True)
         self._spin_thread.start()
-        self.supervisor = bringup.Supervisor(specs, self.run_dir, env=env, echo=self.echo)
+        self.supervisor = bringup.Supervisor(specs, self.run_dir, env=env, echo=self.echo, fork_server=opts.fork_server)
         # stage 0 (all but trajectory_node; the sim held at tick 0) until this node hears every
         # publisher and the graph has every subscriber; then trajectory_node, whose setpoints(0)
         # set tick 0 going (its outputs are repeated on the sim's repeated frames, the others'
@@ -713,7 +713,7 @@ class RosSession:
 def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None, driver_layout: str = "bus",
             log_dir=None, record_dir=None, storage: str = "mcap", domain_id: int | None = None,
             progress=None, echo=None, wiring: str = "shm", plant_file=None, driver_params: dict | None = None,
-            realtime: bool = False, **kwargs) -> tuple[dict, RunLog]:
+            realtime: bool = False, fork_server: bool = True, **kwargs) -> tuple[dict, RunLog]:
     """Run experiment ``name`` on the ROS graph in lock-step; returns (report dict in report.json's
     schema, RunLog) like :func:`sdfc.experiments.run`, with ``mode`` "ros" and a ``ros`` entry
     (driver layout, graph wall time, real-time factor, log folder).
@@ -723,7 +723,9 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
     ``log_dir``: the processes' logs (default runs/ros-<name>-<compensator>-<time>);
     ``record_dir``: also record a bag with bag_recorder; ``domain_id``: the graph's ROS domain;
     ``driver_params``: parameters for every driver node (e.g. ``{"tick_loop": "python"}``);
-    ``realtime``: the graph on the wall clock (:class:`RosSession` says how the run maps onto it).
+    ``realtime``: the graph on the wall clock (:class:`RosSession` says how the run maps onto it);
+    ``fork_server``: the graph's processes forked from one pre-imported process (sdfc.forkserver;
+    default), False: each a new interpreter.
     """
     if name not in experiments.RUNNERS:
         raise ValueError(f"experiment must be one of {experiments.EXPERIMENTS}, got {name!r}")
@@ -739,7 +741,7 @@ def run_ros(name: str, compensator: str = "sdfc", seed: int = 0, gains_path=None
         realtime=realtime, driver_layout=driver_layout, keyframe="home", seed=seed, gains_path=gains, wiring=wiring, robot_state=False,
         sdfc_enabled=compensators.sdfc_enabled(compensator), model_feedforward=compensator == "model",
         firmware=compensators.firmware_overrides(compensator), plant_file=plant_file,
-        record_dir=str(record_dir) if record_dir else None, storage=storage,
+        record_dir=str(record_dir) if record_dir else None, storage=storage, fork_server=fork_server,
         extra={"trajectory_node": {"ramp": "times", "accel_time_s": RAMP.accel_s, "decel_time_s": RAMP.decel_s,
                                    "max_acceleration_rad_s2": list(limits.qdd_max)},
                "driver_node": dict(driver_params or {})})

@@ -103,6 +103,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compose", action="store_true",
                    help="the graphs composed (sdfc bringup --compose): the drivers in one process, the "
                         "controller nodes in another; bench.json says which")
+    p.add_argument("--no-fork-server", dest="fork_server", action="store_false",
+                   help="every process of the graphs a new interpreter (sdfc bringup --no-fork-server; default: "
+                        "forked from the fork server); bench.json says which")
 
 
 # --- helpers -------------------------------------------------------------------------------------------
@@ -290,7 +293,7 @@ class _Graph:
         sim = next(sp for sp in self.specs if sp.name == "sim_node")
         self.harness = next((a.split(":=", 1)[1] for a in sim.argv if a.startswith("wiring_name:=")), None)
         self.sup = bringup.Supervisor(self.specs, run_dir, env=bringup.child_environment(domain), echo=echo,
-                                      finish_on=frozenset(finish_on))
+                                      finish_on=frozenset(finish_on), fork_server=opts.fork_server)
         self.exits: list[dict] = []
         self.sim_finished = False
         self.t_start = None
@@ -402,13 +405,13 @@ def _wait_fresh_diagnostics(probe: Probe, graph: _Graph, names: list[str], timeo
 
 # --- stage 1: real time ----------------------------------------------------------------------------------
 def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, echo: _Echo,
-                 probe: Probe, plant_file=None, compose: bool = False) -> dict:
+                 probe: Probe, plant_file=None, compose: bool = False, fork_server: bool = True) -> dict:
     from sdfc import bringup, description
 
     postures = description.load_postures()
     home, p1 = postures["home"], postures["P1"]
     opts = bringup.GraphOptions(realtime=True, driver_layout=layout, gains_path=bringup.default_gains(),
-                                plant_file=plant_file, compose=compose)
+                                plant_file=plant_file, compose=compose, fork_server=fork_server)
     graph = _Graph(opts, _run_dir(out, f"realtime-{layout}"), domain, echo)
     probe.reset()
     load_before = os.getloadavg()
@@ -430,6 +433,7 @@ def realtime_run(seconds: float, layout: str, domain: int, out: pathlib.Path, ec
             res["error"] = f"no tick within {FIRST_TICK_TIMEOUT_S:.0f} s"
             return res
         res["startup_s"] = t_first - graph.t_start
+        res["forked"] = graph.sup.fork_server     # (False also when the fork server could not start)
         t_end = t_first + seconds
         moves = []
         end = time.monotonic() + DISCOVERY_TIMEOUT_S   # the graph may tick before DDS has matched us
@@ -598,13 +602,13 @@ def _realtime_figures(diag: dict, sim_name: str, drv_names: list[str], probe: Pr
 
 # --- stage 2: lock-step ------------------------------------------------------------------------------------
 def lockstep_run(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: _Echo, probe: Probe,
-                 attempts: int = 2, plant_file=None, compose: bool = False) -> dict:
+                 attempts: int = 2, plant_file=None, compose: bool = False, fork_server: bool = True) -> dict:
     """One ``--max-ticks`` graph; a graph that stalls (no /clock progress for LOCKSTEP_STALL_S) is
     stopped and started once more (each attempt is kept in ``attempts``)."""
     tries = []
     for i in range(attempts):
         r = _lockstep_once(ticks, layout, domain, out, echo, probe, f"lockstep-{layout}" + (f"-retry{i}" if i else ""),
-                           plant_file=plant_file, compose=compose)
+                           plant_file=plant_file, compose=compose, fork_server=fork_server)
         tries.append(r)
         if r.get("rtf") is not None and not r.get("error"):
             break
@@ -616,11 +620,11 @@ def lockstep_run(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: 
 
 
 def _lockstep_once(ticks: int, layout: str, domain: int, out: pathlib.Path, echo: _Echo, probe: Probe,
-                   name: str, plant_file=None, compose: bool = False) -> dict:
+                   name: str, plant_file=None, compose: bool = False, fork_server: bool = True) -> dict:
     from sdfc import bringup
 
     opts = bringup.GraphOptions(max_ticks=int(ticks), driver_layout=layout, gains_path=bringup.default_gains(),
-                                plant_file=plant_file, compose=compose)
+                                plant_file=plant_file, compose=compose, fork_server=fork_server)
     graph = _Graph(opts, _run_dir(out, name), domain, echo, finish_on={"sim_node"})
     probe.reset()
     res: dict = {"layout": layout, "ticks_asked": ticks, "processes": len(graph.specs), "log_dir": name}
@@ -709,7 +713,8 @@ def run(args) -> dict:
     echo = _Echo()
     plant_file = getattr(args, "plant", None)
     compose = bool(getattr(args, "compose", False))
-    detail: dict = {"driver_layout": args.driver_layout, "composed": compose, "domain_id": domain, "out": str(out),
+    fork_server = bool(getattr(args, "fork_server", True))
+    detail: dict = {"driver_layout": args.driver_layout, "composed": compose, "fork_server": fork_server, "domain_id": domain, "out": str(out),
                     "plant_file": file_info(plant_file),
                     "started": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": list(os.getloadavg())}
     figures: dict = {}
@@ -721,9 +726,10 @@ def run(args) -> dict:
 
     probe = Probe(domain)
     try:
-        t = stage(f"real time, {args.seconds:g} s, {args.driver_layout} drivers{', composed' if compose else ''} (domain {domain})")
+        t = stage(f"real time, {args.seconds:g} s, {args.driver_layout} drivers{', composed' if compose else ''}"
+                  f"{'' if fork_server else ', new interpreters (no fork server)'} (domain {domain})")
         rt = realtime_run(args.seconds, args.driver_layout, domain, out, echo, probe, plant_file=plant_file,
-                          compose=compose)
+                          compose=compose, fork_server=fork_server)
         detail["realtime"] = rt
         detail["realtime_stage_wall_s"] = time.perf_counter() - t
         figures.update(
@@ -739,7 +745,7 @@ def run(args) -> dict:
         for layout, key in (("bus", "ros_lockstep_rtf_bus"), ("per-joint", "ros_lockstep_rtf_per_joint")):
             stage(f"lock-step graph, {args.lockstep_ticks} ticks, {layout} drivers")
             ls = lockstep_run(args.lockstep_ticks, layout, domain, out, echo, probe, plant_file=plant_file,
-                              compose=compose)
+                              compose=compose, fork_server=fork_server)
             detail[f"lockstep_{layout}"] = ls
             figures[key] = ls.get("rtf")
     finally:
