@@ -33,7 +33,7 @@ def test_ros_phase_equals_in_process(tmp_path, compensator, seed, kwargs):
     kwargs.pop("driver_params", None)
     forked = kwargs.pop("fork_server", True)
     server_log = tmp_path / "logs" / "fork_server.log"    # forked from the fork server, or new interpreters
-    assert ("entry points preloaded" in server_log.read_text()) if forked else not server_log.exists()
+    assert ("sdfc_driver.driver_node:main imported in" in server_log.read_text()) if forked else not server_log.exists()
     ref, ref_log = experiments.run("phase", compensator=compensator, seed=seed, **kwargs)
     r = ros["ros"]
     print(f"\nphase/{compensator}: ROS run {ros['wall_seconds']:.1f} s wall ({r['graph_wall_seconds']:.1f} s "

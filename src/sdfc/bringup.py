@@ -317,7 +317,9 @@ def graph_specs(opts: GraphOptions) -> list[ProcessSpec]:
     last = None if opts.realtime and wires == "shm" else "sim_node" if opts.realtime else "trajectory_node"
     for spec in specs:
         spec.stage = 1 if spec.name == last else 0
-    return sorted(specs, key=lambda sp: sp.stage)
+    # the sim first in its stage: the harness it creates and its publisher process are on every
+    # other node's path to the first tick (a forked sim starts while the server imports the rest)
+    return sorted(specs, key=lambda sp: (sp.stage, sp.name != "sim_node"))
 
 
 def child_environment(domain_id: int | None = None) -> dict:
@@ -458,29 +460,28 @@ class Supervisor:
 
     def _spawner(self):
         """How a child starts: a new interpreter (`ros2 run`'s way), or forked from the fork server,
-        which is started at the first call with every spec's executable preloaded. An executable
-        the server could not preload, or a server that could not start, gets new interpreters
-        (said once on the echo, the reason in fork_server.log)."""
+        which is started at the first call with every spec's executable imported. A script the server does not fork, or a server that
+        could not start, gets a new interpreter (a WARN line on the echo, the reason in
+        fork_server.log)."""
         if not self.fork_server:
             return _popen
         from sdfc import forkserver
         if self._server is None:
-            scripts = list(dict.fromkeys(sp.argv[0] for sp in self.specs))
             try:
-                self._server = forkserver.ForkServer(scripts, self.run_dir / "fork_server.log", env=self.env)
+                self._server = forkserver.ForkServer(self.run_dir / "fork_server.log", env=self.env,
+                                                     scripts=list(dict.fromkeys(sp.argv[0] for sp in self.specs)))
             except forkserver.ForkServerError as exc:
                 self.echo("bringup", f"[WARN] no fork server ({exc}): every process a new interpreter")
                 self.fork_server = False
                 return _popen
-            for path, why in self._server.skipped.items():
-                self.echo("bringup", f"[WARN] fork server: {why}: a new interpreter")
         server = self._server
 
         def spawn(argv, env):
-            if not server.can_spawn(argv[0]):
-                return _popen(argv, env)
             try:
                 return server.spawn(argv, env)
+            except forkserver.NotForked as exc:
+                self.echo("bringup", f"[WARN] {exc}: a new interpreter")
+                return _popen(argv, env)
             except forkserver.ForkServerError as exc:
                 raise BringupError(str(exc)) from None
         return spawn

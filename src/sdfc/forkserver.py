@@ -3,7 +3,11 @@
 Why: every node of a graph is a Python interpreter of its own, and each one imports rclpy, numpy
 and the project before it builds its node, about 0.3-0.5 s of CPU every time; `sdfc bringup`'s
 per-joint graph starts twelve of them at once on two cores. The fork server imports each node's
-module once, then forks one child per node on request. A child is the same process `ros2 run`
+module once, at its start, then forks one child per node on request. (Importing each module at
+its first request instead, so that the first processes start while the server imports the
+others', gave 2.05-2.32 s to the first tick against 1.22-1.36 s for imports at the start, but in
+runs 20 minutes apart on a machine that had slowed meanwhile: not a clean comparison, and no
+gain seen, so the simpler order stays.) A child is the same process `ros2 run`
 would give (its own pid, session, DDS participant, parameters, log and exit code; its
 ``sys.argv`` and environment are the command line's), only its imports are already done. The
 nodes' own code is unchanged: the child calls the console script's entry point, as the script
@@ -25,12 +29,16 @@ buffering (PYTHONUNBUFFERED) and the string hash seed (PYTHONHASHSEED) are the s
 the supervisor starts with the children's environment; the children share one hash seed.
 
 Protocol: one Unix SOCK_SEQPACKET socket between the client (:class:`ForkServer`, in the
-supervisor) and the server (``python -m sdfc.forkserver --fd N EXECUTABLE...``); each message one
-JSON object:
+supervisor) and the server (``python -m sdfc.forkserver --fd N SCRIPT...``); each message one JSON
+object:
 
+* ``{"op": "ready"}`` once, when the server has imported the scripts' modules (or
+  ``{"op": "error", ...}`` and it exits);
 * request ``{"op": "spawn", "argv": [...], "env": {...}}`` with the child's output pipe attached
   as an SCM_RIGHTS file descriptor (the child's stdout and stderr);
-* reply ``{"op": "spawned", "pid": N}`` or ``{"op": "error", "message": "..."}``, in request order;
+* reply ``{"op": "spawned", "pid": N}`` or ``{"op": "error", "message": "...", "fallback": B}``
+  (B true: this script is not forked, :class:`NotForked`: start it as a new interpreter), in
+  request order;
 * event ``{"op": "exit", "pid": N, "code": C}`` when a child ends (``C`` < 0: killed by signal
   ``-C``, as :attr:`subprocess.Popen.returncode`).
 
@@ -68,6 +76,11 @@ SERVER_EXIT_UNKNOWN = 255   # returncode of a child whose server died before it 
 
 class ForkServerError(RuntimeError):
     """The fork server could not start or could not fork a child."""
+
+
+class NotForked(ForkServerError):
+    """The fork server does not fork this script (not a console script of this interpreter, its
+    import failed, or a thread made forking unsafe): start it as a new interpreter."""
 
 
 # --- the entry point of a console script -----------------------------------------------------------
@@ -139,15 +152,16 @@ LTTNG_LISTENERS = 2   # threads per loaded LTTng-UST: the global and the per-use
 _lttng_hooks: list = []   # (library, sigset buffer): kept alive for the registered handlers
 
 
-def lttng_fork_hooks() -> int:
-    """Register the fork handlers of every LTTng-UST library this process has loaded (see the
-    module docstring); returns how many (0: none loaded)."""
+def lttng_fork_hooks(hooked: set) -> int:
+    """Register the fork handlers of every LTTng-UST library this process has loaded and that is
+    not in ``hooked`` yet (see the module docstring; ``hooked`` gets their paths); returns how
+    many are hooked in all."""
     import ctypes
     try:
         with open("/proc/self/maps") as fh:
-            paths = sorted({line.split()[-1] for line in fh if LTTNG_UST.search(line)})
+            paths = sorted({line.split()[-1] for line in fh if LTTNG_UST.search(line)} - hooked)
     except OSError:
-        return 0
+        return len(hooked)
     for path in paths:
         lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD)
         names = next((n for n in (("lttng_ust_before_fork", "lttng_ust_after_fork_parent", "lttng_ust_after_fork_child"),
@@ -160,7 +174,8 @@ def lttng_fork_hooks() -> int:
         os.register_at_fork(before=lambda f=before, b=sigset: f(b), after_in_parent=lambda f=parent, b=sigset: f(b),
                             after_in_child=lambda f=child, b=sigset: f(b))
         _lttng_hooks.append((lib, sigset))
-    return len(paths)
+        hooked.add(path)
+    return len(hooked)
 
 
 def warm_up(packages: set[str]) -> dict:
@@ -232,33 +247,59 @@ def _threads() -> int:
         return threading.active_count()
 
 
+class _NoFork(Exception):
+    """This script is not forked (the reason): the client starts it as a new interpreter."""
+
+
 class _Server:
-    def __init__(self, sock: socket.socket, scripts: list[str]):
+    def __init__(self, sock: socket.socket):
         self.sock = sock
-        self.entries: dict[str, str] = {}      # script path -> module:function
-        self.skipped: dict[str, str] = {}      # script path -> why it was not preloaded
+        self.entries: dict[str, str] = {}      # script path -> module:function, imported
+        self.skipped: dict[str, str] = {}      # script path -> why it is not forked
+        self.refused: str | None = None        # why no fork is safe any more
+        self.hooked: set[str] = set()          # LTTng-UST libraries whose fork handlers are registered
         self.children: set[int] = set()
-        t0 = time.monotonic()
-        for script in scripts:
-            path = os.path.realpath(script)
-            try:
-                entry = entry_point(script)
-                _load(entry)                  # the import is the point: every module it pulls in
-            except ForkServerError as exc:
-                self.skipped[path] = str(exc)
-            except Exception as exc:          # (an import that fails: the node's own error, in the log)
-                import traceback
-                traceback.print_exc()
-                self.skipped[path] = f"importing it failed: {type(exc).__name__}: {exc}"
-            else:
-                self.entries[path] = entry
         import setproctitle      # the children's _retitle: set up here, where it finds the argument
         setproctitle.getproctitle()  # area from the environment's (a child's new environment hides it)
-        self.warmed = warm_up({e.partition(":")[0].partition(".")[0] for e in self.entries.values()} | {"sdfc"})
-        self.lttng = lttng_fork_hooks()
+
+    def prepare(self, script: str) -> str:
+        """The entry point of ``script``, its module imported (once), rclpy's lazy loading warmed,
+        LTTng's handlers registered, the heap frozen; raises _NoFork (the reason is kept for
+        the script's requests)."""
+        path = os.path.realpath(script)
+        if self.refused:
+            raise _NoFork(self.refused)
+        if path in self.skipped:
+            raise _NoFork(self.skipped[path])
+        if path in self.entries:
+            return self.entries[path]
+        t0 = time.monotonic()
+        try:
+            entry = entry_point(script)
+            _load(entry)                          # the import is the point: every module it pulls in
+        except ForkServerError as exc:
+            self.skipped[path] = str(exc)
+            raise _NoFork(str(exc)) from None
+        except Exception as exc:                  # (an import that fails: the node's own error, in the log)
+            import traceback
+            traceback.print_exc()
+            self.skipped[path] = f"{script}: importing {exc.__class__.__name__}: {exc}"
+            raise _NoFork(self.skipped[path]) from None
+        self.entries[path] = entry
+        warmed = warm_up({e.partition(":")[0].partition(".")[0] for e in self.entries.values()} | {"sdfc"})
+        lttng = lttng_fork_hooks(self.hooked)
+        threads = _threads()
+        if threads != 1 + LTTNG_LISTENERS * lttng:
+            self.refused = (f"{threads} threads after importing {entry}, {LTTNG_LISTENERS * lttng} of them "
+                            f"LTTng-UST's: a fork would copy only the calling one (refused from now on)")
+            print(f"fork server: {self.refused}", flush=True)
+            raise _NoFork(self.refused)
         gc.collect()
         gc.freeze()
-        self.preload_s = time.monotonic() - t0
+        print(f"fork server: {entry} imported in {time.monotonic() - t0:.2f} s; warmed "
+              f"{warmed['type_supports']} interface type supports and {warmed['sources']} source files; "
+              f"LTTng-UST fork handlers: {lttng}", flush=True)
+        return entry
 
     def serve(self):
         """Run until the socket closes and the last child ended; returns the child's job
@@ -321,16 +362,13 @@ class _Server:
             req = json.loads(data)
             argv = [str(a) for a in req["argv"]]
             env = {str(k): str(v) for k, v in req["env"].items()}
-            if req.get("op") != "spawn" or len(fds) != 1:
-                raise ValueError("a spawn request with one file descriptor expected")
-            entry = self.entries.get(os.path.realpath(argv[0]))
-            if entry is None:
-                why = self.skipped.get(os.path.realpath(argv[0]), f"preloaded: {', '.join(sorted(self.entries))}")
-                raise ValueError(f"{argv[0]} was not preloaded ({why})")
-        except (ValueError, KeyError, TypeError, IndexError) as exc:
+            if req.get("op") != "spawn" or len(fds) != 1 or not argv:
+                raise ValueError("a spawn request with an argv and one file descriptor expected")
+            entry = self.prepare(argv[0])
+        except (ValueError, KeyError, TypeError, IndexError, _NoFork) as exc:
             for fd in fds:
                 os.close(fd)
-            _send(self.sock, {"op": "error", "message": str(exc)})
+            _send(self.sock, {"op": "error", "message": str(exc), "fallback": isinstance(exc, _NoFork)})
             return None
         sys.stdout.flush()
         sys.stderr.flush()
@@ -371,35 +409,29 @@ class _Server:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m sdfc.forkserver", description=__doc__.split("\n\n")[0])
     p.add_argument("--fd", type=int, required=True, help="the SOCK_SEQPACKET socket to the client")
-    p.add_argument("scripts", nargs="+", help="console scripts whose entry points to preload")
+    p.add_argument("scripts", nargs="*", help="console scripts whose modules to import before it is ready "
+                   "(another is imported at its first request)")
     args = p.parse_args(argv)
     sock = socket.socket(fileno=args.fd)
     guard = process_guard.die_with_supervisor()
     try:
-        server = _Server(sock, args.scripts)
-    except Exception as exc:      # (the set-up itself: setproctitle, LTTng's handlers)
+        server = _Server(sock)
+    except Exception as exc:      # (its own set-up: setproctitle)
         import traceback
         traceback.print_exc()
         msg = f"{type(exc).__name__}: {exc}"
         print(f"fork server: {msg}", flush=True)
         _send(sock, {"op": "error", "message": msg})
         return 2
-    for path, why in server.skipped.items():
-        print(f"fork server: not preloaded (started as a new interpreter): {why}", flush=True)
-    threads = _threads()
-    if threads != 1 + LTTNG_LISTENERS * server.lttng:
-        msg = (f"{threads} threads after the imports, {LTTNG_LISTENERS * server.lttng} of them LTTng-UST's: "
-               f"a fork would copy only the calling one (refused)")
-        print(f"fork server: {msg}", flush=True)
-        _send(sock, {"op": "error", "message": msg})
-        return 2
-    print(f"fork server: pid {os.getpid()}, {len(server.entries)} entry points preloaded in "
-          f"{server.preload_s:.2f} s ({', '.join(sorted(set(server.entries.values())))}); "
-          f"warmed {server.warmed['type_supports']} interface type supports and {server.warmed['sources']} source "
-          f"files; LTTng-UST fork handlers: {server.lttng}; {guard}", flush=True)
+    t0 = time.monotonic()
+    for script in args.scripts:
+        try:
+            server.prepare(script)
+        except _NoFork as exc:
+            print(f"fork server: not forked (its requests get a new interpreter): {exc}", flush=True)
+    print(f"fork server: pid {os.getpid()}, ready after {time.monotonic() - t0:.2f} s of imports; {guard}", flush=True)
     warnings.filterwarnings("ignore", message=r"This process \(pid=\d+\) is multi-threaded", category=DeprecationWarning)
-    _send(sock, {"op": "ready", "preload_s": server.preload_s, "preloaded": sorted(server.entries),
-                 "skipped": server.skipped})
+    _send(sock, {"op": "ready"})
     job = server.serve()
     if job is None:
         return 0
@@ -462,11 +494,12 @@ class ForkedProcess:
 
 
 class ForkServer:
-    """The supervisor's side: starts ``python -m sdfc.forkserver`` with ``scripts`` preloaded
-    (its output to ``log_path``), then :meth:`spawn` forks a child from it. ``env`` is the
+    """The supervisor's side: starts ``python -m sdfc.forkserver`` with ``scripts`` imported (its
+    output to ``log_path``), then :meth:`spawn` forks a child from it (a script not among them:
+    its module is imported at its first request). ``env`` is the
     server's environment (the children get their own with each request)."""
 
-    def __init__(self, scripts: list[str], log_path, env: dict | None = None, timeout_s: float = 60.0):
+    def __init__(self, log_path, env: dict | None = None, scripts=(), timeout_s: float = 60.0):
         self._sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.log_path = pathlib.Path(log_path)
         env = dict(os.environ if env is None else env)
@@ -477,7 +510,8 @@ class ForkServer:
             env.pop(process_guard.ENV_SUPERVISOR, None)
         self._log = open(self.log_path, "w", buffering=1)
         self.proc = subprocess.Popen([sys.executable, "-m", "sdfc.forkserver", "--fd", str(theirs.fileno()),
-                                      *map(str, scripts)], stdin=subprocess.DEVNULL, stdout=self._log,
+                                      *map(str, scripts)],
+                                     stdin=subprocess.DEVNULL, stdout=self._log,
                                      stderr=subprocess.STDOUT, env=env, pass_fds=[theirs.fileno()],
                                      start_new_session=True)
         theirs.close()
@@ -497,9 +531,6 @@ class ForkServer:
             self.close()
             raise ForkServerError(f"the fork server did not start: {first.get('message', 'no reply')} "
                                   f"(see {self.log_path})")
-        self.preload_s = float(first.get("preload_s", 0.0))
-        self.preloaded = frozenset(first.get("preloaded", ()))   # real paths of the scripts it can fork
-        self.skipped = dict(first.get("skipped", {}))             # real path -> why not
         self._sock.settimeout(None)
         self._reader = threading.Thread(target=self._read, name="forkserver", daemon=True)
         self._reader.start()
@@ -544,13 +575,10 @@ class ForkServer:
             sel.close()
         child._exited(SERVER_EXIT_UNKNOWN)
 
-    def can_spawn(self, script) -> bool:
-        """True when ``script`` was preloaded (:meth:`spawn` can fork it)."""
-        return os.path.realpath(script) in self.preloaded
-
     def spawn(self, argv: list[str], env: dict) -> ForkedProcess:
-        """Fork a child running ``argv`` (argv[0]: a preloaded console script) with ``env``; its
-        stdout and stderr are the returned process's ``stdout`` pipe."""
+        """Fork a child running ``argv`` (argv[0]: a console script of this interpreter) with
+        ``env``; its stdout and stderr are the returned process's ``stdout`` pipe. NotForked: the
+        server does not fork this script (start it as a new interpreter)."""
         rd, wr = os.pipe()
         try:
             with self._lock:
@@ -565,7 +593,8 @@ class ForkServer:
                         raise ForkServerError(f"the fork server ended before it forked {argv[0]} (see {self.log_path})")
                     reply = self._replies.pop(0)
                     if reply.get("op") != "spawned":
-                        raise ForkServerError(f"the fork server could not fork {argv[0]}: {reply.get('message')}")
+                        kind = NotForked if reply.get("fallback") else ForkServerError
+                        raise kind(f"the fork server does not fork {argv[0]}: {reply.get('message')}")
                     child = ForkedProcess(list(argv), int(reply["pid"]),
                                           os.fdopen(rd, "r", buffering=1, errors="replace"))
                     rd = None

@@ -80,7 +80,7 @@ def test_entry_points_of_colcons_and_pips_console_scripts(tmp_path):
 
 def test_a_forked_child_is_the_process_its_command_line_gives(toy, tmp_path):
     script, env = toy
-    server = forkserver.ForkServer([str(script)], tmp_path / "server.log", env=env)
+    server = forkserver.ForkServer(tmp_path / "server.log", env=env)
     try:
         child_env = dict(env, TOY_VALUE="from-the-request", **{ENV_SUPERVISOR: str(os.getpid())})
         child = server.spawn([str(script), "7", "--ros-args", "-p", "x:=1"], child_env)
@@ -99,12 +99,12 @@ def test_a_forked_child_is_the_process_its_command_line_gives(toy, tmp_path):
     finally:
         assert server.close() == 0
     log = (tmp_path / "server.log").read_text()
-    assert "1 entry points preloaded" in log and "toy_node:main" in log
+    assert log.count("toy_node:main imported in") == 1      # at its first request (not given at the start), once
 
 
 def test_signals_reach_the_child_and_its_end_is_reported(toy, tmp_path):
     script, env = toy
-    server = forkserver.ForkServer([str(script)], tmp_path / "server.log", env=env)
+    server = forkserver.ForkServer(tmp_path / "server.log", env=env)
     try:
         a = server.spawn([str(script), "sleep"], env)
         b = server.spawn([str(script), "sleep"], env)
@@ -120,35 +120,45 @@ def test_signals_reach_the_child_and_its_end_is_reported(toy, tmp_path):
         server.close()
 
 
-def test_the_server_refuses_what_it_did_not_preload_and_says_why(toy, tmp_path):
+def test_what_the_server_does_not_fork_it_says_why_and_goes_on_serving(toy, tmp_path):
     script, env = toy
     (tmp_path / "bad").write_text("not a script\n")
-    server = forkserver.ForkServer([str(script), str(tmp_path / "bad")], tmp_path / "server.log", env=env)
+    (tmp_path / "broken.py").write_text("raise RuntimeError('a broken node module')\n")
+    broken = _script(tmp_path / "broken_node", "broken")
+    server = forkserver.ForkServer(tmp_path / "server.log", env=env)
     try:
-        assert server.can_spawn(script) and not server.can_spawn(tmp_path / "bad")
-        with pytest.raises(forkserver.ForkServerError, match=r"bad was not preloaded \(.*not a script"):
+        with pytest.raises(forkserver.NotForked, match=r"bad: not a script"):
             server.spawn([str(tmp_path / "bad")], env)
-        with pytest.raises(forkserver.ForkServerError, match="elsewhere was not preloaded"):
+        with pytest.raises(forkserver.NotForked, match="elsewhere: No such file"):
             server.spawn([str(tmp_path / "elsewhere"), "0"], env)
+        with pytest.raises(forkserver.NotForked, match="importing RuntimeError: a broken node module"):
+            server.spawn([str(broken)], env)
         assert server.spawn([str(script), "3"], env).wait(30) == 3      # and goes on serving
     finally:
         server.close()
-    assert "not preloaded (started as a new interpreter)" in (tmp_path / "server.log").read_text()
+    assert "RuntimeError: a broken node module" in (tmp_path / "server.log").read_text()   # its traceback
 
 
-def test_a_thread_alive_after_the_imports_is_refused(toy, tmp_path):
+def test_a_thread_alive_after_an_import_ends_the_forking(toy, tmp_path):
     script, env = toy
     (tmp_path / "toy_threaded.py").write_text("import threading, time\n"
                                              "threading.Thread(target=time.sleep, args=(60,), daemon=True).start()\n"
                                              "def main():\n    return 0\n")
     threaded = _script(tmp_path / "toy_threaded", "toy_threaded")
-    with pytest.raises(forkserver.ForkServerError, match="2 threads after the imports.*refused"):
-        forkserver.ForkServer([str(threaded)], tmp_path / "server.log", env=env)
+    server = forkserver.ForkServer(tmp_path / "server.log", env=env)
+    try:
+        assert server.spawn([str(script), "0"], env).wait(30) == 0
+        with pytest.raises(forkserver.NotForked, match="2 threads after importing toy_threaded:main.*refused"):
+            server.spawn([str(threaded)], env)
+        with pytest.raises(forkserver.NotForked, match="refused from now on"):
+            server.spawn([str(script), "0"], env)         # nor any other, once a thread is alive
+    finally:
+        server.close()
 
 
 def test_no_child_outlives_a_killed_server(toy, tmp_path):
     script, env = toy
-    server = forkserver.ForkServer([str(script)], tmp_path / "server.log", env=env)
+    server = forkserver.ForkServer(tmp_path / "server.log", env=env)
     child = server.spawn([str(script), "sleep"], dict(env, **{ENV_SUPERVISOR: str(os.getpid())}))
     first = [child.stdout.readline() for _ in range(8)]    # it is up, and asked for the parent-death signal
     assert "guard SIGTERM when the supervisor dies\n" in first
@@ -161,7 +171,7 @@ def test_no_child_outlives_a_killed_server(toy, tmp_path):
 
 
 def test_a_supervisor_starts_and_stops_its_children_through_the_server(toy, tmp_path):
-    """Forked where the server could preload the executable, a new interpreter where not."""
+    """Forked where the server forks the executable, a new interpreter where not."""
     script, env = toy
     plain = [sys.executable, "-c", "import signal, time\n"     # (SIGINT may be ignored where the test runs)
                                    "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
@@ -180,7 +190,7 @@ def test_a_supervisor_starts_and_stops_its_children_through_the_server(toy, tmp_
     assert sorted(sup.alive()) == ["one", "three", "two"]
     kinds = {c.spec.name: type(c.proc).__name__ for c in sup.children}
     assert kinds == {"one": "ForkedProcess", "two": "ForkedProcess", "three": "Popen"}
-    assert any("fork server:" in line and "not a script" in line and "a new interpreter" in line for line in echoed)
+    assert any("[WARN]" in line and "not a script" in line and "a new interpreter" in line for line in echoed)
     assert sup.stop() == {"one": 5, "two": 5, "three": 6}   # SIGINT in rank order, each its own code
     assert "interrupted" in (tmp_path / "logs" / "one.log").read_text()
     assert (tmp_path / "logs" / "fork_server.log").is_file() and sup._server is None
@@ -188,15 +198,16 @@ def test_a_supervisor_starts_and_stops_its_children_through_the_server(toy, tmp_
 
 def test_a_supervisor_whose_fork_server_cannot_start_starts_new_interpreters(toy, tmp_path):
     script, env = toy
-    (tmp_path / "toy_threaded.py").write_text("import threading, time\n"
-                                             "threading.Thread(target=time.sleep, args=(60,), daemon=True).start()\n"
-                                             "def main():\n    return 4\n")
-    threaded = _script(tmp_path / "toy_threaded", "toy_threaded")
+    shadow = tmp_path / "shadow" / "sdfc"          # an sdfc package that cannot be imported, first on the path
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("raise ImportError('no sdfc here')\n")
+    env = dict(env, PYTHONPATH=os.pathsep.join([str(shadow.parent), env["PYTHONPATH"]]))
     echoed = []
-    sup = bringup.Supervisor([bringup.ProcessSpec("t", [str(threaded)], bringup.RANK_NODES)], tmp_path / "logs",
+    sup = bringup.Supervisor([bringup.ProcessSpec("t", [str(script), "3"], bringup.RANK_NODES)], tmp_path / "logs",
                              env=env, echo=lambda n, line: echoed.append(line), fork_server=True)
     sup.start()
     assert type(sup.children[0].proc).__name__ == "Popen" and not sup.fork_server
-    assert any("no fork server" in line and "threads after the imports" in line for line in echoed)
-    assert sup.children[0].proc.wait(30) == 4           # the script ran, as a new interpreter
-    assert sup.stop() == {"t": 4}
+    assert any("no fork server" in line and "did not start" in line for line in echoed)
+    assert sup.children[0].proc.wait(30) == 1             # it ran, as a new interpreter, in that environment
+    assert sup.stop() == {"t": 1}
+    assert "no sdfc here" in (tmp_path / "logs" / "t.log").read_text()
