@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import array
 import fcntl
+import json
 import os
 import select
 import signal
@@ -88,6 +89,109 @@ def encode(kind: str, payload) -> bytes:
     return _HEAD.pack(code, len(body)) + body
 
 
+class _Prefork:
+    """A publisher process forked at sim_node's start (:func:`prefork`), waiting on a pipe for its
+    command line and environment; once given them (:meth:`start`) it has the part of
+    :class:`subprocess.Popen`'s interface PublisherProcess uses (``pid``, ``stdin``, ``stdout``,
+    ``wait``, ``kill``)."""
+
+    def __init__(self, pid: int, cmd_w: int, stdin_w: int, stdout_r: int):
+        self.pid = pid
+        self._cmd_w = cmd_w
+        self.stdin = os.fdopen(stdin_w, "wb", buffering=0)
+        self.stdout = os.fdopen(stdout_r, "rb", buffering=0)
+        self.returncode = None
+
+    def start(self, argv: list[str], env: dict) -> None:
+        data = json.dumps({"argv": argv, "env": env}).encode()
+        with os.fdopen(self._cmd_w, "wb") as fh:
+            fh.write(data)
+
+    def wait(self, timeout: float | None = None) -> int:
+        end = None if timeout is None else time.monotonic() + timeout
+        while self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+                break
+            if end is not None and time.monotonic() > end:
+                raise subprocess.TimeoutExpired(["sdfc_sim.dds_publisher"], timeout)
+            time.sleep(0.01)
+        return self.returncode
+
+    def kill(self) -> None:
+        if self.returncode is None:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+_prefork: list = []   # the process's one pre-forked publisher, taken by the first PublisherProcess
+
+
+def prefork() -> bool:
+    """Fork the publisher process now, at sim_node's start, when sim_node is itself a child of
+    sdfc.forkserver (its imports done, rclpy not initialised, no thread of its own yet): the child
+    then waits for its command line, so the publisher costs no interpreter start and no imports of
+    rclpy and the messages (about 0.4 s of CPU on this machine's kind, on the way to the first
+    tick: sim_node waits for its ``ready``). Elsewhere (a new interpreter, `ros2 run`) it does
+    nothing and PublisherProcess starts ``python -m sdfc_sim.dds_publisher``. True if forked."""
+    from sdfc import forkserver
+
+    if _prefork or not forkserver.forked_child():
+        return False
+    cmd_r, cmd_w = os.pipe()
+    in_r, in_w = os.pipe()
+    out_r, out_w = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    pid = os.fork()
+    if pid == 0:                                   # the publisher, once told what to publish
+        code = 1
+        try:
+            forkserver._retitle([sys.executable, "-m", "sdfc_sim.dds_publisher"], sys.executable)   # (not sim_node's)
+            for fd in (cmd_w, in_w, out_r):
+                os.close(fd)
+            with os.fdopen(cmd_r, "rb") as fh:
+                data = fh.read()
+            if not data:                           # sim_node ended without a publisher
+                code = 0
+            else:
+                req = json.loads(data)
+                os.dup2(in_r, 0)
+                os.dup2(out_w, 1)
+                os.close(in_r)
+                os.close(out_w)
+                os.environ.clear()
+                os.environ.update(req["env"])
+                forkserver._retitle([sys.executable, "-m", "sdfc_sim.dds_publisher", *req["argv"]], sys.executable)
+                code = main(req["argv"])
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+        except BaseException:
+            import traceback
+            traceback.print_exc()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)                         # (never back into sim_node's own main)
+    for fd in (cmd_r, in_r, out_w):
+        os.close(fd)
+    _prefork.append(_Prefork(pid, cmd_w, in_w, out_r))
+    return True
+
+
+def release_prefork() -> None:
+    """A pre-forked publisher that no PublisherProcess took (sim_node on the dds wiring publishes
+    itself) ends: its command pipe closes empty."""
+    while _prefork:
+        early = _prefork.pop()
+        os.close(early._cmd_w)
+        early.stdin.close()
+        early.wait(5.0)
+
+
 class PublisherProcess:
     """(sim_node side) The child process and the pipe to it. :meth:`send` is called by one thread
     (the outbox's); it blocks while the pipe is full, with the GIL released."""
@@ -102,7 +206,12 @@ class PublisherProcess:
         if threading.current_thread() is threading.main_thread():   # (the parent-death signal follows the thread)
             env[ENV_SUPERVISOR] = str(os.getpid())
         self.node_name = f"{node_name}_publisher"
-        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, bufsize=0)
+        self.preforked = bool(_prefork)
+        if _prefork:     # forked at sim_node's start (prefork): told its command line now
+            self._proc = _prefork.pop()
+            self._proc.start(cmd[3:], env)
+        else:
+            self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, bufsize=0)
         self.ready = False
         self._fd = self._proc.stdin.fileno()
         try:

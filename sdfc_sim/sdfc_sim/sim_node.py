@@ -78,6 +78,7 @@ from sdfc.plant import ArmPlant, Obstacle, PlantParams
 from sdfc.plant.params import (ROS_NODE_KEY, default_config_path, file_info, overridden_flat,
                                read_overrides)
 from sdfc_sim.dds_publisher import CLOCK_QOS, TRUTH_QOS, PublisherProcess, time_of_tick
+from sdfc_sim.dds_publisher import prefork as prefork_publisher, release_prefork
 
 NS_PER_TICK = 1_000_000
 N = len(JOINTS)
@@ -273,6 +274,8 @@ class SimNode(Node):
                 {"clock": self.resolve_topic_name("/clock"), "truth": self.resolve_topic_name(bus.TOPIC_GROUND_TRUTH),
                  "telemetry": self.resolve_topic_name(TOPIC_TELEMETRY),
                  "diagnostics": self.resolve_topic_name("/diagnostics")})
+        else:
+            release_prefork()    # (wiring dds: the node publishes itself)
         try:
             self.plant = ArmPlant(params, seed=self.get_parameter("seed").value,
                                   keyframe=self.get_parameter("keyframe").value)
@@ -944,6 +947,7 @@ def pace_line(n: int, wall_s: float, first_tick: int, steady_wall_s: float | Non
 
 
 def main(args=None) -> int:
+    prefork_publisher()     # forked from sdfc.forkserver: the publisher process now, before any thread
     die_with_supervisor()   # no orphan when whoever started us dies
     sigint_without_keyboard_interrupt()   # Ctrl-C: the context's shutdown, no exception mid-bytecode
     rclpy.init(args=args)

@@ -390,6 +390,12 @@ def test_a_forked_realtime_graph_ticks_reports_a_killed_driver_and_stops_the_res
         with open(f"/proc/{pid}/stat") as fh:
             fields = fh.read().rsplit(")", 1)[1].split()
         assert int(fields[1]) == server_pid and int(fields[3]) == pid, name
+    # the sim's publisher process was forked by the sim at its start (dds_publisher.prefork), not a new interpreter
+    children = [int(t) for t in open(f"/proc/{pids['sim_node']}/task/{pids['sim_node']}/children").read().split()]
+    titles = [open(f"/proc/{c}/cmdline").read() for c in children]
+    assert len(children) == 1 and "-m sdfc_sim.dds_publisher --clock /clock" in titles[0], titles
+    with open(f"/proc/{children[0]}/stat") as fh:     # forked: the sim's start-up interpreter, no exec
+        assert fh.read().rsplit(")", 1)[1].split()[1] == str(pids["sim_node"])
     argv = {i["name"]: i["argv"] for i in json.loads((log_dir / "graph.json").read_text())}
     with open(f"/proc/{pids['driver_J3']}/cmdline") as fh:   # what ps and pgrep -f show: its own command line
         assert fh.read().rstrip("\0") == " ".join(argv["driver_J3"])

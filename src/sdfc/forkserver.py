@@ -239,6 +239,16 @@ _PR_SET_NAME = 15   # linux/prctl.h
 _kept: list = []    # the copies program_invocation_name and its short form point at
 
 
+_forked_child = False   # True in a process the server forked (set before its entry point runs)
+
+
+def forked_child() -> bool:
+    """This process was forked by the fork server and has not started a thread of its own yet
+    but LTTng-UST's listeners (whose fork handlers it inherited): it can fork a helper process the
+    same way (sim_node's publisher, :func:`sdfc_sim.dds_publisher.prefork`)."""
+    return _forked_child and _threads() == 1 + LTTNG_LISTENERS * len(_lttng_hooks)
+
+
 def _threads() -> int:
     """Threads of this process, the kernel's count (C threads included)."""
     try:
@@ -403,6 +413,8 @@ class _Server:
         os.environ.update(env)
         sys.argv = list(argv)
         _retitle(argv, interpreter_of(argv[0]))
+        global _forked_child
+        _forked_child = True
         return argv, entry      # (the imports' objects stay frozen: no collection copies their pages)
 
 
@@ -628,5 +640,6 @@ class ForkServer:
         return self.proc.returncode
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":   # run as sdfc.forkserver, not as __main__: its state (the forked-child flag, the
+    from sdfc import forkserver as _module    # LTTng handlers) is then the module the nodes import
+    sys.exit(_module.main())
