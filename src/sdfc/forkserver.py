@@ -104,8 +104,9 @@ def interpreter_of(script: str | os.PathLike) -> str:
 def entry_point(script: str | os.PathLike) -> str:
     """``module:function`` that the console script ``script`` runs: colcon's (setuptools') names
     the distribution and the entry point on its ``EASY-INSTALL-ENTRY-SCRIPT`` line and the
-    distribution's metadata gives the value; pip's imports the function and calls it. Raises ForkServerError when the file is not such a
-    script, or its interpreter is not this one (a fork would run it under another Python)."""
+    distribution's metadata gives the value; pip's imports the function and calls it. Raises
+    ForkServerError when the file is not such a script, or its interpreter is not this one (a
+    fork would run it under another Python)."""
     path = pathlib.Path(script)
     text = _head(path)
     interpreter = interpreter_of(path)
