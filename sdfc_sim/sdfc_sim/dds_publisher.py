@@ -150,7 +150,7 @@ def prefork() -> bool:
     if pid == 0:                                   # the publisher, once told what to publish
         code = 1
         try:
-            forkserver._retitle([sys.executable, "-m", "sdfc_sim.dds_publisher"], sys.executable)   # (not sim_node's)
+            forkserver.retitle([sys.executable, "-m", "sdfc_sim.dds_publisher"], sys.executable)   # (not sim_node's)
             for fd in (cmd_w, in_w, out_r):
                 os.close(fd)
             with os.fdopen(cmd_r, "rb") as fh:
@@ -165,7 +165,7 @@ def prefork() -> bool:
                 os.close(out_w)
                 os.environ.clear()
                 os.environ.update(req["env"])
-                forkserver._retitle([sys.executable, "-m", "sdfc_sim.dds_publisher", *req["argv"]], sys.executable)
+                forkserver.retitle([sys.executable, "-m", "sdfc_sim.dds_publisher", *req["argv"]], sys.executable)
                 code = main(req["argv"])
         except SystemExit as exc:
             code = exc.code if isinstance(exc.code, int) else 1

@@ -216,7 +216,7 @@ def warm_up(packages: set[str]) -> dict:
     return done
 
 
-def _retitle(argv: list[str], interpreter: str) -> None:
+def retitle(argv: list[str], interpreter: str) -> None:
     """The process's command line and name as a new interpreter of ``argv`` has them (ps, top,
     pgrep -f: a fork inherits the server's): setproctitle rewrites the argument area, PR_SET_NAME
     the 15-character name (the script's file name, as the kernel sets it for a script started
@@ -266,11 +266,12 @@ class _Server:
     def __init__(self, sock: socket.socket):
         self.sock = sock
         self.entries: dict[str, str] = {}      # script path -> module:function, imported
+        self.interpreters: dict[str, str] = {}  # script path -> its #! interpreter, as written
         self.skipped: dict[str, str] = {}      # script path -> why it is not forked
         self.refused: str | None = None        # why no fork is safe any more
         self.hooked: set[str] = set()          # LTTng-UST libraries whose fork handlers are registered
         self.children: set[int] = set()
-        import setproctitle      # the children's _retitle: set up here, where it finds the argument
+        import setproctitle      # the children's retitle: set up here, where it finds the argument
         setproctitle.getproctitle()  # area from the environment's (a child's new environment hides it)
 
     def prepare(self, script: str) -> str:
@@ -297,6 +298,7 @@ class _Server:
             self.skipped[path] = f"{script}: importing {exc.__class__.__name__}: {exc}"
             raise _NoFork(self.skipped[path]) from None
         self.entries[path] = entry
+        self.interpreters[path] = interpreter_of(script)
         warmed = warm_up({e.partition(":")[0].partition(".")[0] for e in self.entries.values()} | {"sdfc"})
         lttng = lttng_fork_hooks(self.hooked)
         threads = _threads()
@@ -390,13 +392,13 @@ class _Server:
             _send(self.sock, {"op": "error", "message": f"fork: {exc.strerror}"})
             return None
         if pid == 0:
-            return self._child(argv, env, entry, fds[0])
+            return self._child(argv, env, entry, self.interpreters[os.path.realpath(argv[0])], fds[0])
         os.close(fds[0])
         self.children.add(pid)
         _send(self.sock, {"op": "spawned", "pid": pid})
         return None
 
-    def _child(self, argv, env, entry, out_fd):
+    def _child(self, argv, env, entry, interpreter, out_fd):
         """In the forked child: a session of its own, the output pipe as stdout and stderr, the
         request's environment and argv, the signals as a fresh interpreter has them."""
         server = os.getppid()
@@ -413,7 +415,7 @@ class _Server:
         os.environ.clear()
         os.environ.update(env)
         sys.argv = list(argv)
-        _retitle(argv, interpreter_of(argv[0]))
+        retitle(argv, interpreter)
         global _forked_child
         _forked_child = True
         return argv, entry      # (the imports' objects stay frozen: no collection copies their pages)
