@@ -309,8 +309,12 @@ def test_shm_publishes_clock_and_truth_from_its_publisher_process_under_remapped
     rig.probe.create_subscription(GroundTruth, bus.TOPIC_GROUND_TRUTH, truths.append, 10)
     try:
         rig.spin_until(lambda: len(clocks) >= 3 and len(truths) >= 3, 60.0, "/arm/clock and ground truth")
-        pubs = rig.probe.get_publishers_info_by_topic("/arm/clock")
-        assert [(p.node_name, p.node_namespace) for p in pubs] == [("arm_sim_publisher", "/")]
+
+        def clock_publishers():   # (a publisher's node name reaches the graph cache after its endpoint:
+            return [(p.node_name, p.node_namespace) for p in rig.probe.get_publishers_info_by_topic("/arm/clock")]
+        rig.spin_until(lambda: all(n != "_NODE_NAME_UNKNOWN_" for n, _ in clock_publishers()), 10.0,
+                       "the /arm/clock publisher's node name")    # CI saw _NODE_NAME_UNKNOWN_ once, Dec 25)
+        assert clock_publishers() == [("arm_sim_publisher", "/")]
         assert rig.probe.count_publishers("/clock") == 0
         def diag_publishers():
             return [(p.node_name, p.node_namespace) for p in rig.probe.get_publishers_info_by_topic("/diagnostics")]
